@@ -1,0 +1,128 @@
+"""The shared table of visited and claimed cells, with a nearest-free-cell index."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from swarmlog.sim.world import World
+
+BRUTE_FORCE_CELLS = 4096  # below this a scan of the free cells is cheaper than the block index
+
+
+class CellTable:
+    """Global cell table, as the thesis's loop functions provide it.
+
+    A cell is free while it is neither visited nor claimed. `nearest` returns the free cell
+    whose centre is nearest (Euclidean, ties by lowest cell id), through blocks of cells with
+    free counts so a query costs O(blocks + cells in the blocks it opens), not O(cells).
+    """
+
+    def __init__(self, world: World, block: int = 8):
+        g = world.grid
+        n = g * g
+        self.grid, self.n = g, n
+        self.visited = np.zeros(n, dtype=bool)
+        self.claimed = np.full(n, -1, dtype=np.int64)
+        self.free = np.ones(n, dtype=bool)
+        self.blob = np.full(n, -1, dtype=np.int64)
+        self.blob[world.blob_cells] = world.blob_colour
+        self.nfree = n
+        self.nvisited = 0
+        ids = np.arange(n)
+        self.cx = (ids % g + 0.5) * world.cell
+        self.cy = (ids // g + 0.5) * world.cell
+        nb = -(-g // block)
+        self.block_of = (ids // g // block) * nb + (ids % g) // block
+        order = np.argsort(self.block_of, kind="stable")
+        self.by_block = order  # cell ids grouped by block, ascending inside each block
+        counts = np.bincount(self.block_of, minlength=nb * nb)
+        self.block_start = np.concatenate([[0], np.cumsum(counts)])
+        self.block_free = counts.astype(np.int64)
+        bid = self.block_of[order]
+        self.bxmin = np.full(nb * nb, np.inf)
+        self.bxmax = np.full(nb * nb, -np.inf)
+        self.bymin = np.full(nb * nb, np.inf)
+        self.bymax = np.full(nb * nb, -np.inf)
+        np.minimum.at(self.bxmin, bid, self.cx[order])
+        np.maximum.at(self.bxmax, bid, self.cx[order])
+        np.minimum.at(self.bymin, bid, self.cy[order])
+        np.maximum.at(self.bymax, bid, self.cy[order])
+
+    # -- queries (the FSM's CellQuery) --
+    def centre(self, cell: int) -> tuple[float, float]:
+        return (float(self.cx[cell]), float(self.cy[cell]))
+
+    def free_count(self) -> int:
+        return self.nfree
+
+    def blob_at(self, cell: int) -> int:
+        return int(self.blob[cell])
+
+    def all_visited(self) -> bool:
+        return self.nvisited == self.n
+
+    def nearest(self, x: float, y: float, exclude: int = -1) -> int:
+        if self.nfree == 0 or (self.nfree == 1 and exclude >= 0 and self.free[exclude]):
+            return -1
+        restore = exclude >= 0 and bool(self.free[exclude])
+        if restore:
+            self._set_free(exclude, False)
+        try:
+            if self.n <= BRUTE_FORCE_CELLS:
+                ids = np.flatnonzero(self.free)
+                d2 = (self.cx[ids] - x) ** 2 + (self.cy[ids] - y) ** 2
+                return int(ids[np.argmin(d2)])
+            return self._nearest_blocks(x, y)
+        finally:
+            if restore:
+                self._set_free(exclude, True)
+
+    def _nearest_blocks(self, x: float, y: float) -> int:
+        cand = np.flatnonzero(self.block_free > 0)
+        dx = np.maximum(np.maximum(self.bxmin[cand] - x, 0.0), x - self.bxmax[cand])
+        dy = np.maximum(np.maximum(self.bymin[cand] - y, 0.0), y - self.bymax[cand])
+        lb = dx * dx + dy * dy
+        order = np.argsort(lb, kind="stable")
+        best_d, best_id = np.inf, -1
+        for k in order:
+            if lb[k] > best_d:
+                break
+            b = cand[k]
+            ids = self.by_block[self.block_start[b]:self.block_start[b + 1]]
+            ids = ids[self.free[ids]]
+            d2 = (self.cx[ids] - x) ** 2 + (self.cy[ids] - y) ** 2
+            j = int(np.argmin(d2))
+            if d2[j] < best_d or (d2[j] == best_d and ids[j] < best_id):
+                best_d, best_id = float(d2[j]), int(ids[j])
+        return best_id
+
+    # -- updates (applied by the engine in robot-id order) --
+    def _set_free(self, cell: int, value: bool) -> None:
+        if self.free[cell] != value:
+            self.free[cell] = value
+            delta = 1 if value else -1
+            self.nfree += delta
+            self.block_free[self.block_of[cell]] += delta
+
+    def claim(self, cell: int, robot: int) -> bool:
+        if not self.free[cell]:
+            return False
+        self.claimed[cell] = robot
+        self._set_free(cell, False)
+        return True
+
+    def release(self, cell: int) -> None:
+        self.claimed[cell] = -1
+        if not self.visited[cell]:
+            self._set_free(cell, True)
+
+    def visit(self, cell: int) -> None:
+        if not self.visited[cell]:
+            self.visited[cell] = True
+            self.nvisited += 1
+        self._set_free(cell, False)
+
+    def take_blob(self, cell: int) -> int:
+        colour = int(self.blob[cell])
+        self.blob[cell] = -1
+        return colour

@@ -1,0 +1,111 @@
+"""Vocabulary shared by the simulator and the log: states, message types, event kinds, tick output."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+
+class State(IntEnum):
+    DISPATCH = 0
+    EXPLORE = 1
+    SENSE = 2
+    RECRUIT = 3
+    EXCHANGE = 4
+    AVAILABLE = 5
+    TO_EXCHANGE = 6
+    RELAY = 7
+    DEPOSIT = 8
+    RECHARGE = 9
+    TERMINATE = 10
+    DEAD = 11
+
+
+class Msg(IntEnum):
+    RELAY_REQUEST = 0
+    AVAILABLE_RESPONSE = 1
+    RELAY_ACCEPT = 2
+    RELAY_RELEASE = 3
+    RELAY_DECLINE = 4
+    DATA_TRANSFER = 5
+    TRANSFER_ACK = 6
+
+
+STATE_NAMES = tuple(s.name.lower() for s in State)
+MSG_NAMES = tuple(m.name.lower() for m in Msg)
+
+# event kinds written to the events channel
+EVENT_KINDS = (
+    "cell_claimed", "cell_released", "cell_visited", "blob_sensed", "data_transferred",
+    "handoff_failed", "deposit", "recharge", "robot_dead", "data_lost", "stuck",
+    "energy_insufficient", "fault", "run_end",
+)
+
+# message delivery status
+SENT, DELIVERED, DROPPED = 0, 1, 2
+STATUS_NAMES = ("sent", "delivered", "dropped")
+
+
+@dataclass(frozen=True)
+class Message:
+    """A protocol message as a robot sends and receives it."""
+
+    id: int
+    type: Msg
+    sender: int
+    addressee: int  # -1: broadcast
+    tick: int  # tick it was sent
+    payload: tuple[tuple[str, float | int], ...] = ()
+
+    def get(self, key: str, default: float | int = -1) -> float | int:
+        for k, v in self.payload:
+            if k == key:
+                return v
+        return default
+
+
+@dataclass(frozen=True)
+class Transition:
+    robot: int
+    src: State
+    dst: State
+    cause: str
+
+
+@dataclass(frozen=True)
+class MessageRecord:
+    msg: Message
+    receiver: int  # -1 for the send record
+    hop: int
+    status: int  # SENT / DELIVERED / DROPPED
+
+
+@dataclass(frozen=True)
+class Event:
+    kind: str
+    robot: int  # -1 when no robot
+    data: tuple[tuple[str, float | int | str], ...] = ()
+
+    def get(self, key: str, default=None):
+        for k, v in self.data:
+            if k == key:
+                return v
+        return default
+
+
+@dataclass
+class TickOutput:
+    """Everything that happened in one control step: what a recorder observes."""
+
+    tick: int
+    x: np.ndarray  # float32 (N,)
+    y: np.ndarray
+    theta: np.ndarray
+    battery: np.ndarray  # float32
+    buffer: np.ndarray  # uint16 units held
+    state: np.ndarray  # uint8 State
+    transitions: list[Transition] = field(default_factory=list)
+    messages: list[MessageRecord] = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)
