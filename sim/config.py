@@ -82,6 +82,7 @@ class NavCfg(_Section):
     stuck_progress: Pos = 0.05
     escape_time: Pos = 1.5
     stuck_give_up: Annotated[int, Field(ge=1)] = 3
+    front_half_angle: Annotated[float, Field(gt=0, le=3.1416)] = 1.0472  # rad: obstacles here block
 
 
 class EnergyCfg(_Section):
@@ -144,6 +145,7 @@ class TerminateCfg(_Section):
     reach: Pos = 0.2
     fallback_radius: Pos = 1.5
     fallback_after: Pos = 5.0
+    give_up_after: Pos = 60.0  # s without progress anywhere: park where it stands
 
 
 class FaultCfg(_Section):

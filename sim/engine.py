@@ -88,7 +88,8 @@ class Simulation:
         self.physics = Physics(self.world.slots, self.world.side, cfg.robots.radius, self.dt,
                                cfg.run.physics_substeps)
         self.sensors = ProximitySensors(cfg.sensors.proximity_count, cfg.sensors.proximity_range,
-                                        cfg.robots.radius, self.world.side)
+                                        cfg.robots.radius, self.world.side,
+                                        cfg.nav.front_half_angle)
         self.radio = Radio(n, cfg.comm.range, cfg.comm.hop_limit, cfg.comm.loss, rng_comm)
         self.mems = [Mem(id=i, slot=(float(s[0]), float(s[1])), reach=cfg.nav.reach)
                      for i, s in enumerate(self.world.slots)]
@@ -131,6 +132,9 @@ class Simulation:
         self.window_ticks = _ticks(nav.stuck_window, self.dt)
         self.escape_ticks = _ticks(nav.escape_time, self.dt)
         self.fallback_ticks = _ticks(cfg.terminate.fallback_after, self.dt)
+        self.park_anywhere_ticks = _ticks(cfg.terminate.give_up_after, self.dt)
+        self.term_since = np.zeros(n, dtype=np.int64)  # tick of the last real progress home
+        self.home_best = np.full(n, np.inf)  # not reset by escapes, unlike best_d
         self.faults = sorted(cfg.faults, key=lambda f: (f.start, f.robot))
         self._faults_applied = 0
 
@@ -300,6 +304,8 @@ class Simulation:
         if m.goal != old.goal or m.state != old.state:
             self.best_d[i] = np.inf
             self.best_tick[i] = self.tick
+            self.term_since[i] = self.tick
+            self.home_best[i] = np.inf
             self.stuck_count[i] = 0
             self.escape_until[i] = -1
 
@@ -371,7 +377,12 @@ class Simulation:
         self.best_d[improved] = dgoal[improved]
         self.best_tick[improved] = t
         idle = tracked & (t - self.best_tick >= self.fallback_ticks)
-        term = idle & (self.state == State.TERMINATE) & (dgoal < self.cfg.terminate.fallback_radius)
+        homing = tracked & (self.state == State.TERMINATE)
+        home = homing & (dgoal < self.home_best - prog)
+        self.home_best[home] = dgoal[home]
+        self.term_since[home] = t
+        term = idle & homing & (dgoal < self.cfg.terminate.fallback_radius)
+        term |= homing & (t - self.term_since >= self.park_anywhere_ticks)
         for i in np.flatnonzero(term).tolist():
             self.pending.setdefault(i, {})["arrived"] = True
         stuck = tracked & ~term & (t - self.best_tick >= self.window_ticks)
@@ -387,12 +398,19 @@ class Simulation:
             self.best_tick[i] = t + self.escape_ticks
             self.best_d[i] = np.inf
             giveup = self.stuck_count[i] >= self.cfg.nav.stuck_give_up
+            resolution = "escape"
+            if self.reach[i] >= area and dgoal[i] <= 2 * area:
+                resolution = "arrived_crowded"  # a crowd at a sink, dock or exchange point
+            elif giveup and self.state[i] == State.EXPLORE:
+                resolution = "arrived_near" if dgoal[i] <= area else "gave_up_cell"
             out_ev.append(Event("stuck", i, (("state", State(self.state[i]).name.lower()),
                                              ("count", int(self.stuck_count[i])),
-                                             ("goal_dist", float(dgoal[i])))))
-            if giveup and self.state[i] == State.EXPLORE:
-                key = "arrived" if dgoal[i] <= area else "giveup"
-                self.pending.setdefault(i, {})[key] = True
+                                             ("goal_dist", float(dgoal[i])),
+                                             ("resolution", resolution))))
+            if resolution.startswith("arrived"):
+                self.pending.setdefault(i, {})["arrived"] = True
+            elif resolution == "gave_up_cell":
+                self.pending.setdefault(i, {})["giveup"] = True
 
     # ---------------------------------------------------------------- end
     def _check_end(self, t: int, out_ev: list[Event]) -> None:

@@ -345,8 +345,8 @@ def _on_message(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
             return _go_sink(replace(m, partner=-1), o, p, fx, "relayer_withdrew")
         return m
     if t == Msg.RELAY_DECLINE:
-        if m.state == State.EXCHANGE and msg.sender == m.partner and m.phase == "":
-            return _try_next(m, o, p, fx)
+        if m.state == State.EXCHANGE and msg.sender == m.partner and m.phase in ("", "transfer"):
+            return _try_next(replace(m, phase="", timer=-1, wake=m.deadline), o, p, fx)
         return m
     if t == Msg.DATA_TRANSFER:
         if m.state == State.TO_EXCHANGE and msg.sender == m.partner:
@@ -427,8 +427,8 @@ def _exchange(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
         return m
     if o.handoff == "ok":
         return dispatch(replace(m, buffer=(), partner=-1, applicants=()), o, p, fx, "transferred")
-    if o.handoff == "failed":
-        m = replace(m, phase="", wake=m.deadline)
+    if o.handoff == "failed":  # the partner was not (or no longer) ours: as a decline
+        return _try_next(replace(m, phase="", timer=-1, wake=m.deadline), o, p, fx)
     if o.arrived:
         m = replace(m, goal=None)
     if m.phase == "" and o.partner_dist <= p.transfer_range:

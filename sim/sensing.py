@@ -12,20 +12,21 @@ from scipy.spatial import cKDTree
 @dataclass
 class Proximity:
     in_collision: np.ndarray  # any sensor > 0
-    front: np.ndarray  # a sensor within +-90 deg of the heading reads > 0
+    front: np.ndarray  # a sensor in the cone ahead (+-60 deg) reads > 0: driving on would hit
     angle_sum: np.ndarray  # thesis Alg. 2: sum of the angles of the sensors that read > 0
     away: np.ndarray  # heading (world frame) pointing away from the summed obstacle vector
 
 
 class ProximitySensors:
-    def __init__(self, n_sensors: int, sensor_range: float, radius: float, side: float):
+    def __init__(self, n_sensors: int, sensor_range: float, radius: float, side: float,
+                 front_half_angle: float = math.pi / 3):
         self.n_sensors = n_sensors
         self.range = sensor_range
         self.radius = radius
         self.side = side
         step = 2 * math.pi / n_sensors
         self.angles = -math.pi + (np.arange(n_sensors) + 0.5) * step  # relative to heading
-        self.front_mask = np.abs(self.angles) < math.pi / 2
+        self.front_mask = np.abs(self.angles) < front_half_angle
         self.cos = np.cos(self.angles)
         self.sin = np.sin(self.angles)
         self.step = step
