@@ -64,7 +64,7 @@ class RobotsCfg(_Section):
     buffer_capacity: Annotated[int, Field(ge=1)] = 1
     slot_spacing: Pos = 0.5
     slots_per_row: Annotated[int, Field(ge=1)] | None = 10  # None: as many as fit
-    slot_keepout: NonNeg = 0.75
+    slot_keepout: NonNeg = 0.8
     slot_first_row_y: Pos = 0.5
 
 

@@ -135,6 +135,7 @@ class Simulation:
         self.park_anywhere_ticks = _ticks(cfg.terminate.give_up_after, self.dt)
         self.term_since = np.zeros(n, dtype=np.int64)  # tick of the last real progress home
         self.home_best = np.full(n, np.inf)  # not reset by escapes, unlike best_d
+        self._stations = np.vstack([self.world.sinks, self.world.docks])
         self.faults = sorted(cfg.faults, key=lambda f: (f.start, f.robot))
         self._faults_applied = 0
 
@@ -366,9 +367,15 @@ class Simulation:
         half = w * self.wheel_base / 2
         scale = np.maximum(1.0, np.maximum(np.abs(v - half), np.abs(v + half)) / self.vmax)
         v, w = v / scale, w / scale
+        self._pos_now = pos
         self._progress(t, active & ~escaping, dgoal, prox)
         self.physics.command(v, w, theta)
         self.physics.step()
+
+    def _clear_of_stations(self, pos: np.ndarray) -> np.ndarray:
+        st = self._stations
+        d = np.hypot(pos[:, None, 0] - st[None, :, 0], pos[:, None, 1] - st[None, :, 1])
+        return d.min(axis=1) >= self.cfg.robots.slot_keepout
 
     def _progress(self, t: int, tracked: np.ndarray, dgoal: np.ndarray, prox) -> None:
         """Guarantee progress: no robot stays stuck. Detect, escape, report."""
@@ -383,6 +390,8 @@ class Simulation:
         self.term_since[home] = t
         term = idle & homing & (dgoal < self.cfg.terminate.fallback_radius)
         term |= homing & (t - self.term_since >= self.park_anywhere_ticks)
+        if term.any():  # never park where others must get through: sinks and docks
+            term &= self._clear_of_stations(self._pos_now)
         for i in np.flatnonzero(term).tolist():
             self.pending.setdefault(i, {})["arrived"] = True
         stuck = tracked & ~term & (t - self.best_tick >= self.window_ticks)
@@ -399,7 +408,8 @@ class Simulation:
             self.best_d[i] = np.inf
             giveup = self.stuck_count[i] >= self.cfg.nav.stuck_give_up
             resolution = "escape"
-            if self.reach[i] >= area and dgoal[i] <= 2 * area:
+            crowd = 2 * area if self.stuck_count[i] < self.cfg.nav.stuck_give_up else 3 * area
+            if self.reach[i] >= area and dgoal[i] <= crowd:
                 resolution = "arrived_crowded"  # a crowd at a sink, dock or exchange point
             elif giveup and self.state[i] == State.EXPLORE:
                 resolution = "arrived_near" if dgoal[i] <= area else "gave_up_cell"

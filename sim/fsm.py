@@ -350,7 +350,9 @@ def _on_message(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
         return m
     if t == Msg.DATA_TRANSFER:
         if m.state == State.TO_EXCHANGE and msg.sender == m.partner:
-            return replace(m, phase="receiving", goal=None, follow=-1)
+            # wait for the hand-off, but not forever: the gatherer may have gone
+            return replace(m, phase="receiving", goal=None, follow=-1,
+                           wake=o.tick + 2 * p.transfer_ticks + 10)
         return m
     return m  # TRANSFER_ACK: the hand-off itself is done by the world, the ack is for the log
 
@@ -383,8 +385,9 @@ def _explore(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
         return m
     fx.visit = m.cell
     colour = o.cells.blob_at(m.cell)
-    m = _enter(m, fx, State.SENSE, "arrived", phase=str(colour), wake=o.tick + p.sense_ticks)
-    if colour < 0 or p.sense_ticks == 0:
+    busy = p.sense_ticks if colour >= 0 else 0  # no blob: nothing to look at, 0 s
+    m = _enter(m, fx, State.SENSE, "arrived", phase=str(colour), wake=o.tick + busy)
+    if busy == 0:
         return _sense(m, o, p, fx)
     return m
 
@@ -455,7 +458,9 @@ def _to_exchange(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
         return _go_sink(m, o, p, fx, "data_received")
     if o.arrived and m.phase == "":
         m = replace(m, goal=None, follow=-1)
-    if m.phase != "receiving" and o.tick >= m.deadline:
+    if m.phase == "receiving" and o.tick >= m.wake:
+        return dispatch(replace(m, partner=-1), o, p, fx, "transfer_timeout")
+    if o.tick >= m.deadline:
         return dispatch(replace(m, partner=-1), o, p, fx, "rendezvous_timeout")
     return m
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmlog.sim.config import Config
+from swarmlog.sim.config import Config, ConfigError
 
 
 @dataclass(frozen=True)
@@ -44,8 +44,9 @@ class World:
 def start_slots(cfg: Config, side: float, sinks: np.ndarray, docks: np.ndarray) -> np.ndarray:
     """Rows along the south wall, centred on the arena's middle, keeping clear of sinks and docks.
 
-    Candidates are ordered row by row, then outward from the centre; a candidate within
-    robots.slot_keepout of a sink or dock is skipped so parked robots never block deposits.
+    Candidates are ordered row by row, then outward from the centre. No slot lies in the
+    corridor north of a sink or dock (|x - station x| < robots.slot_keepout): robots parked at
+    the end of a run never wall off a sink or the dock.
     """
     r = cfg.robots
     sp = r.slot_spacing
@@ -65,12 +66,12 @@ def start_slots(cfg: Config, side: float, sinks: np.ndarray, docks: np.ndarray) 
     y = r.slot_first_row_y
     while len(slots) < r.count:
         if y > side - margin:
-            raise ValueError("robots.count: the start slots do not fit in the arena")
+            raise ConfigError("robots.count: the start slots do not fit in the arena")
         row = 0
         for x in xs:
             if row >= per_row or len(slots) >= r.count:
                 break
-            if np.min(np.hypot(keep[:, 0] - x, keep[:, 1] - y)) < r.slot_keepout:
+            if np.min(np.abs(keep[:, 0] - x)) < r.slot_keepout:
                 continue
             slots.append((float(x), float(y)))
             row += 1

@@ -1,0 +1,195 @@
+"""MCAP writer: observes the simulator's per-tick output and writes the channels of the schema."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from mcap.writer import CompressionType, Writer
+
+from swarmlog import SwarmlogError, __version__
+from swarmlog.recorder import codec
+from swarmlog.recorder.schema import (
+    CHANNELS,
+    CONFIG,
+    EVENTS,
+    FSM,
+    MESSAGES,
+    META_END,
+    META_RUN,
+    PROFILE,
+    ROBOTS,
+    SCHEMA_VERSION,
+    VOCABULARY,
+    WORLD,
+)
+from swarmlog.sim.config import (
+    STRATEGY_NAMES,
+    Config,
+    config_dict,
+    config_hash,
+    energy_capacity,
+    timeout_seconds,
+)
+from swarmlog.sim.engine import Simulation
+from swarmlog.sim.types import Event, TickOutput
+from swarmlog.sim.world import World
+
+LIBRARY = f"swarmlog {__version__}"
+CHUNK_SIZE = 256 * 1024  # smaller chunks: a killed recording loses less
+
+
+def _dumps(obj) -> bytes:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":")).encode()
+
+
+def config_record(cfg: Config) -> dict:
+    side = cfg.arena.side
+    return {
+        "swarmlog_version": __version__,
+        "schema_version": SCHEMA_VERSION,
+        "seed": cfg.run.seed,
+        "config_hash": config_hash(cfg),
+        "config": config_dict(cfg),
+        "derived": {
+            "energy_capacity": energy_capacity(cfg),
+            "emin": cfg.energy.emin_diagonals * math.sqrt(2) * side * cfg.energy.lambda_,
+            "timeout_s": timeout_seconds(cfg),
+            "strategy_name": STRATEGY_NAMES[int(cfg.task.strategy)],
+            "dt": cfg.run.dt,
+            "robots": cfg.robots.count,
+        },
+    }
+
+
+def world_record(world: World, cfg: Config) -> dict:
+    return {
+        "side": world.side, "cell": world.cell, "grid": world.grid,
+        "robot_radius": cfg.robots.radius,
+        "sinks": world.sinks.tolist(), "docks": world.docks.tolist(),
+        "exchange_points": world.exchange_points.tolist(), "slots": world.slots.tolist(),
+        "blobs": [{"cell": int(c), "x": float(p[0]), "y": float(p[1]), "colour": world.colours[k]}
+                  for c, p, k in zip(world.blob_cells, world.blob_xy, world.blob_colour, strict=True)],
+        "vocabulary": VOCABULARY,
+    }
+
+
+class RecordingWriter:
+    """One MCAP file for one run. Use as a context manager; `finish` writes the end record."""
+
+    def __init__(self, path: str | Path, cfg: Config, world: World, chunk_size: int = CHUNK_SIZE):
+        self.path = Path(path)
+        self.cfg = cfg
+        self.dt_ns = int(round(cfg.run.dt * 1e9))
+        # unbuffered: every finished chunk reaches the OS at once, so a SIGKILL keeps it
+        self._file = open(self.path, "wb", buffering=0)  # noqa: SIM115
+        self._w = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._w.start(profile=PROFILE, library=LIBRARY)
+        self._ids = {}
+        for ch in CHANNELS:
+            sid = self._w.register_schema(ch.schema_name, ch.schema_encoding, ch.schema_data())
+            self._ids[ch.topic] = self._w.register_channel(ch.topic, ch.message_encoding, sid,
+                                                           {"schema_version": str(SCHEMA_VERSION)})
+        rec = config_record(cfg)
+        self._w.add_metadata(META_RUN, {
+            "config": json.dumps(rec["config"], sort_keys=True), "seed": str(cfg.run.seed),
+            "swarmlog_version": __version__, "schema_version": str(SCHEMA_VERSION),
+            "config_hash": rec["config_hash"], "scenario": cfg.name,
+        })
+        self._put(CONFIG.topic, 0, _dumps(rec))
+        self._put(WORLD.topic, 0, _dumps(world_record(world, cfg)))
+        self.last_tick = -1
+        self.finished = False
+
+    def _put(self, topic: str, tick: int, data: bytes) -> None:
+        t = tick * self.dt_ns
+        self._w.add_message(self._ids[topic], log_time=t, data=data, publish_time=t)
+
+    def write_tick(self, out: TickOutput) -> None:
+        self._put(ROBOTS.topic, out.tick, codec.encode_robot_states(out))
+        if out.transitions:
+            self._put(FSM.topic, out.tick, codec.encode_transitions(out))
+        if out.messages:
+            self._put(MESSAGES.topic, out.tick, codec.encode_messages(out))
+        if out.events:
+            self._put(EVENTS.topic, out.tick, codec.encode_events(out))
+        self.last_tick = out.tick
+
+    def finish(self, outcome: str, end_tick: int) -> None:
+        """Close the file with its summary. `interrupted` runs also get their run_end event."""
+        if self.finished:
+            return
+        if outcome == "interrupted":
+            ev = TickOutput(end_tick, *([None] * 6), events=[Event(
+                "run_end", -1, (("outcome", outcome), ("tick", end_tick),
+                                ("time", end_tick * self.cfg.run.dt)))])
+            self._put(EVENTS.topic, end_tick, codec.encode_events(ev))
+        self._w.add_metadata(META_END, {"outcome": outcome, "end_tick": str(end_tick),
+                                        "duration_s": repr(end_tick * self.cfg.run.dt)})
+        self._w.finish()
+        self._file.close()
+        self.finished = True
+
+    def __enter__(self) -> RecordingWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if not self.finished:
+            self._file.close()  # leave what was written: readable up to its last chunk
+
+
+@dataclass
+class RecordResult:
+    path: Path
+    outcome: str
+    ticks: int
+    sim_seconds: float
+    wall_seconds: float
+    size: int
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.sim_seconds / self.wall_seconds if self.wall_seconds > 0 else math.inf
+
+
+def record(cfg: Config, path: str | Path, force: bool = False,
+           progress: Callable[[int, int], None] | None = None,
+           observers: tuple[Callable[[TickOutput], None], ...] = ()) -> RecordResult:
+    """Run `cfg` and write it to `path`. Ctrl-C ends the file cleanly as `interrupted`."""
+    path = Path(path)
+    if path.exists() and not force:
+        raise SwarmlogError(f"{path} exists: pass --force to overwrite it")
+    if not path.parent.exists():
+        raise SwarmlogError(f"{path.parent}: no such directory")
+    t0 = time.perf_counter()
+    sim = Simulation(cfg)
+    outcome, last = "", -1
+    stop = threading.Event()
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        # Ctrl-C stops between two ticks, never inside a write
+        previous = signal.signal(signal.SIGINT, lambda *_: stop.set())
+    try:
+        with RecordingWriter(path, cfg, sim.world) as w:
+            for out in sim.run():
+                w.write_tick(out)
+                for ob in observers:
+                    ob(out)
+                last = out.tick
+                if progress is not None and out.tick % 50 == 0:
+                    progress(out.tick, sim.max_ticks)
+                if stop.is_set():
+                    break
+            outcome = sim.outcome if sim.done else "interrupted"
+            w.finish(outcome, max(last, 0))
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+    wall = time.perf_counter() - t0
+    return RecordResult(path, outcome, last + 1, (last + 1) * cfg.run.dt, wall, path.stat().st_size)

@@ -1,0 +1,147 @@
+"""The whole simulation: determinism, invariants over random configs, the thesis settings."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from helpers import run_all, run_digests
+from hypothesis import HealthCheck, Phase, example, given, settings
+from hypothesis import strategies as st
+
+from swarmlog.sim import Simulation, load_config
+from swarmlog.sim.types import State
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def first_difference(a: list[str], b: list[str]) -> str | None:
+    for t, (x, y) in enumerate(zip(a, b, strict=False)):
+        if x != y:
+            return f"tick {t} differs"
+    if len(a) != len(b):
+        return f"lengths differ: {len(a)} vs {len(b)} ticks"
+    return None
+
+
+def test_same_seed_same_output_in_one_process():
+    a = run_digests(["robots.count=12"], seed=4)
+    b = run_digests(["robots.count=12"], seed=4)
+    assert first_difference(a, b) is None, first_difference(a, b)
+
+
+def test_other_seed_other_output():
+    a = run_digests(["robots.count=12"], seed=4, max_ticks=50)
+    b = run_digests(["robots.count=12"], seed=5, max_ticks=50)
+    assert a != b
+
+
+def test_same_seed_same_output_across_processes():
+    code = ("import json,sys; sys.path.insert(0, 'tests'); from helpers import run_digests; "
+            "print(json.dumps(run_digests(['robots.count=12', 'comm.loss=0.1'], seed=7)))")
+    res = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         check=True)
+    theirs = json.loads(res.stdout)
+    ours = run_digests(["robots.count=12", "comm.loss=0.1"], seed=7)
+    assert first_difference(ours, theirs) is None, first_difference(ours, theirs)
+
+
+def test_loss_stream_does_not_move_the_world():
+    a = Simulation(load_config(None, ["comm.loss=0.0"], seed=3)).world
+    b = Simulation(load_config(None, ["comm.loss=0.3"], seed=3)).world
+    assert np.array_equal(a.blob_xy, b.blob_xy) and np.array_equal(a.blob_colour, b.blob_colour)
+
+
+def check_invariants(sim, outs):
+    """What every run must satisfy, from its own output."""
+    cap = sim.cfg.robots.buffer_capacity
+    assert max(int(o.buffer.max()) for o in outs) <= cap, "buffer overflow"
+    assert outs[-1].events[-1].kind == "run_end"
+    assert sim.outcome in ("completed", "timeout", "all_dead")
+    deposited = [cell for cell, *_ in sim.server]
+    assert len(deposited) == len(set(deposited)), "a unit was deposited twice"
+    sensed = sorted(e.get("cell") for o in outs for e in o.events if e.kind == "blob_sensed")
+    lost = sorted(e.get("cell") for o in outs for e in o.events if e.kind == "data_lost")
+    assert sorted(deposited + lost) == sorted(set(deposited) | set(lost))
+    assert set(deposited) | set(lost) <= set(sensed)
+    if sim.outcome == "completed":
+        assert sim.cells.all_visited(), "completed without covering every cell"
+        assert sorted(deposited) == sorted(int(c) for c in sim.world.blob_cells) == sensed
+        alive = sim.state != State.DEAD
+        assert np.all(sim.state[alive] == State.TERMINATE)
+
+
+@settings(max_examples=14, deadline=None, suppress_health_check=[HealthCheck.too_slow],
+          derandomize=True, phases=[Phase.explicit, Phase.generate])
+@given(n=st.integers(1, 30), energy=st.sampled_from(["emin", "2emin", "emax"]),
+       timeout=st.sampled_from(["tmin", "2tmin", "tmax"]), strategy=st.sampled_from([0, 1]),
+       comm=st.floats(1.0, 30.0), loss=st.floats(0.0, 0.3), seed=st.integers(0, 2**16))
+@example(n=1, energy="emin", timeout="tmin", strategy=0, comm=1.0, loss=0.0, seed=0)
+@example(n=30, energy="emin", timeout="tmax", strategy=1, comm=30.0, loss=0.3, seed=1)
+def test_invariants_over_random_configs(n, energy, timeout, strategy, comm, loss, seed):
+    sim, outs = run_all([f"robots.count={n}", f"energy.level='{energy}'",
+                         f"task.timeout='{timeout}'", f"task.strategy={strategy}",
+                         f"comm.range={comm}", f"comm.loss={loss}"], seed=seed)
+    check_invariants(sim, outs)
+    assert sim.counters.dead == 0, "a robot died under a default energy level"
+    if n >= 6:  # fewer robots cannot cover 225 cells and carry 50 units within 3600 s
+        assert sim.outcome == "completed", f"ended as {sim.outcome}"
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_thesis_default_completes(seed):
+    sim, outs = run_all([], seed=seed)
+    check_invariants(sim, outs)
+    assert sim.outcome == "completed" and sim.counters.dead == 0
+    assert sim.counters.deposits["gatherer"] + sim.counters.deposits["relayer"] == 50
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_hardest_energy_at_n10_completes(seed):
+    sim, outs = run_all(["energy.level='emin'", "robots.count=10"], seed=seed)
+    check_invariants(sim, outs)
+    assert sim.outcome == "completed" and sim.counters.dead == 0
+
+
+def test_a_robot_that_dies_loses_its_data_and_the_log_says_so():
+    # a battery drained 40x faster than the model kills robot 0; what it held is reported lost
+    sim, outs = run_all(["robots.count=6", "faults=[{robot=0, kind='drain', factor=40.0}]"], seed=1)
+    kinds = [e.kind for o in outs for e in o.events if e.robot == 0]
+    assert "fault" in kinds and "robot_dead" in kinds
+    assert sim.state[0] == State.DEAD and outs[-1].battery[0] == 0.0
+    lost = [e for o in outs for e in o.events if e.kind == "data_lost"]
+    assert sim.counters.units_lost == len(lost)
+    check_invariants(sim, outs)
+
+
+def test_scaled_preset_builds_the_world_in_proportion():
+    cfg = load_config(ROOT / "data/scenarios/scaled.toml", ["robots.count=1000"], seed=0)
+    side = cfg.arena.side
+    assert side == pytest.approx(15 * (1000 / 20) ** 0.5, rel=1e-3)
+    assert cfg.world.blobs == 2500
+    assert len(cfg.world.exchange_points) == round(side / 5)
+    assert all(abs(p[1] - side / 2) < 1e-6 for p in cfg.world.exchange_points)
+    sim = Simulation(cfg)
+    assert len(sim.world.slots) == 1000
+    d = np.hypot(*(sim.world.slots[:, None, :] - sim.world.slots[None, :, :]).transpose(2, 0, 1))
+    assert d[np.triu_indices(1000, 1)].min() >= cfg.robots.slot_spacing - 1e-9
+    for _ in range(20):
+        sim.step()
+
+
+def test_nearest_cell_index_matches_brute_force():
+    from swarmlog.sim.cells import CellTable
+    cfg = load_config(ROOT / "data/scenarios/scaled.toml", ["robots.count=400"], seed=0)
+    sim = Simulation(cfg)
+    table = CellTable(sim.world)
+    assert table.n > 4096
+    rng = np.random.default_rng(0)
+    for cell in rng.choice(table.n, size=table.n - 30, replace=False):
+        table.visit(int(cell))
+    for _ in range(50):
+        x, y = rng.uniform(0, sim.world.side, 2)
+        ids = np.flatnonzero(table.free)
+        d2 = (table.cx[ids] - x) ** 2 + (table.cy[ids] - y) ** 2
+        assert table.nearest(x, y) == ids[np.argmin(d2)]
