@@ -87,8 +87,7 @@ class RecordingWriter:
         self.path = Path(path)
         self.cfg = cfg
         self.dt_ns = int(round(cfg.run.dt * 1e9))
-        # unbuffered: every finished chunk reaches the OS at once, so a SIGKILL keeps it
-        self._file = open(self.path, "wb", buffering=0)  # noqa: SIM115
+        self._file = open(self.path, "wb")  # noqa: SIM115
         self._w = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._w.start(profile=PROFILE, library=LIBRARY)
         self._ids = {}
@@ -104,6 +103,7 @@ class RecordingWriter:
         })
         self._put(CONFIG.topic, 0, _dumps(rec))
         self._put(WORLD.topic, 0, _dumps(world_record(world, cfg)))
+        self._w.flush()  # config and world in a chunk of their own: readable whatever comes after
         self.last_tick = -1
         self.finished = False
 
@@ -120,6 +120,8 @@ class RecordingWriter:
         if out.events:
             self._put(EVENTS.topic, out.tick, codec.encode_events(out))
         self.last_tick = out.tick
+        # a finished chunk goes to the OS at once, so a SIGKILL keeps it (no-op mid-chunk)
+        self._file.flush()
 
     def finish(self, outcome: str, end_tick: int) -> None:
         """Close the file with its summary. `interrupted` runs also get their run_end event."""

@@ -1,0 +1,331 @@
+"""Reading recordings: the only way replay/ and metrics/ see a run.
+
+`open_recording(path)` reads the file once, record by record with the stock mcap stream
+reader (CRCs checked), so a file cut short (killed recording) yields everything up to its
+last complete chunk and is flagged incomplete. Channels are decoded lazily, on first use,
+into numpy arrays and polars DataFrames.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+from mcap.exceptions import EndOfFile, McapError, RecordLengthLimitExceeded
+from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+
+from swarmlog import SwarmlogError
+from swarmlog.recorder import codec
+from swarmlog.recorder.schema import (
+    CONFIG,
+    EVENTS,
+    FSM,
+    MESSAGES,
+    META_END,
+    PROFILE,
+    ROBOTS,
+    SCHEMA_VERSION,
+    WORLD,
+    Events,
+    FsmTransitions,
+    Messages,
+)
+
+MAGIC = b"\x89MCAP0\r\n"
+MAX_CHANNELS = 10_000
+MAX_SCHEMA_BYTES = 16 * 1024 * 1024
+
+
+class RecordingError(SwarmlogError):
+    """A file that is not a readable swarmlog recording."""
+
+
+@dataclass
+class ChannelInfo:
+    topic: str
+    schema: str
+    encoding: str
+    count: int = 0
+    first_ns: int | None = None
+    last_ns: int | None = None
+
+
+@dataclass
+class Recording:
+    path: Path
+    size: int
+    header_library: str
+    complete: bool
+    problem: str  # why it is incomplete ("" when complete)
+    config_record: dict
+    world: dict
+    channels: dict[str, ChannelInfo]
+    metadata: dict[str, dict[str, str]]
+    _raw: dict[str, list[tuple[int, bytes]]] = field(repr=False, default_factory=dict)
+
+    # -- what the run was --
+    @property
+    def config(self) -> dict:
+        return self.config_record["config"]
+
+    @property
+    def derived(self) -> dict:
+        return self.config_record["derived"]
+
+    @property
+    def seed(self) -> int:
+        return int(self.config_record["seed"])
+
+    @property
+    def dt(self) -> float:
+        return float(self.derived["dt"])
+
+    @property
+    def n_robots(self) -> int:
+        return int(self.derived["robots"])
+
+    @property
+    def vocabulary(self) -> dict:
+        return self.world["vocabulary"]
+
+    @property
+    def state_names(self) -> list[str]:
+        return self.vocabulary["states"]
+
+    @cached_property
+    def outcome(self) -> str:
+        """completed / timeout / all_dead / interrupted, or incomplete when it never ended."""
+        ev = self.events()
+        ends = ev.filter(pl.col("kind") == "run_end")
+        if len(ends):
+            return json.loads(ends["data"][-1])["outcome"]
+        return "incomplete"
+
+    @property
+    def ticks(self) -> int:
+        return len(self.robot_arrays()["tick"])
+
+    @property
+    def duration(self) -> float:
+        return self.ticks * self.dt
+
+    def get(self, key: str):
+        """A resolved config value by dotted key (`robots.count`, `energy.level`), or KeyError."""
+        node = self.config
+        for part in key.split("."):
+            if not isinstance(node, dict) or part not in node:
+                raise KeyError(key)
+            node = node[part]
+        return node
+
+    # -- channels, decoded on first use --
+    @cached_property
+    def _robots(self) -> dict[str, np.ndarray]:
+        raw = self._raw.get(ROBOTS.topic, [])
+        n = self.n_robots
+        t = len(raw)
+        out = {k: np.empty((t, n), np.float32) for k in ("x", "y", "theta", "battery")}
+        out["buffer"] = np.empty((t, n), np.uint16)
+        out["state"] = np.empty((t, n), np.uint8)
+        ticks = np.empty(t, np.int64)
+        for k, (_, data) in enumerate(raw):
+            tick, x, y, th, b, buf, st = codec.decode_robot_states(data)
+            ticks[k] = tick
+            out["x"][k], out["y"][k], out["theta"][k], out["battery"][k] = x, y, th, b
+            out["buffer"][k], out["state"][k] = buf, st
+        out["tick"] = ticks
+        return out
+
+    def robot_arrays(self) -> dict[str, np.ndarray]:
+        """Per-tick arrays of shape (ticks, robots) for x, y, theta, battery, buffer, state."""
+        return self._robots
+
+    def robot_states(self) -> pl.DataFrame:
+        """Long format: one row per tick and robot. `state` is the index into `state_names`."""
+        a = self._robots
+        t, n = a["x"].shape
+        return pl.DataFrame({
+            "tick": np.repeat(a["tick"], n), "robot": np.tile(np.arange(n, dtype=np.int32), t),
+            "x": a["x"].ravel(), "y": a["y"].ravel(), "theta": a["theta"].ravel(),
+            "battery": a["battery"].ravel(), "buffer": a["buffer"].ravel(),
+            "state": a["state"].ravel(),
+        })
+
+    @cached_property
+    def _fsm(self) -> pl.DataFrame:
+        cols: dict[str, list] = {"tick": [], "robot": [], "src": [], "dst": [], "cause": []}
+        for _, data in self._raw.get(FSM.topic, []):
+            m = FsmTransitions.FromString(data)
+            cols["tick"] += [m.tick] * len(m.robot)
+            cols["robot"] += list(m.robot)
+            cols["src"] += list(m.src)
+            cols["dst"] += list(m.dst)
+            cols["cause"] += list(m.cause)
+        names = self.state_names
+        return pl.DataFrame({
+            "tick": pl.Series(cols["tick"], dtype=pl.Int64),
+            "robot": pl.Series(cols["robot"], dtype=pl.Int32),
+            "src": pl.Series([names[s] for s in cols["src"]], dtype=pl.String),
+            "dst": pl.Series([names[s] for s in cols["dst"]], dtype=pl.String),
+            "cause": pl.Series(cols["cause"], dtype=pl.String),
+        })
+
+    def fsm(self) -> pl.DataFrame:
+        return self._fsm
+
+    @cached_property
+    def _messages(self) -> pl.DataFrame:
+        keys = ("tick", "id", "type", "sender", "addressee", "receiver", "hop", "status",
+                "sent_tick", "payload")
+        cols: dict[str, list] = {k: [] for k in keys}
+        for _, data in self._raw.get(MESSAGES.topic, []):
+            m = Messages.FromString(data)
+            cols["tick"] += [m.tick] * len(m.id)
+            for k in keys[1:]:
+                cols[k] += list(getattr(m, k))
+        types, status = self.vocabulary["message_types"], self.vocabulary["message_status"]
+        return pl.DataFrame({
+            "tick": pl.Series(cols["tick"], dtype=pl.Int64),
+            "id": pl.Series(cols["id"], dtype=pl.Int64),
+            "type": pl.Series([types[t] for t in cols["type"]], dtype=pl.String),
+            "sender": pl.Series(cols["sender"], dtype=pl.Int32),
+            "addressee": pl.Series(cols["addressee"], dtype=pl.Int32),
+            "receiver": pl.Series(cols["receiver"], dtype=pl.Int32),
+            "hop": pl.Series(cols["hop"], dtype=pl.Int32),
+            "status": pl.Series([status[s] for s in cols["status"]], dtype=pl.String),
+            "sent_tick": pl.Series(cols["sent_tick"], dtype=pl.Int64),
+            "payload": pl.Series(cols["payload"], dtype=pl.String),
+        })
+
+    def messages(self) -> pl.DataFrame:
+        return self._messages
+
+    @cached_property
+    def _events(self) -> pl.DataFrame:
+        cols: dict[str, list] = {"tick": [], "kind": [], "robot": [], "data": []}
+        for _, data in self._raw.get(EVENTS.topic, []):
+            m = Events.FromString(data)
+            cols["tick"] += [m.tick] * len(m.kind)
+            cols["kind"] += list(m.kind)
+            cols["robot"] += list(m.robot)
+            cols["data"] += list(m.data)
+        return pl.DataFrame({
+            "tick": pl.Series(cols["tick"], dtype=pl.Int64),
+            "kind": pl.Series(cols["kind"], dtype=pl.String),
+            "robot": pl.Series(cols["robot"], dtype=pl.Int32),
+            "data": pl.Series(cols["data"], dtype=pl.String),
+        })
+
+    def events(self) -> pl.DataFrame:
+        return self._events
+
+
+def _fail(path: Path, why: str) -> RecordingError:
+    return RecordingError(f"{path}: {why}")
+
+
+def open_recording(path: str | Path) -> Recording:
+    """Open a swarmlog MCAP file. Raises RecordingError with one clear line if it cannot."""
+    path = Path(path)
+    if not path.exists():
+        raise _fail(path, "no such file")
+    if path.is_dir():
+        raise _fail(path, "is a directory, not a recording")
+    size = path.stat().st_size
+    if size == 0:
+        raise _fail(path, "empty file")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(MAGIC))
+            if head != MAGIC[: len(head)] or len(head) < len(MAGIC):
+                raise _fail(path, "not an MCAP file (bad magic bytes)")
+            f.seek(0)
+            return _scan(path, f, size)
+    except OSError as e:
+        raise _fail(path, f"cannot be read ({e.strerror or e})") from None
+
+
+def _scan(path: Path, f, size: int) -> Recording:
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    info: dict[str, ChannelInfo] = {}
+    raw: dict[str, list[tuple[int, bytes]]] = {}
+    metadata: dict[str, dict[str, str]] = {}
+    header: Header | None = None
+    complete, problem = False, ""
+    reader = StreamReader(f, validate_crcs=True, record_size_limit=max(size, 1024))
+    try:
+        for rec in reader.records:
+            if isinstance(rec, Message):
+                ch = channels.get(rec.channel_id)
+                if ch is None:
+                    continue
+                raw[ch.topic].append((rec.log_time, rec.data))
+                ci = info[ch.topic]
+                ci.count += 1
+                ci.first_ns = rec.log_time if ci.first_ns is None else ci.first_ns
+                ci.last_ns = rec.log_time
+            elif isinstance(rec, Header):
+                header = rec
+                if rec.profile != PROFILE:
+                    raise _fail(path, f"not a swarmlog recording (MCAP profile {rec.profile!r}, "
+                                      f"written by {rec.library!r})")
+            elif isinstance(rec, Schema):
+                if len(rec.data) > MAX_SCHEMA_BYTES:
+                    raise _fail(path, f"schema {rec.name!r} is {len(rec.data)} bytes: refused")
+                schemas[rec.id] = rec
+            elif isinstance(rec, Channel):
+                if rec.id not in channels:
+                    if len(channels) >= MAX_CHANNELS:
+                        raise _fail(path, f"more than {MAX_CHANNELS} channels: refused")
+                    channels[rec.id] = rec
+                    sch = schemas.get(rec.schema_id)
+                    info.setdefault(rec.topic, ChannelInfo(rec.topic, sch.name if sch else "",
+                                                           rec.message_encoding))
+                    raw.setdefault(rec.topic, [])
+            elif isinstance(rec, Metadata):
+                metadata[rec.name] = dict(rec.metadata)
+            elif isinstance(rec, Footer):
+                complete = True
+    except RecordingError:
+        raise
+    except (EndOfFile, RecordLengthLimitExceeded):
+        problem = "cut short inside a record (killed while recording?): read up to the last whole chunk"
+    except (McapError, EOFError, ValueError, KeyError, IndexError, MemoryError, OSError) as e:
+        problem = f"damaged ({type(e).__name__}: {e}): read up to the damage"
+    except Exception as e:  # noqa: BLE001 - a damaged file must never become a traceback
+        problem = f"damaged ({type(e).__name__}: {e})"
+    if header is None:
+        raise _fail(path, "not a readable MCAP file (no header record)")
+    cfg_raw = raw.get(CONFIG.topic) or []
+    world_raw = raw.get(WORLD.topic) or []
+    if not cfg_raw or not world_raw:
+        if problem:
+            raise _fail(path, f"incomplete before its config and world were written: {problem}")
+        raise _fail(path, "not a swarmlog recording (no /config or /world channel)")
+    try:
+        cfg = json.loads(cfg_raw[0][1])
+        world = json.loads(world_raw[0][1])
+        version = int(cfg["schema_version"])
+    except (ValueError, KeyError, TypeError) as e:
+        raise _fail(path, f"its /config or /world message is not valid ({e})") from None
+    if version > SCHEMA_VERSION:
+        raise _fail(path, f"written with schema version {version}; this swarmlog reads up to "
+                          f"{SCHEMA_VERSION}: upgrade swarmlog")
+    if complete and META_END not in metadata:
+        complete, problem = False, "the run never finished (no end record)"
+    if not complete and not problem:
+        problem = "no footer: the file was not closed"
+    return Recording(path=path, size=size, header_library=header.library, complete=complete,
+                     problem=problem, config_record=cfg, world=world, channels=info,
+                     metadata=metadata, _raw=raw)
+
+
+def is_recording(path: str | os.PathLike) -> bool:
+    return str(path).endswith(".mcap")

@@ -1,0 +1,97 @@
+"""The `swarmlog` command: thin typer commands over the library."""
+
+from __future__ import annotations
+
+import json
+import sys
+import traceback
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from swarmlog import SwarmlogError, __version__
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Record, replay and measure robot-swarm experiments.")
+_state = {"debug": False}
+
+
+def _fail(err: BaseException) -> None:
+    if _state["debug"]:
+        traceback.print_exception(err)
+    typer.echo(f"error: {err}", err=True)
+    raise typer.Exit(1)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"swarmlog {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def main(debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks on errors.")] = False,
+         version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                               help="Print the version.")] = False) -> None:
+    _state["debug"] = debug
+
+
+@app.command()
+def record(
+    scenario: Annotated[Path | None, typer.Argument(
+        help="Scenario TOML; default: the thesis scenario (N=20, 2emin, 2tmin, strategy 1).")] = None,
+    output: Annotated[Path | None, typer.Option("-o", "--output",
+                                                help="MCAP file to write [default: <scenario>-s<seed>.mcap].")] = None,
+    seed: Annotated[int | None, typer.Option("--seed", help="Random seed (overrides run.seed).")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="Override a key: --set robots.count=14 (repeatable).")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing file.")] = False,
+    quiet: Annotated[bool, typer.Option("-q", "--quiet", help="No progress bar.")] = False,
+) -> None:
+    """Run one simulation and write it to one MCAP file."""
+    from swarmlog.recorder.writer import record as do_record
+    from swarmlog.sim.config import load_config
+    try:
+        cfg = load_config(scenario, set_ or [], seed)
+        out = output or Path(f"{cfg.name}-s{cfg.run.seed}.mcap")
+        if quiet or not sys.stderr.isatty():
+            res = do_record(cfg, out, force=force)
+        else:
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+            with Progress(TextColumn("[bold]recording"), BarColumn(),
+                          TextColumn("{task.fields[sim]:>8.1f} s simulated"), TimeElapsedColumn(),
+                          transient=True) as bar:
+                task = bar.add_task("rec", total=None, sim=0.0)
+
+                def progress(tick: int, max_ticks: int) -> None:
+                    bar.update(task, completed=tick, total=max_ticks, sim=tick * cfg.run.dt)
+                res = do_record(cfg, out, force=force, progress=progress)
+    except SwarmlogError as e:
+        _fail(e)
+    typer.echo(f"{res.outcome}: {res.sim_seconds:.1f} s simulated in {res.wall_seconds:.2f} s "
+               f"({res.realtime_factor:.0f}x real time), {res.size:,} bytes -> {res.path}")
+
+
+@app.command()
+def info(
+    recording: Annotated[Path, typer.Argument(help="A swarmlog MCAP file.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output.")] = False,
+) -> None:
+    """What is in a recording: config, seed, duration, channels, message counts, outcome."""
+    from swarmlog.recorder.info import render, summarize
+    from swarmlog.recorder.reader import open_recording
+    try:
+        s = summarize(open_recording(recording))
+    except SwarmlogError as e:
+        _fail(e)
+    typer.echo(json.dumps(s, indent=2) if as_json else render(s))
+    if not s["complete"]:
+        typer.echo(f"warning: {recording} is incomplete ({s['problem']})", err=True)
+
+
+def run() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    run()
