@@ -303,6 +303,8 @@ def _scan(path: Path, f, size: int) -> Recording:
         problem = f"damaged ({type(e).__name__}: {e})"
     if header is None:
         raise _fail(path, "not a readable MCAP file (no header record)")
+    if problem:
+        complete = False
     cfg_raw = raw.get(CONFIG.topic) or []
     world_raw = raw.get(WORLD.topic) or []
     if not cfg_raw or not world_raw:

@@ -1,0 +1,239 @@
+"""The recording contract: determinism, round trip, conformance, crash safety, bad input."""
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+from swarmlog.recorder import codec
+from swarmlog.recorder.reader import RecordingError, open_recording
+from swarmlog.recorder.schema import CHANNELS, RobotStates
+from swarmlog.recorder.writer import record
+from swarmlog.sim import Simulation, load_config
+from swarmlog.sim.types import STATE_NAMES, STATUS_NAMES, TickOutput
+
+SMALL = ["robots.count=8"]
+# a run that cannot end for a long while: every blob takes 5000 s to sense
+LONG = ["--set", "robots.count=30", "--set", "task.sense_time=5000", "--set", "run.time_limit=100000"]
+
+
+def sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    """One small recording plus the simulator's in-memory output of the same run."""
+    d = tmp_path_factory.mktemp("rec")
+    cfg = load_config(None, SMALL, seed=3)
+    outs: list[TickOutput] = []
+    res = record(cfg, d / "run.mcap", observers=(outs.append,))
+    sim = Simulation(cfg)
+    for _ in sim.run():
+        pass
+    return res, outs, sim
+
+
+def swarmlog(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "swarmlog.cli", *args], capture_output=True,
+                          text=True, **kw)
+
+
+def test_same_config_and_seed_give_identical_bytes(tmp_path, small_run):
+    res, _, _ = small_run
+    cfg = load_config(None, SMALL, seed=3)
+    record(cfg, tmp_path / "again.mcap")
+    assert sha(tmp_path / "again.mcap") == sha(res.path)
+    p = swarmlog("record", "-q", "-o", str(tmp_path / "proc.mcap"), "--seed", "3",
+                 "--set", "robots.count=8")
+    assert p.returncode == 0, p.stderr
+    assert sha(tmp_path / "proc.mcap") == sha(res.path)
+    record(load_config(None, SMALL, seed=4), tmp_path / "other.mcap")
+    assert sha(tmp_path / "other.mcap") != sha(res.path)
+
+
+def test_hand_encoder_matches_protobuf_library():
+    rng = np.random.default_rng(0)
+    for n, tick in ((1, 0), (7, 1), (300, 123456)):
+        out = TickOutput(tick, *(rng.random(n).astype(np.float32) for _ in range(4)),
+                         buffer=rng.integers(0, 300, n).astype(np.uint16),
+                         state=rng.integers(0, 12, n).astype(np.uint8))
+        lib = RobotStates(tick=tick, x=out.x, y=out.y, theta=out.theta, battery=out.battery,
+                          buffer=out.buffer, state=out.state.tobytes()).SerializeToString()
+        assert codec.encode_robot_states(out) == lib
+
+
+def test_round_trip_equals_the_simulators_output(small_run):
+    res, outs, sim = small_run
+    rec = open_recording(res.path)
+    assert rec.complete and rec.outcome == sim.outcome == "completed"
+    a = rec.robot_arrays()
+    assert np.array_equal(a["tick"], [o.tick for o in outs])
+    for key in ("x", "y", "theta", "battery", "buffer", "state"):
+        assert np.array_equal(a[key], np.stack([getattr(o, key) for o in outs])), key
+    fsm = rec.fsm()
+    want = [(o.tick, t.robot, STATE_NAMES[t.src], STATE_NAMES[t.dst], t.cause)
+            for o in outs for t in o.transitions]
+    assert list(fsm.iter_rows()) == want
+    msgs = rec.messages()
+    want_m = [(o.tick, m.msg.id, m.msg.sender, m.msg.addressee, m.receiver, m.hop,
+               STATUS_NAMES[m.status], dict(m.msg.payload)) for o in outs for m in o.messages]
+    got_m = [(r["tick"], r["id"], r["sender"], r["addressee"], r["receiver"], r["hop"],
+              r["status"], json.loads(r["payload"])) for r in msgs.iter_rows(named=True)]
+    assert got_m == want_m
+    ev = rec.events()
+    want_e = [(o.tick, e.kind, e.robot, dict(e.data)) for o in outs for e in o.events]
+    got_e = [(r["tick"], r["kind"], r["robot"], json.loads(r["data"])) for r in ev.iter_rows(named=True)]
+    assert got_e == want_e
+    long = rec.robot_states()
+    assert long.height == len(outs) * 8 and long.columns[:3] == ["tick", "robot", "x"]
+
+
+def test_stock_mcap_reader_decodes_every_channel_with_crcs(small_run):
+    res, outs, _ = small_run
+    with open(res.path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics.message_count > len(outs)
+        assert {c.topic for c in summary.channels.values()} == {c.topic for c in CHANNELS}
+        assert len(summary.chunk_indexes) >= 2
+        counts = {}
+        for schema, channel, message, decoded in reader.iter_decoded_messages(
+                topics=[c.topic for c in CHANNELS if c.message_encoding == "protobuf"]):
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/robots/state":
+                assert len(decoded.x) == 8 and decoded.tick == message.log_time // 100_000_000
+        assert counts["/robots/state"] == len(outs)
+        for schema, channel, message in reader.iter_messages(topics=["/config", "/world"]):
+            assert schema.encoding == "jsonschema" and json.loads(schema.data)["type"] == "object"
+            json.loads(message.data)
+        header = reader.get_header()
+        assert header.library.startswith("swarmlog ") and header.profile == "swarmlog"
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        assert meta["swarmlog"]["seed"] == "3" and meta["swarmlog.end"]["outcome"] == "completed"
+
+
+def test_log_time_is_tick_times_dt(small_run):
+    res, outs, _ = small_run
+    with open(res.path, "rb") as f:
+        times = [m.log_time for _, c, m in make_reader(f).iter_messages(topics=["/robots/state"])]
+    assert times == [o.tick * 100_000_000 for o in outs]
+
+
+def test_info_json(small_run):
+    res, outs, _ = small_run
+    p = swarmlog("info", str(res.path), "--json")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    assert s["complete"] and s["outcome"] == "completed" and s["robots"] == 8 and s["seed"] == 3
+    assert {c["topic"]: c["messages"] for c in s["channels"]}["/robots/state"] == len(outs)
+
+
+def test_refuses_to_overwrite(small_run):
+    res, _, _ = small_run
+    p = swarmlog("record", "-q", "-o", str(res.path))
+    assert p.returncode != 0 and "exists" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_killed_recording_stays_readable(tmp_path):
+    """SIGKILL at several moments: the file opens, is flagged incomplete, has its ticks."""
+    rng = np.random.default_rng(11)
+    seen_data = 0
+    for k, delay in enumerate(rng.uniform(1.0, 4.0, size=4)):
+        out = tmp_path / f"kill{k}.mcap"
+        proc = subprocess.Popen([sys.executable, "-m", "swarmlog.cli", "record", "-q", "-o", str(out),
+                                 *LONG], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(delay)
+        assert proc.poll() is None, "the run ended before it could be killed"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        rec = open_recording(out)
+        assert not rec.complete and rec.outcome == "incomplete"
+        ticks = rec.robot_arrays()["tick"]
+        assert np.array_equal(ticks, np.arange(len(ticks)))  # a gapless prefix
+        seen_data += len(ticks) > 0
+        p = swarmlog("info", str(out))
+        assert p.returncode == 0 and "INCOMPLETE" in p.stdout and "Traceback" not in p.stderr
+    assert seen_data >= 2
+
+
+def test_sigint_finishes_the_file_as_interrupted(tmp_path):
+    out = tmp_path / "int.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "swarmlog.cli", "record", "-q", "-o", str(out),
+                             *LONG], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(2.0)
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 0, stderr
+    assert stdout.startswith("interrupted")
+    rec = open_recording(out)
+    assert rec.complete and rec.outcome == "interrupted" and rec.ticks > 0
+
+
+def _ros2_file(path: Path) -> None:
+    from mcap_ros2.writer import Writer
+    with open(path, "wb") as f:
+        w = Writer(f)
+        schema = w.register_msgdef("std_msgs/String", "string data")
+        for i in range(5):
+            w.write_message("/chatter", schema, {"data": f"hi {i}"}, log_time=i)
+        w.finish()
+
+
+@pytest.mark.parametrize("kind", ["missing", "empty", "text", "truncated_header", "ros2", "dir"])
+def test_bad_input_is_one_clear_line(tmp_path, small_run, kind):
+    p = tmp_path / "bad.mcap"
+    if kind == "empty":
+        p.write_bytes(b"")
+    elif kind == "text":
+        p.write_text("this is not an mcap file\n")
+    elif kind == "truncated_header":
+        p.write_bytes(small_run[0].path.read_bytes()[:20])
+    elif kind == "ros2":
+        _ros2_file(p)
+    elif kind == "dir":
+        p.mkdir()
+    r = swarmlog("info", str(p))
+    assert r.returncode != 0
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr
+    assert "Traceback" not in r.stderr
+    with pytest.raises(RecordingError):
+        open_recording(p)
+
+
+def test_truncated_files_are_readable_prefixes(tmp_path, small_run):
+    data = small_run[0].path.read_bytes()
+    full = open_recording(small_run[0].path).ticks
+    last = -1
+    for cut in np.linspace(200, len(data) - 1, 12).astype(int):
+        p = tmp_path / "cut.mcap"
+        p.write_bytes(data[:cut])
+        try:
+            rec = open_recording(p)
+        except RecordingError as e:
+            assert "incomplete" in str(e) or "no header" in str(e)
+            continue
+        assert not rec.complete
+        assert last <= rec.ticks <= full
+        last = rec.ticks
+    assert last > 0
+
+
+def test_config_and_world_channels(small_run):
+    rec = open_recording(small_run[0].path)
+    assert rec.config["robots"]["count"] == 8 and rec.seed == 3
+    assert rec.config_record["schema_version"] == 1 and len(rec.config_record["config_hash"]) == 16
+    assert len(rec.world["blobs"]) == 50 and rec.world["sinks"] == [[6.5, 0.5]]
+    assert rec.derived["energy_capacity"] == pytest.approx(2 * 2 * 15 * 2 ** 0.5)
+    assert os.path.getsize(small_run[0].path) == rec.size
