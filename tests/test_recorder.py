@@ -237,3 +237,29 @@ def test_config_and_world_channels(small_run):
     assert len(rec.world["blobs"]) == 50 and rec.world["sinks"] == [[6.5, 0.5]]
     assert rec.derived["energy_capacity"] == pytest.approx(2 * 2 * 15 * 2 ** 0.5)
     assert os.path.getsize(small_run[0].path) == rec.size
+
+
+JS = Path(__file__).resolve().parent / "js"
+
+
+@pytest.fixture(scope="session")
+def foxglove_reader():
+    """Foxglove's TypeScript MCAP reader, installed from npm into tests/js on first use."""
+    if not (JS / "node_modules" / "@mcap" / "core").exists():
+        r = subprocess.run(["npm", "ci", "--no-audit", "--no-fund"], cwd=JS, capture_output=True,
+                           text=True, timeout=600)
+        assert r.returncode == 0, f"npm ci failed: {r.stderr[-2000:]}"
+    return JS / "read_mcap.cjs"
+
+
+def test_foxglove_typescript_reader_decodes_every_channel(small_run, foxglove_reader):
+    res, outs, _ = small_run
+    r = subprocess.run(["node", str(foxglove_reader), str(res.path)], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout)
+    rec = open_recording(res.path)
+    assert got["counts"] == {t: c.count for t, c in rec.channels.items() if c.count}
+    assert got["lastTick"] == outs[-1].tick
+    assert got["robotsFirst"] == {"x": 8, "stateBytes": 8}
+    assert got["configSeed"] == 3 and got["blobs"] == 50 and got["profile"] == "swarmlog"
