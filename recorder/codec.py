@@ -9,11 +9,14 @@ goes through the protobuf library.
 from __future__ import annotations
 
 import json
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from swarmlog.recorder.schema import Events, FsmTransitions, Messages, RobotStates
-from swarmlog.sim.types import TickOutput
+
+if TYPE_CHECKING:  # the recorder observes sim output; reading never needs sim/
+    from swarmlog.sim.types import TickOutput
 
 
 def _varint(n: int) -> bytes:

@@ -1,5 +1,7 @@
 """The log schema, defined once: channels, their protobuf / JSON schemas, and the vocabulary.
 
+The names behind the integer codes (states, message types, delivery status) travel in the
+file, in the world message's `vocabulary`: readers take them from there, never from sim/.
 Per-tick channels are protobuf (package `swarmlog`), columnar: one message per tick holding
 arrays, as the MCAP protobuf convention wants it (schema = a FileDescriptorSet). The rare
 channels (config, world) are JSON with a jsonschema. Writer, reader, replay and metrics all
@@ -12,8 +14,6 @@ import json
 from dataclasses import dataclass
 
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
-
-from swarmlog.sim.types import EVENT_KINDS, MSG_NAMES, STATE_NAMES, STATUS_NAMES
 
 SCHEMA_VERSION = 1
 PROFILE = "swarmlog"
@@ -141,13 +141,6 @@ FSM = Channel("/fsm", "swarmlog.FsmTransitions", "protobuf", "protobuf")
 MESSAGES = Channel("/messages", "swarmlog.Messages", "protobuf", "protobuf")
 EVENTS = Channel("/events", "swarmlog.Events", "protobuf", "protobuf")
 CHANNELS = (CONFIG, WORLD, ROBOTS, FSM, MESSAGES, EVENTS)
-
-VOCABULARY = {
-    "states": list(STATE_NAMES),
-    "message_types": list(MSG_NAMES),
-    "message_status": list(STATUS_NAMES),
-    "event_kinds": list(EVENT_KINDS),
-}
 
 META_RUN = "swarmlog"  # metadata record written at the start: config, seed, versions
 META_END = "swarmlog.end"  # metadata record written when the run is finished: outcome

@@ -26,7 +26,6 @@ from swarmlog.recorder.schema import (
     PROFILE,
     ROBOTS,
     SCHEMA_VERSION,
-    VOCABULARY,
     WORLD,
 )
 from swarmlog.sim.config import (
@@ -38,10 +37,17 @@ from swarmlog.sim.config import (
     timeout_seconds,
 )
 from swarmlog.sim.engine import Simulation
-from swarmlog.sim.types import Event, TickOutput
+from swarmlog.sim.engine import Counters
+from swarmlog.sim.types import EVENT_KINDS, MSG_NAMES, STATE_NAMES, STATUS_NAMES, Event, TickOutput
 from swarmlog.sim.world import World
 
 LIBRARY = f"swarmlog {__version__}"
+VOCABULARY = {
+    "states": list(STATE_NAMES),
+    "message_types": list(MSG_NAMES),
+    "message_status": list(STATUS_NAMES),
+    "event_kinds": list(EVENT_KINDS),
+}
 CHUNK_SIZE = 256 * 1024  # smaller chunks: a killed recording loses less
 
 
@@ -154,6 +160,7 @@ class RecordResult:
     sim_seconds: float
     wall_seconds: float
     size: int
+    counters: Counters | None = None  # what the simulator counted in memory, for cross-checks
 
     @property
     def realtime_factor(self) -> float:
@@ -194,4 +201,5 @@ def record(cfg: Config, path: str | Path, force: bool = False,
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
     wall = time.perf_counter() - t0
-    return RecordResult(path, outcome, last + 1, (last + 1) * cfg.run.dt, wall, path.stat().st_size)
+    return RecordResult(path, outcome, last + 1, (last + 1) * cfg.run.dt, wall, path.stat().st_size,
+                        sim.counters)

@@ -89,6 +89,72 @@ def info(
         typer.echo(f"warning: {recording} is incomplete ({s['problem']})", err=True)
 
 
+def _progress_bar(label: str):
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+    return Progress(TextColumn(f"[bold]{label}"), BarColumn(), MofNCompleteColumn(),
+                    TimeRemainingColumn(), transient=True)
+
+
+def _write_frame(df, path: Path) -> None:
+    ext = path.suffix.lower()
+    if ext == ".csv":
+        df.write_csv(path)
+    elif ext == ".parquet":
+        df.write_parquet(path)
+    elif ext == ".json":
+        df.write_json(path)
+    else:
+        raise SwarmlogError(f"--out {path}: use a .csv, .parquet or .json file name")
+
+
+@app.command()
+def metrics(
+    recordings: Annotated[list[Path], typer.Argument(help="MCAP files or folders of them.")],
+    per: Annotated[str, typer.Option("--per", help="Table to show and write: run or robot.")] = "run",
+    out: Annotated[Path | None, typer.Option("--out", help="Write the table: .csv, .parquet or .json.")] = None,
+    compare_: Annotated[str | None, typer.Option("--compare", help="Group by config keys, e.g. strategy,robots.count.")] = None,
+    plot: Annotated[Path | None, typer.Option("--plot", help="With --compare: write box plots (PNG, SVG) here.")] = None,
+    jobs: Annotated[int, typer.Option("-j", "--jobs", help="Processes.")] = 2,
+) -> None:
+    """Compute every thesis metric from recordings; compare groups with --compare."""
+    from swarmlog.metrics import box_plots, compare, measure
+    from swarmlog.metrics.report_table import print_compare, print_table
+    if per not in ("run", "robot"):
+        _fail(SwarmlogError("--per takes run or robot"))
+    try:
+        if sys.stderr.isatty():
+            with _progress_bar("measuring") as bar:
+                task = bar.add_task("m", total=None)
+                m = measure(recordings, jobs=jobs,
+                            progress=lambda k, n: bar.update(task, completed=k, total=n))
+        else:
+            m = measure(recordings, jobs=jobs)
+        for path, err in m.errors:
+            typer.echo(f"error: {err}", err=True)
+        if compare_:
+            from swarmlog.metrics.compare import resolve_keys
+            keys = resolve_keys(compare_, m)
+            summary, tests = compare(m, keys)
+            print_compare(summary, tests)
+            if out:
+                _write_frame(summary.join(tests.drop("groups"), on=["scope", "metric"], how="left"), out)
+            if plot:
+                written = box_plots(m, keys, plot)
+                typer.echo(f"{len(written)} plot files -> {plot}")
+        else:
+            df = m.runs if per == "run" else m.robots
+            print_table(df, per)
+            if out:
+                _write_frame(df, out)
+        incomplete = m.runs.filter(~m.runs["complete"])["path"].to_list()
+        for p in incomplete:
+            typer.echo(f"warning: {p} is incomplete: measured on its readable part", err=True)
+    except SwarmlogError as e:
+        _fail(e)
+    if m.errors:
+        raise typer.Exit(1)
+
+
 def run() -> None:
     app()
 

@@ -1,0 +1,107 @@
+"""Measuring many recordings: the documented Python API behind `swarmlog metrics`.
+
+    from swarmlog.metrics import measure
+    result = measure(["runs/"], jobs=2)
+    result.robots   # polars: one row per robot and recording, config columns included
+    result.runs     # polars: one row per recording
+    result.errors   # [(path, message)] for files that could not be read
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import polars as pl
+
+from swarmlog import SwarmlogError
+from swarmlog.metrics.compute import compute
+from swarmlog.recorder.reader import open_recording
+
+
+def flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, key + "."))
+        elif isinstance(v, list):
+            out[key] = str(v)
+        else:
+            out[key] = v
+    return out
+
+
+def expand_paths(items: Iterable[str | Path]) -> list[Path]:
+    """Files as given; folders searched recursively for *.mcap, sorted."""
+    out: list[Path] = []
+    for it in items:
+        p = Path(it)
+        if p.is_dir():
+            out.extend(sorted(p.rglob("*.mcap")))
+        else:
+            out.append(p)
+    return out
+
+
+def _one(path: Path):
+    try:
+        rec = open_recording(path)
+        m = compute(rec)
+    except SwarmlogError as e:
+        return path, None, str(e)
+    cfg = flatten(rec.config)
+    cfg["seed"] = rec.seed
+    return path, (m.per_robot, m.per_run, cfg), ""
+
+
+@dataclass
+class Measured:
+    robots: pl.DataFrame
+    runs: pl.DataFrame
+    errors: list[tuple[str, str]] = field(default_factory=list)
+    config_keys: list[str] = field(default_factory=list)
+
+
+def _config_frame(cfg: dict, height: int) -> pl.DataFrame:
+    return pl.DataFrame({f"cfg:{k}": [str(v)] * height for k, v in cfg.items()})
+
+
+def measure(items: Iterable[str | Path], jobs: int = 1,
+            progress: Callable[[int, int], None] | None = None) -> Measured:
+    paths = expand_paths(items)
+    if not paths:
+        raise SwarmlogError("no recordings given (no .mcap files found)")
+    results = []
+    if jobs > 1 and len(paths) > 1:
+        # spawn, not fork: polars' thread pool does not survive a fork (it deadlocks)
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as ex:
+            for k, res in enumerate(ex.map(_one, paths, chunksize=max(1, len(paths) // (jobs * 8)))):
+                results.append(res)
+                if progress:
+                    progress(k + 1, len(paths))
+    else:
+        for k, p in enumerate(paths):
+            results.append(_one(p))
+            if progress:
+                progress(k + 1, len(paths))
+    robots, runs, errors, keys = [], [], [], set()
+    for path, ok, err in results:
+        if ok is None:
+            errors.append((str(path), err))
+            continue
+        per_robot, per_run, cfg = ok
+        keys |= set(cfg)
+        base = {"path": str(path), "seed": per_run["seed"], "outcome": per_run["outcome"],
+                "complete": per_run["complete"]}
+        robots.append(pl.concat([pl.DataFrame({k: [v] * per_robot.height for k, v in base.items()}),
+                                 per_robot, _config_frame(cfg, per_robot.height)], how="horizontal"))
+        runs.append(pl.concat([pl.DataFrame([per_run]), _config_frame(cfg, 1)], how="horizontal"))
+    if not robots:
+        raise SwarmlogError("no readable recording: " + "; ".join(e for _, e in errors))
+    return Measured(pl.concat(robots, how="diagonal_relaxed"), pl.concat(runs, how="diagonal_relaxed"),
+                    errors, sorted(keys))

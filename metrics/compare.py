@@ -1,0 +1,123 @@
+"""Comparing experiment groups: medians, IQR, means, a rank test, and box plots."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+from scipy import stats
+
+from swarmlog import SwarmlogError
+from swarmlog.metrics.api import Measured
+from swarmlog.metrics.compute import ROBOT_METRICS, RUN_METRICS
+
+ALIASES = {"strategy": "task.strategy", "timeout": "task.timeout", "energy": "energy.level",
+           "n": "robots.count", "N": "robots.count", "robots": "robots.count"}
+
+
+def resolve_keys(spec: str, m: Measured) -> list[str]:
+    keys = []
+    for raw in [k.strip() for k in spec.split(",") if k.strip()]:
+        key = ALIASES.get(raw, raw)
+        if key not in m.config_keys:
+            shown = ", ".join(sorted(set(ALIASES) | set(m.config_keys)))
+            raise SwarmlogError(f"--compare: unknown key {raw!r}; keys available: {shown}")
+        keys.append(key)
+    if not keys:
+        raise SwarmlogError("--compare needs at least one key, e.g. --compare strategy")
+    return keys
+
+
+def _group_label(df: pl.DataFrame, keys: list[str]) -> pl.Expr:
+    parts = []
+    for k in keys:
+        parts += [pl.lit(f"{k.split('.')[-1]}="), pl.col(f"cfg:{k}")]
+        parts.append(pl.lit(" "))
+    return pl.concat_str(parts[:-1]).alias("group")
+
+
+def _sort_key(label: str):
+    vals = []
+    for part in label.split(" "):
+        v = part.split("=", 1)[-1]
+        try:
+            vals.append((0, float(v), ""))
+        except ValueError:
+            order = {"emin": 0, "2emin": 1, "emax": 2, "tmin": 0, "2tmin": 1, "tmax": 2}
+            vals.append((1, order.get(v, 99), v))
+    return vals
+
+
+def rank_test(samples: list[np.ndarray]) -> tuple[str, float | None]:
+    samples = [s for s in samples if len(s)]
+    if len(samples) < 2:
+        return "none", None
+    pooled = np.concatenate(samples)
+    if np.all(pooled == pooled[0]):
+        return ("mann-whitney-u" if len(samples) == 2 else "kruskal-wallis"), 1.0
+    if len(samples) == 2:
+        return "mann-whitney-u", float(stats.mannwhitneyu(samples[0], samples[1],
+                                                          alternative="two-sided").pvalue)
+    return "kruskal-wallis", float(stats.kruskal(*samples).pvalue)
+
+
+def compare(m: Measured, keys: list[str]) -> tuple[pl.DataFrame, pl.DataFrame]:
+    """Per metric and group: n, median, q1, q3, iqr, mean; and per metric the test and p-value."""
+    rows, tests = [], []
+    for scope, df, metrics in (("robot", m.robots, ROBOT_METRICS), ("run", m.runs, RUN_METRICS)):
+        df = df.with_columns(_group_label(df, keys))
+        groups = sorted(df["group"].unique().to_list(), key=_sort_key)
+        for metric in metrics:
+            if metric not in df.columns:
+                continue
+            samples = []
+            for g in groups:
+                v = df.filter(pl.col("group") == g)[metric].drop_nulls().cast(pl.Float64).to_numpy()
+                v = v[np.isfinite(v)]
+                samples.append(v)
+                q1, med, q3 = (np.percentile(v, [25, 50, 75]) if len(v) else (np.nan,) * 3)
+                rows.append({"scope": scope, "metric": metric, "group": g, "n": len(v),
+                             "median": float(med), "q1": float(q1), "q3": float(q3),
+                             "iqr": float(q3 - q1), "mean": float(v.mean()) if len(v) else np.nan})
+            test, p = rank_test(samples)
+            meds = [float(np.median(s)) if len(s) else np.nan for s in samples]
+            if len(groups) >= 2 and not np.all(np.isnan(meds)):
+                hi, lo = groups[int(np.nanargmax(meds))], groups[int(np.nanargmin(meds))]
+                direction = "equal medians" if np.nanmax(meds) == np.nanmin(meds) else f"highest: {hi}; lowest: {lo}"
+            else:
+                direction = ""
+            tests.append({"scope": scope, "metric": metric, "groups": len(groups), "test": test,
+                          "p_value": p, "direction": direction,
+                          "significant": bool(p is not None and p < 0.05)})
+    return pl.DataFrame(rows), pl.DataFrame(tests)
+
+
+def box_plots(m: Measured, keys: list[str], out: Path,
+              metrics: tuple[str, ...] | None = None) -> list[Path]:
+    """One box plot per metric, one box per group (PNG and SVG), like the thesis's figures."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for scope, df, names in (("robot", m.robots, ROBOT_METRICS), ("run", m.runs, RUN_METRICS)):
+        df = df.with_columns(_group_label(df, keys))
+        groups = sorted(df["group"].unique().to_list(), key=_sort_key)
+        for metric in names:
+            if metrics is not None and metric not in metrics or metric not in df.columns:
+                continue
+            data = [df.filter(pl.col("group") == g)[metric].drop_nulls().cast(pl.Float64).to_numpy()
+                    for g in groups]
+            fig, ax = plt.subplots(figsize=(max(4, 1.4 * len(groups) + 2), 4))
+            ax.boxplot(data, tick_labels=groups, showmeans=True)
+            ax.set_title(f"{metric} per {scope}" + (" (robots x seeds)" if scope == "robot" else " (seeds)"))
+            ax.set_ylabel(metric)
+            ax.tick_params(axis="x", labelrotation=20)
+            fig.tight_layout()
+            for ext in ("png", "svg"):
+                p = out / f"{scope}_{metric}.{ext}"
+                fig.savefig(p, dpi=110, metadata={"Date": None} if ext == "svg" else None)
+                written.append(p)
+            plt.close(fig)
+    return written

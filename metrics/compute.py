@@ -1,0 +1,154 @@
+"""Every thesis metric of one recording, from the recording alone (through recorder's reader).
+
+Definitions (SPEC section 8):
+- distance: sum over ticks of the displacement between consecutive recorded poses;
+- time per task: ticks in each state x dt, grouped as the thesis's tasks (TASKS below);
+- zone time: ticks in the near half (y < side/2, the sink side) and in the far half;
+- throughput: units deposited at the sink by role (gatherer / relayer), from deposit events;
+- recharges: dock visits that recharged (recharge events).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+import polars as pl
+
+from swarmlog.recorder.reader import Recording
+
+TASKS: dict[str, tuple[str, ...]] = {
+    "gatherer": ("explore", "sense"),
+    "relayer": ("to_exchange", "relay"),
+    "exchange": ("recruit", "exchange"),
+    "idle": ("available",),
+    "recharge": ("recharge",),
+    "deposition": ("deposit",),
+    "terminate": ("terminate",),
+    "dead": ("dead",),
+}
+ROLES = ("gatherer", "relayer")
+
+# metrics compared per robot (pooled over robots x seeds) and per run (over seeds)
+ROBOT_METRICS = ("distance", *(f"time_{t}_s" for t in TASKS), *(f"frac_{t}" for t in TASKS),
+                 "near_s", "far_s", "deposits_gatherer", "deposits_relayer", "deposits_total",
+                 "recharges", "min_battery")
+RUN_METRICS = ("completion_time_s", "duration_s", "units_sensed", "units_deposited",
+               "deposits_gatherer", "deposits_relayer", "units_lost", "dead_robots", "stuck_events",
+               "recharges", "min_battery", "coverage", "messages_sent", "messages_delivered",
+               "messages_dropped")
+
+
+@dataclass
+class RunMetrics:
+    per_robot: pl.DataFrame
+    per_run: dict
+    coverage: pl.DataFrame  # tick, time_s, cells_visited, coverage
+    throughput: pl.DataFrame  # tick, time_s, role, cumulative units
+    messages: pl.DataFrame  # type, status, count
+
+
+def _event_data(ev: pl.DataFrame, kind: str) -> list[tuple[int, int, dict]]:
+    sub = ev.filter(pl.col("kind") == kind)
+    return [(t, r, json.loads(d)) for t, r, d in
+            zip(sub["tick"].to_list(), sub["robot"].to_list(), sub["data"].to_list(), strict=True)]
+
+
+def state_ticks(state: np.ndarray, n_states: int) -> np.ndarray:
+    """(robots, states) tick counts from the (ticks, robots) state array."""
+    t, n = state.shape
+    flat = state.astype(np.int64) + np.arange(n, dtype=np.int64)[None, :] * n_states
+    return np.bincount(flat.ravel(), minlength=n * n_states).reshape(n, n_states)
+
+
+def distance(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Per-robot path length: sum of per-tick displacements (float32 poses, float64 sums)."""
+    if len(x) < 2:
+        return np.zeros(x.shape[1])
+    x64, y64 = x.astype(np.float64), y.astype(np.float64)
+    return np.hypot(np.diff(x64, axis=0), np.diff(y64, axis=0)).sum(axis=0)
+
+
+def compute(rec: Recording) -> RunMetrics:
+    a = rec.robot_arrays()
+    dt = rec.dt
+    n = rec.n_robots
+    names = rec.state_names
+    ticks = len(a["tick"])
+    counts = state_ticks(a["state"], len(names)) if ticks else np.zeros((n, len(names)), np.int64)
+    col = {s: i for i, s in enumerate(names)}
+    half = rec.world["side"] / 2.0
+    near = (a["y"] < half).sum(axis=0) if ticks else np.zeros(n, np.int64)
+    ev = rec.events()
+    dep = np.zeros((n, 2), np.int64)
+    deposit_rows = []
+    for t, r, d in _event_data(ev, "deposit"):
+        k = ROLES.index(d["role"])
+        dep[r, k] += int(d["units"])
+        deposit_rows.append((t, d["role"], int(d["units"])))
+    rech = np.zeros(n, np.int64)
+    for _, r, _ in _event_data(ev, "recharge"):
+        rech[r] += 1
+    robot = {
+        "robot": np.arange(n, dtype=np.int32),
+        "distance": distance(a["x"], a["y"]),
+    }
+    for task, states in TASKS.items():
+        tk = sum(counts[:, col[s]] for s in states)
+        robot[f"time_{task}_s"] = tk * dt
+        robot[f"frac_{task}"] = tk / ticks if ticks else np.zeros(n)
+    robot["near_s"] = near * dt
+    robot["far_s"] = (ticks - near) * dt
+    robot["deposits_gatherer"] = dep[:, 0]
+    robot["deposits_relayer"] = dep[:, 1]
+    robot["deposits_total"] = dep.sum(axis=1)
+    robot["recharges"] = rech
+    robot["min_battery"] = a["battery"].min(axis=0).astype(np.float64) if ticks else np.full(n, np.nan)
+    per_robot = pl.DataFrame(robot)
+
+    kinds = ev["kind"]
+    n_cells = rec.world["grid"] ** 2
+    visited = ev.filter(kinds == "cell_visited").group_by("tick").len().sort("tick")
+    cum = visited["len"].cum_sum()
+    coverage = pl.DataFrame({"tick": visited["tick"], "time_s": visited["tick"] * dt,
+                             "cells_visited": cum, "coverage": cum / n_cells})
+    if deposit_rows:
+        dr = pl.DataFrame(deposit_rows, schema=["tick", "role", "units"], orient="row")
+        throughput = (dr.sort("tick").with_columns(pl.col("units").cum_sum().over("role").alias("cumulative"))
+                      .with_columns((pl.col("tick") * dt).alias("time_s"))
+                      .select("tick", "time_s", "role", "units", "cumulative"))
+    else:
+        throughput = pl.DataFrame(schema={"tick": pl.Int64, "time_s": pl.Float64, "role": pl.String,
+                                          "units": pl.Int64, "cumulative": pl.Int64})
+    msgs = rec.messages()
+    mcount = msgs.group_by("type", "status").len("count").sort("type", "status")
+    status_total = {s: int(msgs.filter(pl.col("status") == s).height) for s in ("sent", "delivered", "dropped")}
+    outcome = rec.outcome
+    end_tick = ticks - 1
+    per_run = {
+        "path": str(rec.path),
+        "seed": rec.seed,
+        "robots": n,
+        "outcome": outcome,
+        "complete": rec.complete,
+        "ticks": ticks,
+        "duration_s": ticks * dt,
+        "completion_time_s": end_tick * dt if outcome == "completed" else None,
+        "units_sensed": int((kinds == "blob_sensed").sum()),
+        "units_deposited": int(dep.sum()),
+        "deposits_gatherer": int(dep[:, 0].sum()),
+        "deposits_relayer": int(dep[:, 1].sum()),
+        "units_lost": int((kinds == "data_lost").sum()),
+        "dead_robots": int((kinds == "robot_dead").sum()),
+        "stuck_events": int((kinds == "stuck").sum()),
+        "recharges": int(rech.sum()),
+        "min_battery": float(a["battery"].min()) if ticks else None,
+        "coverage": float(cum[-1] / n_cells) if len(cum) else 0.0,
+        "messages_sent": status_total["sent"],
+        "messages_delivered": status_total["delivered"],
+        "messages_dropped": status_total["dropped"],
+    }
+    for t, s, c in mcount.iter_rows():
+        per_run[f"msg_{t}_{s}"] = int(c)
+    return RunMetrics(per_robot, per_run, coverage, throughput, mcount)

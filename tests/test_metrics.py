@@ -1,0 +1,187 @@
+"""Metrics from the file alone equal what the simulator counted; compare and CLI behave."""
+
+import ast
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+import pytest
+
+from swarmlog.metrics import compare, compute, measure
+from swarmlog.metrics.compare import resolve_keys
+from swarmlog.metrics.compute import TASKS
+from swarmlog.recorder.reader import open_recording
+from swarmlog.recorder.writer import record
+from swarmlog.sim import load_config
+from swarmlog.sim.types import STATE_NAMES
+
+ROOT = Path(__file__).resolve().parents[1]
+
+CASES = [
+    (["robots.count=10", "energy.level='emin'", "task.strategy=0"], 1),
+    (["robots.count=10", "energy.level='2emin'", "task.strategy=1"], 2),
+    (["robots.count=20", "energy.level='emax'", "task.strategy=0"], 3),
+    (["robots.count=20", "energy.level='emin'", "task.strategy=1", "task.timeout='tmax'"], 4),
+    (["robots.count=10", "faults=[{robot=2, kind='drain', factor=30.0}]"], 5),
+]
+
+
+@pytest.mark.parametrize("overrides, seed", CASES)
+def test_metrics_equal_the_simulators_own_counters(tmp_path, overrides, seed):
+    cfg = load_config(None, overrides, seed=seed)
+    res = record(cfg, tmp_path / "r.mcap")
+    m = compute(open_recording(tmp_path / "r.mcap"))
+    c = res.counters
+    r = m.per_robot
+    assert r["deposits_gatherer"].to_list() == c.deposits_by_robot[:, 0].tolist()
+    assert r["deposits_relayer"].to_list() == c.deposits_by_robot[:, 1].tolist()
+    assert r["recharges"].to_list() == c.recharges.tolist()
+    assert m.per_run["dead_robots"] == c.dead and m.per_run["units_lost"] == c.units_lost
+    assert m.per_run["units_sensed"] == c.units_sensed
+    assert m.per_run["stuck_events"] == c.stuck
+    col = {s: i for i, s in enumerate(STATE_NAMES)}
+    for task, states in TASKS.items():
+        ticks = sum(c.state_ticks[:, col[s]] for s in states)
+        assert np.array_equal(np.rint(r[f"time_{task}_s"].to_numpy() / cfg.run.dt), ticks), task
+    np.testing.assert_allclose(r["distance"].to_numpy(), c.distance, rtol=1e-9, atol=0)
+    assert m.per_run["outcome"] == res.outcome
+
+
+def _tiny(tmp_path) -> Path:
+    """A scenario whose every number can be stated: one robot, 2x2 cells, one blob."""
+    p = tmp_path / "tiny.toml"
+    p.write_text("""
+name = "tiny"
+[arena]
+side = 2.0
+[world]
+sinks = [[0.5, 0.3]]
+docks = [[1.5, 0.3]]
+exchange_points = [[1.0, 1.0]]
+blobs = 1
+[robots]
+count = 1
+slot_keepout = 0.0
+slots_per_row = 1
+slot_first_row_y = 0.3
+[task]
+sense_time = 2.0
+""")
+    return p
+
+
+def test_hand_made_recording_with_known_answers(tmp_path):
+    cfg = load_config(_tiny(tmp_path), [], seed=0)
+    record(cfg, tmp_path / "t.mcap")
+    rec = open_recording(tmp_path / "t.mcap")
+    m = compute(rec)
+    run = m.per_run
+    assert run["outcome"] == "completed" and run["units_sensed"] == 1
+    assert run["deposits_gatherer"] == 1 and run["deposits_relayer"] == 0  # nobody to relay to
+    assert run["dead_robots"] == 0 and run["units_lost"] == 0 and run["recharges"] == 0
+    assert run["coverage"] == 1.0 and m.coverage["cells_visited"].to_list()[-1] == 4
+    a = rec.robot_arrays()
+    # sensing a blob is 2.0 s of `sense` = 20 ticks; the three empty cells take 0 ticks
+    assert m.per_robot["time_gatherer_s"][0] == pytest.approx(
+        (a["state"][:, 0] == STATE_NAMES.index("explore")).sum() * 0.1 + 2.0)
+    assert (a["state"][:, 0] == STATE_NAMES.index("sense")).sum() == 20
+    # the path is the sum of per-tick steps, and never shorter than the straight lines it took
+    assert m.per_robot["distance"][0] > 2.0
+    assert m.per_robot["time_relayer_s"][0] == 0.0 and m.per_robot["time_idle_s"][0] == 0.0
+    total = sum(m.per_robot[f"time_{t}_s"][0] for t in TASKS)
+    assert total == pytest.approx(rec.ticks * 0.1)
+
+
+@pytest.fixture(scope="module")
+def two_groups(tmp_path_factory):
+    d = tmp_path_factory.mktemp("grp")
+    for strategy in (0, 1):
+        for seed in (0, 1):
+            cfg = load_config(None, ["robots.count=10", f"task.strategy={strategy}"], seed=seed)
+            record(cfg, d / f"s{strategy}-{seed}.mcap")
+    return d
+
+
+def test_compare_two_groups(two_groups, tmp_path):
+    m = measure([two_groups], jobs=2)
+    assert m.runs.height == 4 and m.robots.height == 40 and not m.errors
+    keys = resolve_keys("strategy", m)
+    summary, tests = compare(m, keys)
+    dist = summary.filter((pl.col("metric") == "distance") & (pl.col("scope") == "robot"))
+    assert dist["group"].to_list() == ["strategy=0", "strategy=1"] and dist["n"].to_list() == [20, 20]
+    for g in (0, 1):
+        v = m.robots.filter(pl.col("cfg:task.strategy") == str(g))["distance"].to_numpy()
+        row = dist.filter(pl.col("group") == f"strategy={g}")
+        assert row["median"][0] == pytest.approx(np.median(v))
+        assert row["iqr"][0] == pytest.approx(np.percentile(v, 75) - np.percentile(v, 25))
+    t = tests.filter((pl.col("metric") == "distance") & (pl.col("scope") == "robot"))
+    assert t["test"][0] == "mann-whitney-u" and 0 <= t["p_value"][0] <= 1
+
+
+def test_cli_compare_writes_table_and_plots(two_groups, tmp_path):
+    out = tmp_path / "cmp.csv"
+    r = subprocess.run([sys.executable, "-m", "swarmlog.cli", "metrics", str(two_groups),
+                        "--compare", "strategy", "--out", str(out), "--plot", str(tmp_path / "plots")],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "mann-whitney-u" in r.stdout
+    df = pl.read_csv(out)
+    assert {"metric", "group", "median", "p_value"} <= set(df.columns)
+    assert (tmp_path / "plots" / "robot_distance.png").stat().st_size > 1000
+    assert (tmp_path / "plots" / "robot_distance.svg").exists()
+
+
+def test_cli_unknown_compare_key_lists_the_keys(two_groups):
+    r = subprocess.run([sys.executable, "-m", "swarmlog.cli", "metrics", str(two_groups),
+                        "--compare", "colour"], capture_output=True, text=True)
+    assert r.returncode == 1 and "keys available" in r.stderr and "robots.count" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("ext", ["csv", "parquet", "json"])
+def test_out_formats(two_groups, tmp_path, ext):
+    out = tmp_path / f"m.{ext}"
+    r = subprocess.run([sys.executable, "-m", "swarmlog.cli", "metrics", str(two_groups),
+                        "--per", "robot", "--out", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    df = {"csv": pl.read_csv, "parquet": pl.read_parquet, "json": pl.read_json}[ext](out)
+    assert df.height == 40 and "distance" in df.columns
+
+
+def test_bad_files_in_a_folder_are_listed_and_the_rest_measured(two_groups, tmp_path):
+    d = tmp_path / "mixed"
+    d.mkdir()
+    for p in two_groups.glob("*.mcap"):
+        (d / p.name).write_bytes(p.read_bytes())
+    (d / "junk.mcap").write_text("nope")
+    cut = next(two_groups.glob("*.mcap")).read_bytes()
+    (d / "cut.mcap").write_bytes(cut[: len(cut) * 2 // 3])
+    r = subprocess.run([sys.executable, "-m", "swarmlog.cli", "metrics", str(d), "--out",
+                        str(tmp_path / "o.json")], capture_output=True, text=True)
+    assert r.returncode == 1
+    assert "junk.mcap: not an MCAP file" in r.stderr and "Traceback" not in r.stderr
+    assert "cut.mcap is incomplete" in r.stderr
+    runs = pl.read_json(tmp_path / "o.json")
+    assert runs.height == 5 and runs.filter(~pl.col("complete")).height == 1
+
+
+def test_metrics_and_replay_never_import_sim():
+    for pkg in ("metrics", "replay"):
+        for f in (ROOT / pkg).glob("*.py"):
+            tree = ast.parse(f.read_text())
+            for node in ast.walk(tree):
+                names = []
+                if isinstance(node, ast.Import):
+                    names = [a.name for a in node.names]
+                elif isinstance(node, ast.ImportFrom) and node.module:
+                    names = [node.module]
+                for n in names:
+                    assert not (n == "swarmlog.sim" or n.startswith("swarmlog.sim.")), f"{f} imports {n}"
+    code = ("import sys; import swarmlog.metrics, swarmlog.replay; "
+            "print(any(m.startswith('swarmlog.sim') for m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == "False"
+    assert json.loads("1") == 1
