@@ -1,1 +1,5 @@
-"""swarmlog.replay."""
+"""Replay recordings into Rerun, from the recording alone."""
+
+from swarmlog.replay.run import replay
+
+__all__ = ["replay"]

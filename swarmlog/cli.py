@@ -155,6 +155,52 @@ def metrics(
         raise typer.Exit(1)
 
 
+@app.command()
+def replay(
+    recording: Annotated[Path, typer.Argument(help="A swarmlog MCAP file.")],
+    save: Annotated[Path | None, typer.Option("--save", help="Write an .rrd file, no viewer.")] = None,
+    serve: Annotated[bool, typer.Option("--serve", help="Serve Rerun's web viewer and print its URL.")] = False,
+    connect: Annotated[str | None, typer.Option("--connect", help="Stream to a running viewer (rerun+http://host:9876/proxy).")] = None,
+    start: Annotated[float | None, typer.Option("--from", help="Start at this simulated second.")] = None,
+    end: Annotated[float | None, typer.Option("--to", help="End at this simulated second.")] = None,
+    robots: Annotated[str | None, typer.Option("--robots", help="Only these robots, e.g. 1,3,5.")] = None,
+    every: Annotated[int, typer.Option("--every", min=1, help="Keep one tick in K of the per-tick data.")] = 1,
+    no_trails: Annotated[bool, typer.Option("--no-trails", help="Do not draw trails.")] = False,
+    no_messages: Annotated[bool, typer.Option("--no-messages", help="Do not draw message arrows.")] = False,
+) -> None:
+    """Replay a recording into the Rerun viewer (spawned, served, connected) or an .rrd file."""
+    from swarmlog.replay import replay as do_replay
+    from swarmlog.replay.entities import ReplayOptions
+    if sum(x is not None and x is not False for x in (save, connect, serve or None)) > 1:
+        _fail(SwarmlogError("choose one of --save, --serve and --connect"))
+    try:
+        ids = None
+        if robots:
+            try:
+                ids = tuple(int(v) for v in robots.split(",") if v.strip())
+            except ValueError:
+                raise SwarmlogError(f"--robots {robots!r}: expected ids like 1,3,5") from None
+        opts = ReplayOptions(start=start, end=end, robots=ids, every=every, trails=not no_trails,
+                             messages=not no_messages)
+        info = do_replay(recording, save=save, serve=serve, connect=connect, opts=opts,
+                         on_serving=lambda url: typer.echo(f"serving: open http://localhost:9090/?url={url}"))
+    except SwarmlogError as e:
+        _fail(e)
+    if not info["complete"]:
+        typer.echo(f"warning: {recording} is incomplete ({info['problem']}): replayed its readable part",
+                   err=True)
+    where = f"-> {save}" if save else ("-> viewer" if not serve else "served")
+    typer.echo(f"replayed {info['ticks']} ticks of {info['robots']} robots {where}")
+    if serve:
+        import time
+        typer.echo("press Ctrl-C to stop serving")
+        try:
+            while True:
+                time.sleep(1)
+        except KeyboardInterrupt:
+            pass
+
+
 def run() -> None:
     app()
 
