@@ -82,8 +82,58 @@ def encode_events(out: TickOutput) -> bytes:
                   data=[_json(e.data) for e in ev]).SerializeToString(deterministic=True)
 
 
-def decode_robot_states(data: bytes):
+def _read_varint(data: bytes, i: int) -> tuple[int, int]:
+    shift = result = 0
+    while True:
+        b = data[i]
+        i += 1
+        result |= (b & 0x7F) << shift
+        if not b & 0x80:
+            return result, i
+        shift += 7
+
+
+def decode_robot_states_lib(data: bytes):
+    """Reference decode through the protobuf library."""
     m = RobotStates.FromString(data)
     return (m.tick, np.array(m.x, np.float32), np.array(m.y, np.float32),
             np.array(m.theta, np.float32), np.array(m.battery, np.float32),
             np.array(m.buffer, np.uint16), np.frombuffer(m.state, np.uint8))
+
+
+_FLOATS = {2: 1, 3: 2, 4: 3, 5: 4}
+_EMPTY_F = np.zeros(0, np.float32)
+
+
+def decode_robot_states(data: bytes, n: int | None = None):
+    """Fast decode of the robot-state wire format (np.frombuffer on the packed fields).
+
+    Falls back to the protobuf library for anything it does not expect (unpacked floats,
+    multi-byte buffer varints, unknown fields), so any valid encoding decodes.
+    """
+    out: list = [0, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, np.zeros(0, np.uint16), np.zeros(0, np.uint8)]
+    i, end = 0, len(data)
+    mv = memoryview(data)
+    while i < end:
+        key, i = _read_varint(data, i)
+        field, wire = key >> 3, key & 7
+        if field == 1 and wire == 0:
+            out[0], i = _read_varint(data, i)
+            continue
+        if wire != 2:
+            return decode_robot_states_lib(data)
+        length, i = _read_varint(data, i)
+        chunk = mv[i:i + length]
+        i += length
+        if field in _FLOATS:
+            out[_FLOATS[field]] = np.frombuffer(chunk, "<f4")
+        elif field == 6:
+            b = np.frombuffer(chunk, np.uint8)
+            if b.size and b.max() >= 0x80:
+                return decode_robot_states_lib(data)
+            out[5] = b.astype(np.uint16)
+        elif field == 7:
+            out[6] = np.frombuffer(chunk, np.uint8)
+        else:
+            return decode_robot_states_lib(data)
+    return tuple(out)

@@ -70,6 +70,10 @@ def test_hand_encoder_matches_protobuf_library():
         lib = RobotStates(tick=tick, x=out.x, y=out.y, theta=out.theta, battery=out.battery,
                           buffer=out.buffer, state=out.state.tobytes()).SerializeToString()
         assert codec.encode_robot_states(out) == lib
+        fast, ref = codec.decode_robot_states(lib), codec.decode_robot_states_lib(lib)
+        assert fast[0] == ref[0] == tick
+        for f, r in zip(fast[1:], ref[1:], strict=True):
+            assert np.array_equal(f, r) and f.dtype == r.dtype
 
 
 def test_round_trip_equals_the_simulators_output(small_run):

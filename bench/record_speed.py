@@ -1,0 +1,90 @@
+"""Recording overhead, size, and decode speed, each against a baseline measured in the same run.
+
+Usage: python bench/record_speed.py [--sizes 20,200,1000]
+
+Per N (the thesis world at N=20, the scaled world above), for the same ticks:
+- overhead: wall time of simulate+record / wall time of simulate alone (target <= 1.25 at N=20);
+- bytes per robot-tick of the MCAP file (target <= 20);
+- decode: reading the robot-state channel into (ticks, robots) arrays / reading the same
+  x, y, theta, battery arrays from a raw float32 .npy file (target <= 2 at N >= 200).
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from swarmlog.recorder.reader import open_recording
+from swarmlog.recorder.writer import RecordingWriter
+from swarmlog.sim import Simulation, load_config
+from swarmlog.sim.config import DATA_DIR
+
+
+def _cfg(n: int):
+    path = None if n == 20 else DATA_DIR / "scenarios" / "scaled.toml"
+    return load_config(path, [f"robots.count={n}"], seed=0)
+
+
+def sim_only(n: int, ticks: int) -> float:
+    sim = Simulation(_cfg(n))
+    t0 = time.perf_counter()
+    for _ in range(ticks):
+        if sim.done:
+            break
+        sim.step()
+    return time.perf_counter() - t0
+
+
+def sim_record(n: int, ticks: int, path: Path) -> tuple[float, int]:
+    cfg = _cfg(n)
+    sim = Simulation(cfg)
+    t0 = time.perf_counter()
+    done = 0
+    with RecordingWriter(path, cfg, sim.world) as w:
+        for _ in range(ticks):
+            if sim.done:
+                break
+            w.write_tick(sim.step())
+            done += 1
+        w.finish(sim.outcome or "interrupted", done - 1)
+    return time.perf_counter() - t0, done
+
+
+def decode_vs_npy(path: Path, tmp: Path) -> tuple[float, float]:
+    t0 = time.perf_counter()
+    rec = open_recording(path)
+    a = rec.robot_arrays()
+    t_dec = time.perf_counter() - t0
+    raw = np.stack([a["x"], a["y"], a["theta"], a["battery"]])
+    np.save(tmp / "raw.npy", raw)
+    t0 = time.perf_counter()
+    back = np.load(tmp / "raw.npy")
+    t_npy = time.perf_counter() - t0
+    assert back.shape == raw.shape
+    return t_dec, t_npy
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", default="20,200,1000")
+    args = ap.parse_args()
+    print(f"{'N':>6} {'ticks':>6} {'overhead':>9} {'x real time':>12} {'B/robot-tick':>13} "
+          f"{'decode ms':>10} {'npy ms':>8} {'decode/npy':>11}")
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        for n in [int(s) for s in args.sizes.split(",")]:
+            ticks = {20: 4000, 200: 1500, 1000: 400}.get(n, 200)
+            base = min(sim_only(n, ticks) for _ in range(2))
+            wall, done = min((sim_record(n, ticks, tmp / "r.mcap") for _ in range(2)), key=lambda r: r[0])
+            size = (tmp / "r.mcap").stat().st_size
+            t_dec, t_npy = min(decode_vs_npy(tmp / "r.mcap", tmp) for _ in range(3))
+            print(f"{n:>6} {done:>6} {wall / base:>9.2f} {done * 0.1 / wall:>12.1f} "
+                  f"{size / (done * n):>13.2f} {t_dec * 1e3:>10.1f} {t_npy * 1e3:>8.2f} {t_dec / t_npy:>11.1f}")
+
+
+if __name__ == "__main__":
+    main()
