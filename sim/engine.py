@@ -8,7 +8,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from swarmlog.sim import fsm
+from swarmlog.sim import fsm, kernels
 from swarmlog.sim.cells import CellTable
 from swarmlog.sim.comm import Radio
 from swarmlog.sim.config import Config, energy_capacity, timeout_seconds
@@ -26,16 +26,13 @@ from swarmlog.sim.types import (
 from swarmlog.sim.world import World, build_world
 
 N_STATES = len(State)
+_DISPATCH, _SENSE, _TERMINATE = int(State.DISPATCH), int(State.SENSE), int(State.TERMINATE)
 _CHECKED = np.zeros(N_STATES, dtype=bool)
 _CHECKED[[s.value for s in fsm.MOVING_CHECKED]] = True
 
 
 def _ticks(seconds: float, dt: float) -> int:
     return int(round(seconds / dt))
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2 * np.pi) - np.pi
 
 
 @dataclass
@@ -102,6 +99,7 @@ class Simulation:
         self.reach = np.full(n, cfg.nav.reach)
         self.tail = np.zeros(n)
         self.follow = np.full(n, -1, dtype=np.int64)
+        self.followers = 0  # robots with follow >= 0, to skip the follow pass when none
         self.partner = np.full(n, -1, dtype=np.int64)
         self.wake_at = np.full(n, -1, dtype=np.int64)
         self.want_partner = np.zeros(n, dtype=bool)
@@ -152,23 +150,21 @@ class Simulation:
         pos, theta = self.physics.read()
         pos32 = pos.astype(np.float32)
         p64 = pos32.astype(np.float64)
-        if self._pos32_prev is not None:
-            moved = np.hypot(p64[:, 0] - self._pos32_prev[:, 0], p64[:, 1] - self._pos32_prev[:, 1])
-        else:
-            moved = np.zeros(self.n)
-        self._pos32_prev = p64
-        self.counters.distance += moved
+        first = self._pos32_prev is None
+        c = self.counters
         self._apply_faults(t, out_ev)
-        alive = self.alive
-        self.battery[alive] -= self.params.lam * moved[alive] * self.drain[alive]
-        for i in np.flatnonzero(alive & (self.battery <= 0.0)).tolist():
-            self.battery[i] = 0.0
-            mem, fx = fsm.kill(self.mems[i], t)
-            self._apply(i, mem, fx, p64)
-            self.alive[i] = False
-            self.counters.dead += 1
-            self.counters.units_lost += sum(1 for e in fx.events if e.kind == "data_lost")
-        np.minimum(self.counters.min_battery, self.battery, out=self.counters.min_battery)
+        empty = kernels.odometry(p64, p64 if first else self._pos32_prev, self.battery, self.alive,
+                                 self.drain, self.params.lam, c.distance, c.min_battery, first)
+        self._pos32_prev = p64
+        if empty:
+            for i in np.flatnonzero(self.alive & (self.battery <= 0.0)).tolist():
+                self.battery[i] = 0.0
+                mem, fx = fsm.kill(self.mems[i], t)
+                self._apply(i, mem, fx, p64)
+                self.alive[i] = False
+                c.dead += 1
+                c.units_lost += sum(1 for e in fx.events if e.kind == "data_lost")
+                c.min_battery[i] = 0.0
 
         # messages: one hop
         inbox: dict[int, list[Message]] = {}
@@ -180,24 +176,24 @@ class Simulation:
 
         # who must decide this tick
         self._update_follow(pos)
-        dgoal = np.hypot(self.goal[:, 0] - pos[:, 0], self.goal[:, 1] - pos[:, 1])
-        moving = self.has_goal & self.alive
-        arrived = moving & (dgoal < self.reach)
         p = self.params
-        needed = p.lam * (dgoal + self.tail) * (1 + p.margin) + p.reserve
-        low = moving & _CHECKED[self.state] & (self.battery < needed)
-        wake = (self.state == State.DISPATCH) | ((self.wake_at >= 0) & (self.wake_at <= t)) | arrived | low
-        pd = np.full(self.n, np.inf)
-        wp = np.flatnonzero(self.want_partner)
-        if len(wp):
+        _, arrived, low, wake = kernels.wake_scan(
+            pos, self.goal, self.has_goal, self.alive, self.reach, self.tail, self.battery,
+            _CHECKED, self.state, self.wake_at, t, p.lam, p.margin, p.reserve, _DISPATCH)
+        pd: dict[int, float] = {}
+        if self.want_partner.any():
+            wp = np.flatnonzero(self.want_partner)
             q = self.partner[wp]
-            pd[wp] = np.hypot(pos[q, 0] - pos[wp, 0], pos[q, 1] - pos[wp, 1])
-            wake[wp[pd[wp] <= p.transfer_range]] = True
+            d = np.hypot(pos[q, 0] - pos[wp, 0], pos[q, 1] - pos[wp, 1])
+            pd = dict(zip(wp.tolist(), d.tolist(), strict=True))
+            wake[wp[d <= p.transfer_range]] = True
         if self.cells.free_count() > 0 and t % 10 == 0:
             wake |= self.parked
         wake &= self.alive
-        woken = set(np.flatnonzero(wake).tolist()) | set(inbox) | set(self.pending)
-        for i in sorted(woken):
+        woken = np.flatnonzero(wake).tolist()
+        if inbox or self.pending:
+            woken = sorted(set(woken) | set(inbox) | set(self.pending))
+        for i in woken:
             if not self.alive[i]:
                 self.pending.pop(i, None)
                 continue
@@ -205,12 +201,12 @@ class Simulation:
             o = Obs(tick=t, x=float(pos[i, 0]), y=float(pos[i, 1]), battery=float(self.battery[i]),
                     cells=self.cells, arrived=bool(arrived[i]) or extra.get("arrived", False),
                     battery_low=bool(low[i]), inbox=tuple(inbox.get(i, ())),
-                    partner_dist=float(pd[i]), handoff=extra.get("handoff", ""),
+                    partner_dist=pd.get(i, math.inf), handoff=extra.get("handoff", ""),
                     stuck_giveup=extra.get("giveup", False))
             mem, fx = fsm.decide(self.mems[i], o, p)
             self._apply(i, mem, fx, pos)
 
-        self.counters.state_ticks[np.arange(self.n), self.state] += 1
+        kernels.count_states(self.counters.state_ticks, self.state)
         out = TickOutput(
             tick=t, x=pos32[:, 0].copy(), y=pos32[:, 1].copy(), theta=theta.astype(np.float32),
             battery=self.battery.astype(np.float32), buffer=self.buffer_n.astype(np.uint16),
@@ -292,6 +288,8 @@ class Simulation:
         self.buffer_n[i] = len(m.buffer)
         self.wake_at[i] = m.wake
         self.partner[i] = m.partner
+        if (m.follow >= 0) != (self.follow[i] >= 0):
+            self.followers += 1 if m.follow >= 0 else -1
         self.follow[i] = m.follow
         self.want_partner[i] = m.state == State.EXCHANGE and m.phase == "" and m.partner >= 0
         self.parked[i] = m.state == State.TERMINATE and m.phase == "parked"
@@ -312,9 +310,9 @@ class Simulation:
 
     def _update_follow(self, pos: np.ndarray) -> None:
         """A relayer near its gatherer closes in on it rather than on the exchange point."""
-        f = np.flatnonzero((self.follow >= 0) & self.has_goal)
-        if not len(f):
+        if self.followers == 0:
             return
+        f = np.flatnonzero((self.follow >= 0) & self.has_goal)
         q = self.follow[f]
         near = np.hypot(pos[q, 0] - pos[f, 0], pos[q, 1] - pos[f, 1]) < 1.0
         for i, j, close in zip(f.tolist(), q.tolist(), near.tolist(), strict=True):
@@ -340,36 +338,17 @@ class Simulation:
 
     # ---------------------------------------------------------------- motion
     def _act(self, t: int, pos: np.ndarray, theta: np.ndarray) -> None:
-        n = self.n
-        v = np.zeros(n)
-        w = np.zeros(n)
         nav = self.cfg.nav
-        active = self.has_goal & self.alive
-        escaping = active & (self.escape_until > t)
-        dx = self.goal[:, 0] - pos[:, 0]
-        dy = self.goal[:, 1] - pos[:, 1]
-        dgoal = np.hypot(dx, dy)
-        desired = np.where(escaping, self.escape_heading, np.arctan2(dy, dx))
-        err = _wrap(desired - theta)
-        turn = np.abs(err) > nav.turn_threshold
-        speed = np.where(escaping, self.vmax, np.minimum(self.vmax, dgoal / self.dt))
-        v[active] = np.where(turn, 0.0, speed)[active]
-        w[active] = np.where(turn, np.sign(err) * self.w_turn,
-                             np.clip(nav.k_heading * err, -self.w_turn, self.w_turn))[active]
-        sensing = (self.state == State.SENSE) & self.alive
-        w[sensing] = self.w_turn
         prox = self.sensors.sense(pos, theta)
-        block = active & prox.front
-        # thesis Alg. 2: rotate away, clockwise when the summed angle is positive
-        w[block] = np.where(prox.angle_sum[block] > 0, -self.w_turn, self.w_turn)
-        v[block] = 0.0
-        # differential drive: wheel speeds saturate at max speed
-        half = w * self.wheel_base / 2
-        scale = np.maximum(1.0, np.maximum(np.abs(v - half), np.abs(v + half)) / self.vmax)
-        v, w = v / scale, w / scale
+        sensing = self.state == _SENSE
+        dgoal = kernels.control(
+            pos, theta, self.goal, self.has_goal, self.alive, self.escape_until, self.escape_heading,
+            sensing, prox.front, prox.angle_sum, t, self.dt, self.vmax, self.w_turn,
+            self.wheel_base, nav.turn_threshold, nav.k_heading, self.physics.velocities)
         self._pos_now = pos
-        self._progress(t, active & ~escaping, dgoal, prox)
-        self.physics.command(v, w, theta)
+        escaping = self.escape_until > t
+        self._progress(t, self.has_goal & self.alive & ~escaping, dgoal, prox)
+        self.physics.apply_velocities()
         self.physics.step()
 
     def _clear_of_stations(self, pos: np.ndarray) -> np.ndarray:
@@ -379,22 +358,18 @@ class Simulation:
 
     def _progress(self, t: int, tracked: np.ndarray, dgoal: np.ndarray, prox) -> None:
         """Guarantee progress: no robot stays stuck. Detect, escape, report."""
-        prog = self.cfg.nav.stuck_progress
-        improved = tracked & (dgoal < self.best_d - prog)
-        self.best_d[improved] = dgoal[improved]
-        self.best_tick[improved] = t
-        idle = tracked & (t - self.best_tick >= self.fallback_ticks)
-        homing = tracked & (self.state == State.TERMINATE)
-        home = homing & (dgoal < self.home_best - prog)
-        self.home_best[home] = dgoal[home]
-        self.term_since[home] = t
-        term = idle & homing & (dgoal < self.cfg.terminate.fallback_radius)
-        term |= homing & (t - self.term_since >= self.park_anywhere_ticks)
+        homing = self.state == _TERMINATE
+        term, stuck = kernels.progress(
+            tracked, dgoal, self.best_d, self.best_tick, self.home_best, self.term_since, homing, t,
+            self.cfg.nav.stuck_progress, self.window_ticks, self.fallback_ticks,
+            self.park_anywhere_ticks, self.cfg.terminate.fallback_radius)
         if term.any():  # never park where others must get through: sinks and docks
             term &= self._clear_of_stations(self._pos_now)
-        for i in np.flatnonzero(term).tolist():
-            self.pending.setdefault(i, {})["arrived"] = True
-        stuck = tracked & ~term & (t - self.best_tick >= self.window_ticks)
+            for i in np.flatnonzero(term).tolist():
+                self.pending.setdefault(i, {})["arrived"] = True
+            stuck &= ~term  # parking, not stuck; but one that may not park here is stuck
+        if not stuck.any():
+            return
         area = self.cfg.world.area_radius
         out_ev = self._out[2]
         for i in np.flatnonzero(stuck).tolist():

@@ -47,21 +47,27 @@ class Physics:
         self.space = space
         self._get = batch.Buffer()
         self._set = batch.Buffer()
-        self._vel = np.zeros((self.n + 1, 3), dtype=np.float64)
+        self.velocities = np.zeros((self.n + 1, 3), dtype=np.float64)  # vx, vy, w; last row static
+        self._set.set_float_buf(self.velocities.ravel())
 
     def read(self) -> tuple[np.ndarray, np.ndarray]:
         """Positions (N, 2) and headings (N,) after the last step, as fresh arrays."""
         self._get.clear()
         batch.get_space_bodies(self.space, _GET, self._get)
-        a = np.frombuffer(self._get.float_buf(), dtype=np.float64).reshape(-1, 3)[: self.n]
-        return a[:, :2].copy(), a[:, 2].copy()
+        a = np.frombuffer(self._get.float_buf(), dtype=np.float64).reshape(-1, 3)[: self.n].copy()
+        return a[:, :2], a[:, 2]
 
     def command(self, v: np.ndarray, w: np.ndarray, theta: np.ndarray) -> None:
-        vel = self._vel
+        """Forward speed v along heading theta and turn rate w for every robot."""
+        vel = self.velocities
         vel[: self.n, 0] = v * np.cos(theta)
         vel[: self.n, 1] = v * np.sin(theta)
         vel[: self.n, 2] = w
-        self._set.set_float_buf(vel.ravel())
+        self.apply_velocities()
+
+    def apply_velocities(self) -> None:
+        """Hand `velocities` (filled in place by the controller) to the bodies."""
+        self._set.set_float_buf(self.velocities.ravel())
         batch.set_space_bodies(self.space, _SET, self._set)
 
     def step(self) -> None:

@@ -8,6 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from swarmlog.sim import kernels
+
 
 @dataclass
 class Proximity:
@@ -18,53 +20,19 @@ class Proximity:
 
 
 class ProximitySensors:
+    """24 IR sensors per robot (range 0.10 m) seeing other robots and walls."""
+
     def __init__(self, n_sensors: int, sensor_range: float, radius: float, side: float,
                  front_half_angle: float = math.pi / 3):
         self.n_sensors = n_sensors
         self.range = sensor_range
         self.radius = radius
         self.side = side
-        step = 2 * math.pi / n_sensors
-        self.angles = -math.pi + (np.arange(n_sensors) + 0.5) * step  # relative to heading
-        self.front_mask = np.abs(self.angles) < front_half_angle
-        self.cos = np.cos(self.angles)
-        self.sin = np.sin(self.angles)
-        self.step = step
-
-    def _sensor(self, bearing: np.ndarray) -> np.ndarray:
-        rel = (bearing + math.pi) % (2 * math.pi)
-        return np.minimum((rel // self.step).astype(np.int64), self.n_sensors - 1)
+        self.front_half_angle = float(front_half_angle)
 
     def sense(self, pos: np.ndarray, theta: np.ndarray) -> Proximity:
-        n = len(pos)
-        r, rng = self.radius, self.range
-        rows: list[np.ndarray] = []
-        cols: list[np.ndarray] = []
-        if n > 1:
-            pairs = cKDTree(pos).query_pairs(2 * r + rng, output_type="ndarray")
-            if len(pairs):
-                i, j = pairs[:, 0], pairs[:, 1]
-                d = pos[j] - pos[i]
-                bij = np.arctan2(d[:, 1], d[:, 0])
-                rows += [i, j]
-                cols += [self._sensor(bij - theta[i]), self._sensor(bij + math.pi - theta[j])]
-        x, y = pos[:, 0], pos[:, 1]
-        lim = r + rng
-        for mask, bearing in ((x < lim, math.pi), (x > self.side - lim, 0.0),
-                              (y < lim, -math.pi / 2), (y > self.side - lim, math.pi / 2)):
-            idx = np.flatnonzero(mask)
-            if len(idx):
-                rows.append(idx)
-                cols.append(self._sensor(bearing - theta[idx]))
-        hit = np.zeros((n, self.n_sensors), dtype=bool)
-        if rows:
-            hit[np.concatenate(rows), np.concatenate(cols)] = True
-        in_collision = hit.any(axis=1)
-        front = (hit & self.front_mask).any(axis=1)
-        angle_sum = hit @ self.angles
-        sx, sy = hit @ self.cos, hit @ self.sin
-        away = theta + np.arctan2(-sy, -sx)
-        return Proximity(in_collision, front, angle_sum, away)
+        return Proximity(*kernels.proximity(pos, theta, self.radius, self.range, self.side,
+                                            self.n_sensors, self.front_half_angle))
 
 
 def radio_neighbours(pos: np.ndarray, comm_range: float) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,233 @@
+"""Compiled per-tick kernels (numba): proximity sensing through a cell list, in O(N).
+
+At swarm sizes of tens of robots a tick is a few dozen microseconds of real work, and numpy's
+per-call overhead (about a microsecond a call, dozens of calls) dominates it; one compiled pass
+over the robots removes that overhead at every size. The results are the same arrays the numpy
+version produced (tests compare them).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _sensor_index(bearing: float, step: float, n_sensors: int) -> int:
+    rel = (bearing + math.pi) % (2 * math.pi)
+    k = int(rel // step)
+    return n_sensors - 1 if k > n_sensors - 1 else k
+
+
+@njit(cache=True)
+def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle):
+    """Sensor hits of every robot: (in_collision, front, angle_sum, away), thesis Alg. 2.
+
+    A sensor reads > 0 when another robot's body or a wall is within `sensor_range` of the
+    body's edge in its sector. Robot pairs come from a uniform cell list (cell = reach).
+    """
+    n = pos.shape[0]
+    step = 2 * math.pi / n_sensors
+    hit = np.zeros((n, n_sensors), dtype=np.bool_)
+    reach = 2 * radius + sensor_range
+    reach2 = reach * reach
+    if n > 1:
+        # cells no smaller than the reach (so neighbours are in the 3x3 block) and about one
+        # per robot (so building the list costs O(N), not O(arena area))
+        ncell = max(1, min(int(side / reach), int(math.sqrt(n)) + 1))
+        cell_size = side / ncell
+        cx = np.empty(n, np.int64)
+        cy = np.empty(n, np.int64)
+        counts = np.zeros(ncell * ncell + 1, np.int64)
+        for i in range(n):
+            a = int(pos[i, 0] / cell_size)
+            b = int(pos[i, 1] / cell_size)
+            a = 0 if a < 0 else (ncell - 1 if a >= ncell else a)
+            b = 0 if b < 0 else (ncell - 1 if b >= ncell else b)
+            cx[i] = a
+            cy[i] = b
+            counts[b * ncell + a + 1] += 1
+        for k in range(1, ncell * ncell + 1):
+            counts[k] += counts[k - 1]
+        order = np.empty(n, np.int64)
+        fill = counts.copy()
+        for i in range(n):
+            c = cy[i] * ncell + cx[i]
+            order[fill[c]] = i
+            fill[c] += 1
+        for i in range(n):
+            for db in range(-1, 2):
+                b = cy[i] + db
+                if b < 0 or b >= ncell:
+                    continue
+                for da in range(-1, 2):
+                    a = cx[i] + da
+                    if a < 0 or a >= ncell:
+                        continue
+                    c = b * ncell + a
+                    for k in range(counts[c], counts[c + 1]):
+                        j = order[k]
+                        if j <= i:
+                            continue
+                        dx = pos[j, 0] - pos[i, 0]
+                        dy = pos[j, 1] - pos[i, 1]
+                        if dx * dx + dy * dy <= reach2:
+                            bij = math.atan2(dy, dx)
+                            hit[i, _sensor_index(bij - theta[i], step, n_sensors)] = True
+                            hit[j, _sensor_index(bij + math.pi - theta[j], step, n_sensors)] = True
+    lim = radius + sensor_range
+    for i in range(n):
+        x = pos[i, 0]
+        y = pos[i, 1]
+        if x < lim:
+            hit[i, _sensor_index(math.pi - theta[i], step, n_sensors)] = True
+        if x > side - lim:
+            hit[i, _sensor_index(0.0 - theta[i], step, n_sensors)] = True
+        if y < lim:
+            hit[i, _sensor_index(-math.pi / 2 - theta[i], step, n_sensors)] = True
+        if y > side - lim:
+            hit[i, _sensor_index(math.pi / 2 - theta[i], step, n_sensors)] = True
+    in_collision = np.zeros(n, np.bool_)
+    front = np.zeros(n, np.bool_)
+    angle_sum = np.zeros(n)
+    away = np.zeros(n)
+    for i in range(n):
+        sx = 0.0
+        sy = 0.0
+        for k in range(n_sensors):
+            if hit[i, k]:
+                ang = -math.pi + (k + 0.5) * step
+                in_collision[i] = True
+                if abs(ang) < front_half_angle:
+                    front[i] = True
+                angle_sum[i] += ang
+                sx += math.cos(ang)
+                sy += math.sin(ang)
+        away[i] = theta[i] + math.atan2(-sy, -sx)
+    return in_collision, front, angle_sum, away
+
+
+@njit(cache=True)
+def wake_scan(pos, goal, has_goal, alive, reach, tail, battery, checked, state, wake_at, t,
+              lam, margin, reserve, dispatch_state):
+    """Distance to goal, arrival, battery check (Alg. 6) and timers: who must decide this tick."""
+    n = pos.shape[0]
+    dgoal = np.zeros(n)
+    arrived = np.zeros(n, np.bool_)
+    low = np.zeros(n, np.bool_)
+    wake = np.zeros(n, np.bool_)
+    for i in range(n):
+        if not alive[i]:
+            continue
+        d = math.hypot(goal[i, 0] - pos[i, 0], goal[i, 1] - pos[i, 1])
+        dgoal[i] = d
+        if has_goal[i]:
+            if d < reach[i]:
+                arrived[i] = True
+            if checked[state[i]] and battery[i] < lam * (d + tail[i]) * (1.0 + margin) + reserve:
+                low[i] = True
+        if (state[i] == dispatch_state or (wake_at[i] >= 0 and wake_at[i] <= t)
+                or arrived[i] or low[i]):
+            wake[i] = True
+    return dgoal, arrived, low, wake
+
+
+@njit(cache=True)
+def control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sensing, front,
+            angle_sum, t, dt, vmax, w_turn, wheel_base, turn_threshold, k_heading, vel):
+    """Wheel commands: turn in place on a large heading error, else drive with proportional
+    steering; thesis Alg. 2 overrides when an obstacle is ahead; wheels saturate at vmax.
+    Writes body velocities (vx, vy, w) into `vel` (N(+1), 3); returns the distance to goal."""
+    n = pos.shape[0]
+    v = np.zeros(n)
+    w = np.zeros(n)
+    dgoal = np.zeros(n)
+    for i in range(n):
+        if not alive[i]:
+            continue
+        if sensing[i]:
+            w[i] = w_turn
+        if not has_goal[i]:
+            continue
+        dx = goal[i, 0] - pos[i, 0]
+        dy = goal[i, 1] - pos[i, 1]
+        d = math.hypot(dx, dy)
+        dgoal[i] = d
+        escaping = escape_until[i] > t
+        desired = escape_heading[i] if escaping else math.atan2(dy, dx)
+        err = (desired - theta[i] + math.pi) % (2 * math.pi) - math.pi
+        if abs(err) > turn_threshold:
+            vi = 0.0
+            wi = w_turn if err > 0 else (-w_turn if err < 0 else 0.0)
+        else:
+            vi = vmax if escaping else min(vmax, d / dt)
+            wi = min(max(k_heading * err, -w_turn), w_turn)
+        if front[i]:
+            vi = 0.0
+            wi = -w_turn if angle_sum[i] > 0 else w_turn
+        v[i] = vi
+        w[i] = wi
+    for i in range(n):
+        half = w[i] * wheel_base / 2
+        m = max(abs(v[i] - half), abs(v[i] + half)) / vmax
+        if m > 1.0:
+            v[i] /= m
+            w[i] /= m
+        vel[i, 0] = v[i] * math.cos(theta[i])
+        vel[i, 1] = v[i] * math.sin(theta[i])
+        vel[i, 2] = w[i]
+    return dgoal
+
+
+@njit(cache=True)
+def odometry(p64, prev, battery, alive, drain, lam, distance, min_battery, first):
+    """Distance moved since the last tick (from the logged float32 poses) and battery drain.
+    Updates the arrays in place; returns how many batteries hit 0."""
+    n = p64.shape[0]
+    empty = 0
+    for i in range(n):
+        d = 0.0 if first else math.hypot(p64[i, 0] - prev[i, 0], p64[i, 1] - prev[i, 1])
+        distance[i] += d
+        if alive[i]:
+            battery[i] -= lam * d * drain[i]
+            if battery[i] <= 0.0:
+                empty += 1
+        if battery[i] < min_battery[i]:
+            min_battery[i] = battery[i]
+    return empty
+
+
+@njit(cache=True)
+def count_states(state_ticks, state):
+    for i in range(state.shape[0]):
+        state_ticks[i, state[i]] += 1
+
+
+@njit(cache=True)
+def progress(tracked, dgoal, best_d, best_tick, home_best, term_since, homing, t, prog,
+             window, fallback_ticks, park_ticks, fallback_radius):
+    """Stuck detection: no 0.05 m of progress toward the goal within the window. Also the
+    terminate rules (near the slot after fallback_ticks; anywhere after park_ticks).
+    Returns (term, stuck) masks, not exclusive; updates the trackers in place."""
+    n = tracked.shape[0]
+    term = np.zeros(n, np.bool_)
+    stuck = np.zeros(n, np.bool_)
+    for i in range(n):
+        if not tracked[i]:
+            continue
+        d = dgoal[i]
+        if d < best_d[i] - prog:
+            best_d[i] = d
+            best_tick[i] = t
+        if homing[i]:
+            if d < home_best[i] - prog:
+                home_best[i] = d
+                term_since[i] = t
+            if (t - best_tick[i] >= fallback_ticks and d < fallback_radius) or \
+                    t - term_since[i] >= park_ticks:
+                term[i] = True
+        if t - best_tick[i] >= window:
+            stuck[i] = True
+    return term, stuck
