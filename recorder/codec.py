@@ -9,6 +9,7 @@ goes through the protobuf library.
 from __future__ import annotations
 
 import json
+from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -31,10 +32,13 @@ def _varint(n: int) -> bytes:
             return bytes(out)
 
 
+_small_varint = lru_cache(maxsize=8192)(_varint)  # tags and lengths repeat every tick
+
+
 def _len_field(number: int, payload: bytes) -> bytes:
     if not payload:
         return b""
-    return _varint((number << 3) | 2) + _varint(len(payload)) + payload
+    return _small_varint((number << 3) | 2) + _small_varint(len(payload)) + payload
 
 
 def _packed_uint32(a: np.ndarray) -> bytes:
@@ -47,7 +51,7 @@ def _packed_uint32(a: np.ndarray) -> bytes:
 
 
 def encode_robot_states(out: TickOutput) -> bytes:
-    parts = [b"\x08" + _varint(out.tick) if out.tick else b""]
+    parts = [b"\x08" + _varint(out.tick) if out.tick else b""]  # tick: field 1, varint
     for number, arr in ((2, out.x), (3, out.y), (4, out.theta), (5, out.battery)):
         parts.append(_len_field(number, np.ascontiguousarray(arr, dtype="<f4").tobytes()))
     parts.append(_len_field(6, _packed_uint32(out.buffer)))
