@@ -201,6 +201,57 @@ def replay(
             pass
 
 
+@app.command()
+def sweep(
+    experiment: Annotated[Path, typer.Argument(help="Experiment TOML (e.g. data/experiments/thesis.toml).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Folder for the recordings and index.parquet.")],
+    jobs: Annotated[int, typer.Option("-j", "--jobs", min=1, help="Local worker processes.")] = 2,
+    dask: Annotated[str | None, typer.Option("--dask", help="Run on a Dask cluster: tcp://scheduler:8786 (workers write to -o).")] = None,
+) -> None:
+    """Run a parameter grid x seeds, one MCAP per run; rerun to resume."""
+    from swarmlog.sweep import load_experiment
+    from swarmlog.sweep import sweep as do_sweep
+    try:
+        exp = load_experiment(experiment)
+        if sys.stderr.isatty():
+            with _progress_bar(f"sweep {exp.name}") as bar:
+                task = bar.add_task("s", total=None)
+                res = do_sweep(exp, output, jobs=jobs, dask=dask,
+                               progress=lambda k, n, row: bar.update(task, completed=k, total=n))
+        else:
+            res = do_sweep(exp, output, jobs=jobs, dask=dask)
+    except SwarmlogError as e:
+        _fail(e)
+    typer.echo(f"{exp.name}: {res.total} runs, {res.skipped} already done, {res.done} run now "
+               f"({res.failed} failed) in {res.wall_s:.1f} s -> {output} (index: {res.index.name})")
+    if res.interrupted:
+        typer.echo("interrupted: rerun the same command to resume", err=True)
+        raise typer.Exit(130)
+    if res.failed:
+        raise typer.Exit(1)
+
+
+@app.command()
+def report(
+    runs: Annotated[list[Path], typer.Argument(help="Folders (or files) of recordings.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Folder for report.md and the figures.")],
+    jobs: Annotated[int, typer.Option("-j", "--jobs", min=1, help="Processes for the metrics.")] = 2,
+) -> None:
+    """Regenerate the thesis's figures and tables from a folder of recordings."""
+    from swarmlog.metrics.report import report as do_report
+    try:
+        if sys.stderr.isatty():
+            with _progress_bar("measuring") as bar:
+                task = bar.add_task("m", total=None)
+                path = do_report(runs, output, jobs=jobs,
+                                 progress=lambda k, n: bar.update(task, completed=k, total=n))
+        else:
+            path = do_report(runs, output, jobs=jobs)
+    except SwarmlogError as e:
+        _fail(e)
+    typer.echo(f"report -> {path}")
+
+
 def run() -> None:
     app()
 

@@ -1,0 +1,125 @@
+"""Sweeps: resumable after SIGINT, the same bytes on Dask, and a report that equals --compare."""
+
+import hashlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import polars as pl
+import pytest
+
+from swarmlog.metrics import compare, measure
+from swarmlog.metrics.report import FIGURES, NAMES, report
+from swarmlog.recorder.reader import open_recording
+from swarmlog.sweep import load_experiment, sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "data/experiments/smoke.toml"
+
+
+def digest(folder: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.glob("*.mcap"))}
+
+
+@pytest.fixture(scope="module")
+def smoke_runs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("smoke")
+    res = sweep(load_experiment(SMOKE), out, jobs=2)
+    assert res.done == 8 and res.failed == 0
+    return out
+
+
+def test_thesis_grid_is_540_runs():
+    exp = load_experiment(ROOT / "data/experiments/thesis.toml")
+    assert len(exp.seeds) == 10 and [len(v) for v in exp.axes.values()] == [3, 3, 3, 2]
+    jobs = exp.jobs()
+    assert len(jobs) == 540 and len({j.key for j in jobs}) == 540
+
+
+def test_sweep_writes_an_index_and_skips_done_runs(smoke_runs):
+    idx = pl.read_parquet(smoke_runs / "index.parquet")
+    assert idx.height == 8 and set(idx["outcome"]) == {"completed"}
+    assert {"cfg:task.strategy", "cfg:robots.count", "seed", "path", "wall_s"} <= set(idx.columns)
+    again = sweep(load_experiment(SMOKE), smoke_runs, jobs=2)
+    assert again.skipped == 8 and again.done == 0
+
+
+def _slow_experiment(tmp_path: Path) -> Path:
+    p = tmp_path / "slow.toml"
+    p.write_text(f"""
+name = "slow"
+scenario = "{ROOT / 'data/scenarios/thesis.toml'}"
+seeds = [0, 1, 2]
+[axes]
+"robots.count" = [5, 6, 7, 8]
+""")
+    return p
+
+
+def test_interrupted_sweep_resumes_with_every_run_once(tmp_path):
+    exp = _slow_experiment(tmp_path)
+    out = tmp_path / "runs"
+    proc = subprocess.Popen([sys.executable, "-m", "swarmlog.cli", "sweep", str(exp), "-o", str(out),
+                             "-j", "2"], start_new_session=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(out.glob("*.mcap"))) < 2:
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    done_before = len(list(out.glob("*.mcap")))
+    assert proc.returncode == 130, err
+    assert "resume" in err and 2 <= done_before < 12
+    assert not list(out.glob("*.part"))
+    for p in out.glob("*.mcap"):  # everything left behind is a finished recording
+        rec = open_recording(p)
+        assert rec.complete and rec.outcome == "completed"
+    r = subprocess.run([sys.executable, "-m", "swarmlog.cli", "sweep", str(exp), "-o", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert f"{done_before} already done" in r.stdout
+    files = sorted(out.glob("*.mcap"))
+    assert len(files) == 12
+    idx = pl.read_parquet(out / "index.parquet")
+    assert idx.height == 12 and idx["key"].n_unique() == 12
+    assert sorted(idx["path"].map_elements(lambda s: Path(s).name, return_dtype=pl.String)) == \
+        [f.name for f in files]
+
+
+def test_dask_gives_the_same_files(tmp_path, smoke_runs):
+    from distributed import LocalCluster
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        res = sweep(load_experiment(SMOKE), tmp_path / "dask", dask=cl.scheduler_address)
+    assert res.done == 8 and res.failed == 0
+    assert digest(tmp_path / "dask") == digest(smoke_runs)
+
+
+def test_report_has_every_figure_and_equals_compare(smoke_runs, tmp_path):
+    path = report([smoke_runs], tmp_path / "rep", jobs=1)
+    md = path.read_text()
+    assert md.count("## ") == 1 + 4 * len(FIGURES)  # invariants + every (metric, parameter)
+    assert md.count("**Missing slice**") == 4 * len(FIGURES) - 2  # smoke holds two slices
+    assert (tmp_path / "rep/distance_vs_strategy/robot_distance.png").stat().st_size > 1000
+    assert "| 8 | 8 | 0 |" in md  # runs, completed, timeouts
+    # distance vs strategy at E=emin T=tmin N=10: the numbers of `metrics --compare strategy`
+    m = measure([smoke_runs])
+    keep = m.robots.filter(pl.col("cfg:robots.count") == "10")
+    sub = type(m)(keep, m.runs.filter(pl.col("cfg:robots.count") == "10"), [], m.config_keys)
+    summary, tests = compare(sub, ["task.strategy"])
+    dist = summary.filter(pl.col("metric") == "distance")
+    for row in dist.iter_rows(named=True):
+        assert f"| distance | {row['group']} | {row['n']} | {row['median']:.4g} | {row['iqr']:.4g} |" in md
+    p = tests.filter(pl.col("metric") == "distance")["p_value"][0]
+    assert f"p = {p:.3g}" in md
+    assert NAMES["S"] == "strategy"
+
+
+def test_bad_experiment_file_is_one_line(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[axes]\n"robots.cont" = [1, 2]\n')
+    r = subprocess.run([sys.executable, "-m", "swarmlog.cli", "sweep", str(bad), "-o", str(tmp_path / "o")],
+                       capture_output=True, text=True)
+    assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1 and "robots" in r.stderr
