@@ -36,8 +36,7 @@ from swarmlog.sim.config import (
     energy_capacity,
     timeout_seconds,
 )
-from swarmlog.sim.engine import Simulation
-from swarmlog.sim.engine import Counters
+from swarmlog.sim.engine import Counters, Simulation
 from swarmlog.sim.types import EVENT_KINDS, MSG_NAMES, STATE_NAMES, STATUS_NAMES, Event, TickOutput
 from swarmlog.sim.world import World
 

@@ -20,9 +20,10 @@ def _stream(rec) -> rr.RecordingStream:
 
 
 def replay(path: str | Path, save: str | Path | None = None, serve: bool = False,
-           connect: str | None = None, opts: ReplayOptions = ReplayOptions(),
+           connect: str | None = None, opts: ReplayOptions | None = None,
            on_serving=None) -> dict:
     """Replay `path`. Exactly one of save / serve / connect, or none to spawn a viewer."""
+    opts = opts or ReplayOptions()
     rec = open_recording(path)
     stream = _stream(rec)
     bp = blueprint()

@@ -90,7 +90,13 @@ def info(
 
 
 def _progress_bar(label: str):
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+    )
     return Progress(TextColumn(f"[bold]{label}"), BarColumn(), MofNCompleteColumn(),
                     TimeRemainingColumn(), transient=True)
 
@@ -129,7 +135,7 @@ def metrics(
                             progress=lambda k, n: bar.update(task, completed=k, total=n))
         else:
             m = measure(recordings, jobs=jobs)
-        for path, err in m.errors:
+        for _path, err in m.errors:
             typer.echo(f"error: {err}", err=True)
         if compare_:
             from swarmlog.metrics.compare import resolve_keys

@@ -186,7 +186,7 @@ def test_available_answers_with_energy_and_distance():
     req = msg(Msg.RELAY_REQUEST, 1, -1, tick=0, request=1, xp=1)
     out, fx = decide(m, replace(o, inbox=(req,)), P)
     assert out.state == State.EXPLORE and out.heard[0].id == 1  # heard, but keeps exploring
-    out2, fx2 = dispatch(out, replace(o, tick=5), P, Fx(), "sensed"), None
+    out2 = dispatch(out, replace(o, tick=5), P, Fx(), "sensed")
     assert out2.state == State.AVAILABLE
 
 

@@ -111,13 +111,13 @@ def test_stock_mcap_reader_decodes_every_channel_with_crcs(small_run):
         assert {c.topic for c in summary.channels.values()} == {c.topic for c in CHANNELS}
         assert len(summary.chunk_indexes) >= 2
         counts = {}
-        for schema, channel, message, decoded in reader.iter_decoded_messages(
+        for _schema, channel, message, decoded in reader.iter_decoded_messages(
                 topics=[c.topic for c in CHANNELS if c.message_encoding == "protobuf"]):
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if channel.topic == "/robots/state":
                 assert len(decoded.x) == 8 and decoded.tick == message.log_time // 100_000_000
         assert counts["/robots/state"] == len(outs)
-        for schema, channel, message in reader.iter_messages(topics=["/config", "/world"]):
+        for schema, _channel, message in reader.iter_messages(topics=["/config", "/world"]):
             assert schema.encoding == "jsonschema" and json.loads(schema.data)["type"] == "object"
             json.loads(message.data)
         header = reader.get_header()

@@ -1,0 +1,43 @@
+"""The whole thesis grid (540 runs) and its report, timed on this machine.
+
+Usage: python bench/sweep_speed.py [-o runs/] [-j 2]
+
+Prints the wall time of the sweep and of the report (target: 540 runs + report <= 10 minutes on
+2 cores) and the report's invariants table over all runs. A second call resumes (skips done runs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from swarmlog.metrics.api import measure
+from swarmlog.metrics.report import invariants, report
+from swarmlog.sim.config import DATA_DIR
+from swarmlog.sweep import load_experiment, sweep
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("-o", "--output", default="runs/thesis")
+    ap.add_argument("-j", "--jobs", type=int, default=2)
+    args = ap.parse_args()
+    out = Path(args.output)
+    exp = load_experiment(DATA_DIR / "experiments" / "thesis.toml")
+    t0 = time.perf_counter()
+    res = sweep(exp, out, jobs=args.jobs,
+                progress=lambda k, n, row: print(f"\r{k}/{n} runs", end="", flush=True))
+    t_sweep = time.perf_counter() - t0
+    print(f"\nsweep: {res.total} runs ({res.skipped} already done, {res.done} run, {res.failed} failed) "
+          f"in {t_sweep:.1f} s")
+    t0 = time.perf_counter()
+    path = report([out], out.parent / (out.name + "-report"), jobs=args.jobs)
+    t_rep = time.perf_counter() - t0
+    print(f"report: {t_rep:.1f} s -> {path}")
+    print(f"total: {t_sweep + t_rep:.1f} s (target <= 600 s)")
+    print(invariants(measure([out], jobs=args.jobs)))
+
+
+if __name__ == "__main__":
+    main()
