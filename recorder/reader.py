@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 from mcap.exceptions import EndOfFile, McapError, RecordLengthLimitExceeded
-from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
 
 from swarmlog import SwarmlogError
 from swarmlog.recorder import codec
@@ -40,10 +40,29 @@ from swarmlog.recorder.schema import (
 MAGIC = b"\x89MCAP0\r\n"
 MAX_CHANNELS = 10_000
 MAX_SCHEMA_BYTES = 16 * 1024 * 1024
+MAX_CHUNK_BYTES = 512 * 1024 * 1024  # uncompressed; swarmlog writes 256 KiB chunks
+MAX_CHUNK_RATIO = 2000  # zstd cannot expand a chunk more than this; a bigger claim is a lie
 
 
 class RecordingError(SwarmlogError):
     """A file that is not a readable swarmlog recording."""
+
+
+def _decoding(topic: str):
+    """Turn any failure to decode a channel into one RecordingError line."""
+    def wrap(fn):
+        def inner(self):
+            try:
+                return fn(self)
+            except RecordingError:
+                raise
+            except Exception as e:  # noqa: BLE001 - a crafted file must not become a traceback
+                raise RecordingError(f"{self.path}: the {topic} channel cannot be decoded "
+                                     f"({type(e).__name__}: {e})") from None
+        inner.__name__ = fn.__name__
+        inner.__doc__ = fn.__doc__
+        return inner
+    return wrap
 
 
 @dataclass
@@ -126,6 +145,7 @@ class Recording:
 
     # -- channels, decoded on first use --
     @cached_property
+    @_decoding(ROBOTS.topic)
     def _robots(self) -> dict[str, np.ndarray]:
         raw = self._raw.get(ROBOTS.topic, [])
         n = self.n_robots
@@ -158,6 +178,7 @@ class Recording:
         })
 
     @cached_property
+    @_decoding(FSM.topic)
     def _fsm(self) -> pl.DataFrame:
         cols: dict[str, list] = {"tick": [], "robot": [], "src": [], "dst": [], "cause": []}
         for _, data in self._raw.get(FSM.topic, []):
@@ -180,6 +201,7 @@ class Recording:
         return self._fsm
 
     @cached_property
+    @_decoding(MESSAGES.topic)
     def _messages(self) -> pl.DataFrame:
         keys = ("tick", "id", "type", "sender", "addressee", "receiver", "hop", "status",
                 "sent_tick", "payload")
@@ -207,6 +229,7 @@ class Recording:
         return self._messages
 
     @cached_property
+    @_decoding(EVENTS.topic)
     def _events(self) -> pl.DataFrame:
         cols: dict[str, list] = {"tick": [], "kind": [], "robot": [], "data": []}
         for _, data in self._raw.get(EVENTS.topic, []):
@@ -228,6 +251,19 @@ class Recording:
 
 def _fail(path: Path, why: str) -> RecordingError:
     return RecordingError(f"{path}: {why}")
+
+
+def _records(reader: StreamReader, path: Path):
+    """The stream's records with chunks opened here, so a chunk that claims an absurd size is
+    refused before anything is allocated for it."""
+    for rec in reader.records:
+        if isinstance(rec, Chunk):
+            claim = rec.uncompressed_size
+            if claim > MAX_CHUNK_BYTES or claim > MAX_CHUNK_RATIO * max(len(rec.data), 1):
+                raise _fail(path, f"a chunk claims {claim:,} bytes from {len(rec.data):,}: refused")
+            yield from breakup_chunk(rec, validate_crc=True)
+        else:
+            yield rec
 
 
 def open_recording(path: str | Path) -> Recording:
@@ -259,9 +295,9 @@ def _scan(path: Path, f, size: int) -> Recording:
     metadata: dict[str, dict[str, str]] = {}
     header: Header | None = None
     complete, problem = False, ""
-    reader = StreamReader(f, validate_crcs=True, record_size_limit=max(size, 1024))
+    reader = StreamReader(f, validate_crcs=True, emit_chunks=True, record_size_limit=max(size, 1024))
     try:
-        for rec in reader.records:
+        for rec in _records(reader, path):
             if isinstance(rec, Message):
                 ch = channels.get(rec.channel_id)
                 if ch is None:

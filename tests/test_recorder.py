@@ -148,11 +148,13 @@ def test_refuses_to_overwrite(small_run):
     assert p.returncode != 0 and "exists" in p.stderr and "Traceback" not in p.stderr
 
 
-def test_killed_recording_stays_readable(tmp_path):
-    """SIGKILL at several moments: the file opens, is flagged incomplete, has its ticks."""
-    rng = np.random.default_rng(11)
+@pytest.mark.parametrize("batch", [0, 1])
+def test_killed_recording_stays_readable(tmp_path, batch):
+    """SIGKILL at 20 random moments (two batches of 10): every file opens, is flagged
+    incomplete, and holds a gapless prefix of ticks."""
+    rng = np.random.default_rng(11 + batch)
     seen_data = 0
-    for k, delay in enumerate(rng.uniform(1.0, 4.0, size=4)):
+    for k, delay in enumerate(rng.uniform(0.6, 3.0, size=10)):
         out = tmp_path / f"kill{k}.mcap"
         proc = subprocess.Popen([sys.executable, "-m", "swarmlog.cli", "record", "-q", "-o", str(out),
                                  *LONG], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -165,9 +167,10 @@ def test_killed_recording_stays_readable(tmp_path):
         ticks = rec.robot_arrays()["tick"]
         assert np.array_equal(ticks, np.arange(len(ticks)))  # a gapless prefix
         seen_data += len(ticks) > 0
-        p = swarmlog("info", str(out))
-        assert p.returncode == 0 and "INCOMPLETE" in p.stdout and "Traceback" not in p.stderr
-    assert seen_data >= 2
+        if k < 2:
+            p = swarmlog("info", str(out))
+            assert p.returncode == 0 and "INCOMPLETE" in p.stdout and "Traceback" not in p.stderr
+    assert seen_data >= 5
 
 
 def test_sigint_finishes_the_file_as_interrupted(tmp_path):
