@@ -154,10 +154,15 @@ def test_killed_recording_stays_readable(tmp_path, batch):
     incomplete, and holds a gapless prefix of ticks."""
     rng = np.random.default_rng(11 + batch)
     seen_data = 0
-    for k, delay in enumerate(rng.uniform(0.6, 3.0, size=10)):
+    for k, delay in enumerate(rng.uniform(0.0, 2.5, size=10)):
         out = tmp_path / f"kill{k}.mcap"
         proc = subprocess.Popen([sys.executable, "-m", "swarmlog.cli", "record", "-q", "-o", str(out),
                                  *LONG], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        # the random moment counts from when recording started (the config and world are
+        # flushed first), not from process start, which varies with the machine's load
+        deadline = time.time() + 60
+        while (not out.exists() or out.stat().st_size < 1000) and time.time() < deadline:
+            time.sleep(0.02)
         time.sleep(delay)
         assert proc.poll() is None, "the run ended before it could be killed"
         proc.send_signal(signal.SIGKILL)
