@@ -7,6 +7,8 @@ Per N (the thesis world at N=20, the scaled world above), for the same ticks:
 - bytes per robot-tick of the MCAP file (target <= 20);
 - decode: reading the robot-state channel into (ticks, robots) arrays / reading the same
   x, y, theta, battery arrays from a raw float32 .npy file (target <= 2 at N >= 200).
+With --live, also: recording with live streaming to a Rerun memory sink / recording without
+(target <= 1.3 at N = 20).
 """
 
 from __future__ import annotations
@@ -68,9 +70,31 @@ def decode_vs_npy(path: Path, tmp: Path) -> tuple[float, float]:
     return t_dec, t_npy
 
 
+def live_ratio(tmp: Path) -> tuple[float, float]:
+    from swarmlog.recorder.writer import record
+    from swarmlog.replay.live import LiveObserver, live_stream
+    cfg = _cfg(20)
+
+    def plain():
+        t0 = time.perf_counter()
+        record(cfg, tmp / "p.mcap", force=True)
+        return time.perf_counter() - t0
+
+    def live():
+        stream = live_stream("bench", memory=True)
+        t0 = time.perf_counter()
+        record(cfg, tmp / "l.mcap", force=True, make_observer=lambda w: LiveObserver(
+            stream, w, w["vocabulary"], cfg.run.dt, cfg.robots.count))
+        return time.perf_counter() - t0
+    a = min(plain() for _ in range(3))
+    b = min(live() for _ in range(3))
+    return a, b
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", default="20,200,1000")
+    ap.add_argument("--live", action="store_true", help="add the live-streaming row (N=20)")
     args = ap.parse_args()
     print(f"{'N':>6} {'ticks':>6} {'overhead':>9} {'x real time':>12} {'B/robot-tick':>13} "
           f"{'decode ms':>10} {'npy ms':>8} {'decode/npy':>11}")
@@ -84,6 +108,9 @@ def main() -> None:
             t_dec, t_npy = min(decode_vs_npy(tmp / "r.mcap", tmp) for _ in range(3))
             print(f"{n:>6} {done:>6} {wall / base:>9.2f} {done * 0.1 / wall:>12.1f} "
                   f"{size / (done * n):>13.2f} {t_dec * 1e3:>10.1f} {t_npy * 1e3:>8.2f} {t_dec / t_npy:>11.1f}")
+        if args.live:
+            a, b = live_ratio(tmp)
+            print(f"--live at N=20 (thesis run, memory sink): {b:.2f} s vs {a:.2f} s without, ratio {b / a:.2f}")
 
 
 if __name__ == "__main__":

@@ -147,20 +147,7 @@ class Recording:
     @cached_property
     @_decoding(ROBOTS.topic)
     def _robots(self) -> dict[str, np.ndarray]:
-        raw = self._raw.get(ROBOTS.topic, [])
-        n = self.n_robots
-        t = len(raw)
-        out = {k: np.empty((t, n), np.float32) for k in ("x", "y", "theta", "battery")}
-        out["buffer"] = np.empty((t, n), np.uint16)
-        out["state"] = np.empty((t, n), np.uint8)
-        ticks = np.empty(t, np.int64)
-        for k, (_, data) in enumerate(raw):
-            tick, x, y, th, b, buf, st = codec.decode_robot_states(data)
-            ticks[k] = tick
-            out["x"][k], out["y"][k], out["theta"][k], out["battery"][k] = x, y, th, b
-            out["buffer"][k], out["state"][k] = buf, st
-        out["tick"] = ticks
-        return out
+        return decode_robots([d for _, d in self._raw.get(ROBOTS.topic, [])], self.n_robots)
 
     def robot_arrays(self) -> dict[str, np.ndarray]:
         """Per-tick arrays of shape (ticks, robots) for x, y, theta, battery, buffer, state."""
@@ -180,22 +167,7 @@ class Recording:
     @cached_property
     @_decoding(FSM.topic)
     def _fsm(self) -> pl.DataFrame:
-        cols: dict[str, list] = {"tick": [], "robot": [], "src": [], "dst": [], "cause": []}
-        for _, data in self._raw.get(FSM.topic, []):
-            m = FsmTransitions.FromString(data)
-            cols["tick"] += [m.tick] * len(m.robot)
-            cols["robot"] += list(m.robot)
-            cols["src"] += list(m.src)
-            cols["dst"] += list(m.dst)
-            cols["cause"] += list(m.cause)
-        names = self.state_names
-        return pl.DataFrame({
-            "tick": pl.Series(cols["tick"], dtype=pl.Int64),
-            "robot": pl.Series(cols["robot"], dtype=pl.Int32),
-            "src": pl.Series([names[s] for s in cols["src"]], dtype=pl.String),
-            "dst": pl.Series([names[s] for s in cols["dst"]], dtype=pl.String),
-            "cause": pl.Series(cols["cause"], dtype=pl.String),
-        })
+        return decode_fsm([d for _, d in self._raw.get(FSM.topic, [])], self.state_names)
 
     def fsm(self) -> pl.DataFrame:
         return self._fsm
@@ -203,27 +175,7 @@ class Recording:
     @cached_property
     @_decoding(MESSAGES.topic)
     def _messages(self) -> pl.DataFrame:
-        keys = ("tick", "id", "type", "sender", "addressee", "receiver", "hop", "status",
-                "sent_tick", "payload")
-        cols: dict[str, list] = {k: [] for k in keys}
-        for _, data in self._raw.get(MESSAGES.topic, []):
-            m = Messages.FromString(data)
-            cols["tick"] += [m.tick] * len(m.id)
-            for k in keys[1:]:
-                cols[k] += list(getattr(m, k))
-        types, status = self.vocabulary["message_types"], self.vocabulary["message_status"]
-        return pl.DataFrame({
-            "tick": pl.Series(cols["tick"], dtype=pl.Int64),
-            "id": pl.Series(cols["id"], dtype=pl.Int64),
-            "type": pl.Series([types[t] for t in cols["type"]], dtype=pl.String),
-            "sender": pl.Series(cols["sender"], dtype=pl.Int32),
-            "addressee": pl.Series(cols["addressee"], dtype=pl.Int32),
-            "receiver": pl.Series(cols["receiver"], dtype=pl.Int32),
-            "hop": pl.Series(cols["hop"], dtype=pl.Int32),
-            "status": pl.Series([status[s] for s in cols["status"]], dtype=pl.String),
-            "sent_tick": pl.Series(cols["sent_tick"], dtype=pl.Int64),
-            "payload": pl.Series(cols["payload"], dtype=pl.String),
-        })
+        return decode_messages([d for _, d in self._raw.get(MESSAGES.topic, [])], self.vocabulary)
 
     def messages(self) -> pl.DataFrame:
         return self._messages
@@ -231,22 +183,86 @@ class Recording:
     @cached_property
     @_decoding(EVENTS.topic)
     def _events(self) -> pl.DataFrame:
-        cols: dict[str, list] = {"tick": [], "kind": [], "robot": [], "data": []}
-        for _, data in self._raw.get(EVENTS.topic, []):
-            m = Events.FromString(data)
-            cols["tick"] += [m.tick] * len(m.kind)
-            cols["kind"] += list(m.kind)
-            cols["robot"] += list(m.robot)
-            cols["data"] += list(m.data)
-        return pl.DataFrame({
-            "tick": pl.Series(cols["tick"], dtype=pl.Int64),
-            "kind": pl.Series(cols["kind"], dtype=pl.String),
-            "robot": pl.Series(cols["robot"], dtype=pl.Int32),
-            "data": pl.Series(cols["data"], dtype=pl.String),
-        })
+        return decode_events([d for _, d in self._raw.get(EVENTS.topic, [])])
 
     def events(self) -> pl.DataFrame:
         return self._events
+
+
+# -- channel decoders: raw message bytes -> arrays / frames (also used by live streaming) --
+def decode_robots(raw: list[bytes], n: int) -> dict[str, np.ndarray]:
+    t = len(raw)
+    out = {k: np.empty((t, n), np.float32) for k in ("x", "y", "theta", "battery")}
+    out["buffer"] = np.empty((t, n), np.uint16)
+    out["state"] = np.empty((t, n), np.uint8)
+    ticks = np.empty(t, np.int64)
+    for k, data in enumerate(raw):
+        tick, x, y, th, b, buf, st = codec.decode_robot_states(data)
+        ticks[k] = tick
+        out["x"][k], out["y"][k], out["theta"][k], out["battery"][k] = x, y, th, b
+        out["buffer"][k], out["state"][k] = buf, st
+    out["tick"] = ticks
+    return out
+
+
+def decode_fsm(raw: list[bytes], names: list[str]) -> pl.DataFrame:
+    cols: dict[str, list] = {"tick": [], "robot": [], "src": [], "dst": [], "cause": []}
+    for data in raw:
+        m = FsmTransitions.FromString(data)
+        cols["tick"] += [m.tick] * len(m.robot)
+        cols["robot"] += list(m.robot)
+        cols["src"] += list(m.src)
+        cols["dst"] += list(m.dst)
+        cols["cause"] += list(m.cause)
+    return pl.DataFrame({
+        "tick": pl.Series(cols["tick"], dtype=pl.Int64),
+        "robot": pl.Series(cols["robot"], dtype=pl.Int32),
+        "src": pl.Series([names[s] for s in cols["src"]], dtype=pl.String),
+        "dst": pl.Series([names[s] for s in cols["dst"]], dtype=pl.String),
+        "cause": pl.Series(cols["cause"], dtype=pl.String),
+    })
+
+
+_MSG_KEYS = ("tick", "id", "type", "sender", "addressee", "receiver", "hop", "status", "sent_tick",
+             "payload")
+
+
+def decode_messages(raw: list[bytes], vocabulary: dict) -> pl.DataFrame:
+    cols: dict[str, list] = {k: [] for k in _MSG_KEYS}
+    for data in raw:
+        m = Messages.FromString(data)
+        cols["tick"] += [m.tick] * len(m.id)
+        for k in _MSG_KEYS[1:]:
+            cols[k] += list(getattr(m, k))
+    types, status = vocabulary["message_types"], vocabulary["message_status"]
+    return pl.DataFrame({
+        "tick": pl.Series(cols["tick"], dtype=pl.Int64),
+        "id": pl.Series(cols["id"], dtype=pl.Int64),
+        "type": pl.Series([types[t] for t in cols["type"]], dtype=pl.String),
+        "sender": pl.Series(cols["sender"], dtype=pl.Int32),
+        "addressee": pl.Series(cols["addressee"], dtype=pl.Int32),
+        "receiver": pl.Series(cols["receiver"], dtype=pl.Int32),
+        "hop": pl.Series(cols["hop"], dtype=pl.Int32),
+        "status": pl.Series([status[s] for s in cols["status"]], dtype=pl.String),
+        "sent_tick": pl.Series(cols["sent_tick"], dtype=pl.Int64),
+        "payload": pl.Series(cols["payload"], dtype=pl.String),
+    })
+
+
+def decode_events(raw: list[bytes]) -> pl.DataFrame:
+    cols: dict[str, list] = {"tick": [], "kind": [], "robot": [], "data": []}
+    for data in raw:
+        m = Events.FromString(data)
+        cols["tick"] += [m.tick] * len(m.kind)
+        cols["kind"] += list(m.kind)
+        cols["robot"] += list(m.robot)
+        cols["data"] += list(m.data)
+    return pl.DataFrame({
+        "tick": pl.Series(cols["tick"], dtype=pl.Int64),
+        "kind": pl.Series(cols["kind"], dtype=pl.String),
+        "robot": pl.Series(cols["robot"], dtype=pl.Int32),
+        "data": pl.Series(cols["data"], dtype=pl.String),
+    })
 
 
 def _fail(path: Path, why: str) -> RecordingError:

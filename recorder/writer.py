@@ -168,8 +168,12 @@ class RecordResult:
 
 def record(cfg: Config, path: str | Path, force: bool = False,
            progress: Callable[[int, int], None] | None = None,
-           observers: tuple[Callable[[TickOutput], None], ...] = ()) -> RecordResult:
-    """Run `cfg` and write it to `path`. Ctrl-C ends the file cleanly as `interrupted`."""
+           observers: tuple[Callable[[TickOutput], None], ...] = (),
+           make_observer: Callable[[dict], Callable[[TickOutput], None]] | None = None) -> RecordResult:
+    """Run `cfg` and write it to `path`. Ctrl-C ends the file cleanly as `interrupted`.
+
+    Observers see every tick's output after it is written; `make_observer(world_record)` builds
+    one from the world message (what live streaming needs). They never change the recording."""
     path = Path(path)
     if path.exists() and not force:
         raise SwarmlogError(f"{path} exists: pass --force to overwrite it")
@@ -177,6 +181,8 @@ def record(cfg: Config, path: str | Path, force: bool = False,
         raise SwarmlogError(f"{path.parent}: no such directory")
     t0 = time.perf_counter()
     sim = Simulation(cfg)
+    if make_observer is not None:
+        observers = (*observers, make_observer(world_record(sim.world, cfg)))
     outcome, last = "", -1
     stop = threading.Event()
     previous = None
@@ -196,6 +202,9 @@ def record(cfg: Config, path: str | Path, force: bool = False,
                     break
             outcome = sim.outcome if sim.done else "interrupted"
             w.finish(outcome, max(last, 0))
+        for ob in observers:
+            if hasattr(ob, "close"):
+                ob.close()
     finally:
         if previous is not None:
             signal.signal(signal.SIGINT, previous)

@@ -19,8 +19,10 @@ import json
 from dataclasses import dataclass
 
 import numpy as np
+import polars as pl
 import rerun as rr
 import rerun.blueprint as rrb
+import rerun.blueprint.components as rrbc
 
 from swarmlog.recorder.reader import Recording
 from swarmlog.replay.style import (
@@ -43,6 +45,7 @@ class ReplayOptions:
     every: int = 1
     trails: bool = True
     messages: bool = True
+    follow: int | None = None  # also send /world/follow: a frame that moves with this robot
 
 
 def _times(ticks: np.ndarray, dt: float) -> list:
@@ -50,10 +53,37 @@ def _times(ticks: np.ndarray, dt: float) -> list:
             rr.TimeColumn("sim_time", duration=ticks.astype(np.float64) * dt)]
 
 
-def blueprint() -> rrb.Blueprint:
+@dataclass(frozen=True)
+class Playback:
+    """Viewer playback settings carried by the blueprint's time panel."""
+
+    rate: float | None = None  # playback speed (1 = real time)
+    loop: bool = False
+    paused: bool = False
+    start: float | None = None  # seconds: the time selection starts here (Rerun 0.41 has no
+    end: float | None = None    # blueprint setting for the playhead itself)
+    follow: int | None = None  # a view centred on this robot
+
+
+def blueprint(pb: Playback | None = None) -> rrb.Blueprint:
+    pb = pb or Playback()
+    arena = [rrb.Spatial2DView(origin="/world", name="arena")]
+    if pb.follow is not None:
+        arena.append(rrb.Spatial2DView(origin="/world/follow", contents="/world/**",
+                                       name=f"following robot {pb.follow}"))
+    panel: dict = {"timeline": "sim_time"}
+    if pb.rate is not None:
+        panel["playback_speed"] = pb.rate
+    if pb.paused:
+        panel["play_state"] = "paused"
+    if pb.start is not None:
+        end = pb.end if pb.end is not None else pb.start
+        panel["time_selection"] = rrbc.AbsoluteTimeRange(int(pb.start * 1e9), int(max(end, pb.start) * 1e9))
+    if pb.loop:
+        panel["loop_mode"] = "selection" if pb.start is not None else "all"
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial2DView(origin="/world", name="arena"),
+            rrb.Vertical(*arena) if len(arena) > 1 else arena[0],
             rrb.Vertical(
                 rrb.TimeSeriesView(origin="/plots/battery", name="battery"),
                 rrb.TimeSeriesView(origin="/plots/buffer", name="buffer"),
@@ -63,7 +93,7 @@ def blueprint() -> rrb.Blueprint:
             ),
             column_shares=[3, 2],
         ),
-        rrb.TimePanel(timeline="sim_time"),
+        rrb.TimePanel(**panel),
         collapse_panels=False,
     )
 
@@ -86,173 +116,221 @@ def send_static(stream: rr.RecordingStream, world: dict) -> None:
                    static=True)
 
 
-def _changes(rows: list[tuple[int, np.ndarray]], tick_lo: int, tick_hi: int):
-    return [(t, v) for t, v in rows if tick_lo <= t <= tick_hi]
+@dataclass
+class Batch:
+    """Consecutive ticks of a run at full resolution: the unit the drawer draws."""
+
+    ticks: np.ndarray
+    arrays: dict  # x, y, theta, battery, buffer, state: (ticks, robots)
+    events: pl.DataFrame
+    messages: pl.DataFrame
 
 
-def send_world_changes(stream, rec: Recording, ticks: np.ndarray, opts: ReplayOptions) -> None:
-    """Visited cells and remaining blobs, re-sent at the ticks where they change."""
-    world, dt = rec.world, rec.dt
-    lo, hi = int(ticks[0]), int(ticks[-1])
-    ev = rec.events()
-    g, c = world["grid"], world["cell"]
-    visits = ev.filter(ev["kind"] == "cell_visited")
-    cells_by_tick: dict[int, list[int]] = {}
-    for t, d in zip(visits["tick"].to_list(), visits["data"].to_list(), strict=True):
-        cells_by_tick.setdefault(t, []).append(json.loads(d)["cell"])
-    visited: list[int] = []
-    snap_t, centres = [], []
-    for t in sorted(cells_by_tick):
-        visited += cells_by_tick[t]
-        if lo <= t <= hi:
-            ids = np.array(visited)
+class Drawer:
+    """Draws batches of a run into a Rerun stream, in order. Replay sends the whole run as one
+    batch; live streaming sends a batch every few ticks. State carried between batches: visited
+    cells, remaining blobs, deposit totals, last state per robot, trail history."""
+
+    def __init__(self, stream: rr.RecordingStream, world: dict, state_names: list[str], dt: float,
+                 opts: ReplayOptions, n_robots: int):
+        self.stream, self.world, self.names, self.dt, self.opts = stream, world, state_names, dt, opts
+        self.n = n_robots
+        robots = np.arange(n_robots) if opts.robots is None else np.array(sorted(set(opts.robots)))
+        if len(robots) and (robots.min() < 0 or robots.max() >= n_robots):
+            raise ValueError(f"--robots: ids go from 0 to {n_robots - 1}")
+        self.robots = robots
+        self.palette = pack_rgba(state_palette(state_names))
+        self.radius = float(world["robot_radius"])
+        g, c = world["grid"], world["cell"]
+        self.grid, self.cell = g, c
+        self.visited: list[int] = []
+        blobs = world["blobs"]
+        self.blob_index = {b["cell"]: k for k, b in enumerate(blobs)}
+        self.blob_xy = np.array([[b["x"], b["y"]] for b in blobs], dtype=np.float32).reshape(-1, 2)
+        self.blob_rgba = pack_rgba(np.array([(*BLOB_COLOURS.get(b["colour"], FALLBACK), 255)
+                                             for b in blobs], np.uint8).reshape(-1, 4))
+        self.blob_alive = np.ones(len(blobs), bool)
+        self.blobs_sent = False
+        self.deposits = {"gatherer": 0, "relayer": 0}
+        self.last_state = np.full(n_robots, -1, np.int16)
+        self.rows_seen = 0  # full-resolution rows drawn so far (for --every across batches)
+        self.trail_tail = np.zeros((0, n_robots, 2), np.float32)
+        self.ticks_sent = 0
+        send_static(stream, world)
+
+    def _window(self, ticks: np.ndarray) -> np.ndarray:
+        lo = -np.inf if self.opts.start is None else round(self.opts.start / self.dt)
+        hi = np.inf if self.opts.end is None else round(self.opts.end / self.dt)
+        return (ticks >= lo) & (ticks <= hi)
+
+    def send(self, b: Batch) -> None:
+        keep = self._window(b.ticks)
+        if not keep.any():
+            return
+        rows_all = np.flatnonzero(keep)
+        lo, hi = int(b.ticks[rows_all[0]]), int(b.ticks[rows_all[-1]])
+        k = max(1, self.opts.every)
+        global_rows = self.rows_seen + np.arange(len(rows_all))
+        rows = rows_all[global_rows % k == 0]
+        self.rows_seen += len(rows_all)
+        ev = b.events.filter((pl.col("tick") >= lo) & (pl.col("tick") <= hi))
+        self._world_changes(ev, lo)
+        if len(rows):
+            self._robots(b.ticks[rows], {key: v[rows] for key, v in b.arrays.items()})
+            self.ticks_sent += len(rows)
+        if self.opts.messages:
+            self._messages(b, lo, hi)
+        self._events(ev)
+
+    # -- pieces --
+    def _world_changes(self, ev: pl.DataFrame, first_tick: int) -> None:
+        st, dt, g, c = self.stream, self.dt, self.grid, self.cell
+        visits = ev.filter(pl.col("kind") == "cell_visited")
+        snap_t, centres = [], []
+        for t, d in zip(visits["tick"].to_list(), visits["data"].to_list(), strict=True):
+            self.visited.append(json.loads(d)["cell"])
+            ids = np.array(self.visited)
+            if snap_t and snap_t[-1] == t:
+                snap_t.pop()
+                centres.pop()
             snap_t.append(t)
             centres.append(np.stack([(ids % g + 0.5) * c, (ids // g + 0.5) * c], 1))
-    if snap_t:
-        lengths = [len(x) for x in centres]
-        allc = np.concatenate(centres).astype(np.float32)
-        stream.send_columns("/world/cells/visited", indexes=_times(np.array(snap_t), dt),
+        if snap_t:
+            allc = np.concatenate(centres).astype(np.float32)
+            st.send_columns("/world/cells/visited", indexes=_times(np.array(snap_t), dt),
                             columns=rr.Boxes2D.columns(
                                 centers=allc, half_sizes=np.full_like(allc, c / 2 * 0.96),
-                                colors=np.full(len(allc), 0xB4DCF03C, np.uint32)).partition(lengths))
-    blobs = world["blobs"]
-    bcell = {b["cell"]: k for k, b in enumerate(blobs)}
-    bxy = np.array([[b["x"], b["y"]] for b in blobs], dtype=np.float32).reshape(-1, 2)
-    bcol = np.array([(*BLOB_COLOURS.get(b["colour"], FALLBACK), 255) for b in blobs], np.uint8).reshape(-1, 4)
-    sensed = ev.filter(ev["kind"] == "blob_sensed")
-    gone_at = {}
-    for t, d in zip(sensed["tick"].to_list(), sensed["data"].to_list(), strict=True):
-        gone_at.setdefault(t, []).append(bcell[json.loads(d)["cell"]])
-    alive = np.ones(len(blobs), bool)
-    snap_t, idx = [], []
-    for t in sorted(gone_at):
-        if t < lo:
-            alive[gone_at[t]] = False
-    snap_t.append(lo)
-    idx.append(np.flatnonzero(alive))
-    for t in sorted(gone_at):
-        if lo <= t <= hi:
-            alive[gone_at[t]] = False
+                                colors=np.full(len(allc), 0xB4DCF03C, np.uint32)).partition(
+                                    [len(x) for x in centres]))
+        sensed = ev.filter(pl.col("kind") == "blob_sensed")
+        snap_t, idx = [], []
+        if not self.blobs_sent:
+            snap_t.append(first_tick)
+            idx.append(np.flatnonzero(self.blob_alive))
+            self.blobs_sent = True
+        for t, d in zip(sensed["tick"].to_list(), sensed["data"].to_list(), strict=True):
+            self.blob_alive[self.blob_index[json.loads(d)["cell"]]] = False
+            if snap_t and snap_t[-1] == t:
+                snap_t.pop()
+                idx.pop()
             snap_t.append(t)
-            idx.append(np.flatnonzero(alive))
-    sel = np.concatenate(idx) if idx else np.zeros(0, int)
-    stream.send_columns("/world/blobs", indexes=_times(np.array(snap_t), dt),
-                        columns=rr.Points2D.columns(positions=bxy[sel], radii=np.full(len(sel), 0.12, np.float32),
-                                                    colors=pack_rgba(bcol[sel])).partition([len(i) for i in idx]))
+            idx.append(np.flatnonzero(self.blob_alive))
+        if snap_t:
+            sel = np.concatenate(idx).astype(np.int64)
+            st.send_columns("/world/blobs", indexes=_times(np.array(snap_t), dt),
+                            columns=rr.Points2D.columns(
+                                positions=self.blob_xy[sel], radii=np.full(len(sel), 0.12, np.float32),
+                                colors=self.blob_rgba[sel]).partition([len(i) for i in idx]))
 
-
-def send_robots(stream, ticks: np.ndarray, a: dict, names: list[str], robots: np.ndarray,
-                radius: float, dt: float, trails: bool, start_row: int = 0) -> None:
-    """Per-tick robot columns: pose, heading, colour by state, labels, battery, buffer, state."""
-    palette = pack_rgba(state_palette(names))
-    times = _times(ticks, dt)
-    for i in robots.tolist():
-        xy = np.stack([a["x"][:, i], a["y"][:, i]], 1)
-        st = a["state"][:, i]
-        th = a["theta"][:, i]
-        path = f"/world/robots/{i}"
-        stream.send_columns(path, indexes=times, columns=rr.Points2D.columns(
-            positions=xy, colors=palette[st], radii=np.full(len(st), radius, np.float32)))
-        ch = np.flatnonzero(np.diff(st.astype(np.int16), prepend=-1))
-        labels = [f"{i} {ROLE_OF_STATE.get(names[s], names[s])}" for s in st[ch].tolist()]
-        stream.send_columns(path, indexes=_times(ticks[ch], dt),
-                            columns=rr.Points2D.columns(labels=labels))
-        stream.send_columns(f"/states/{i}", indexes=_times(ticks[ch], dt),
-                            columns=rr.StateChange.columns(state=[names[s] for s in st[ch].tolist()]))
-        vec = np.stack([np.cos(th), np.sin(th)], 1) * (radius * 1.8)
-        stream.send_columns(f"{path}/heading", indexes=times, columns=rr.Arrows2D.columns(
-            origins=xy, vectors=vec.astype(np.float32), colors=palette[st]))
-        stream.send_columns(f"/plots/battery/{i}", indexes=times,
+    def _robots(self, ticks: np.ndarray, a: dict) -> None:
+        st, dt, names, radius = self.stream, self.dt, self.names, self.radius
+        times = _times(ticks, dt)
+        trails = self.opts.trails
+        if trails:
+            hist = np.concatenate([self.trail_tail, np.stack([a["x"], a["y"]], 2)], 0)
+            span = max(2, int(TRAIL_SECONDS / dt / max(1, self.opts.every)))
+            self.trail_tail = hist[-span:]
+        f = self.opts.follow
+        if f is not None:
+            if not 0 <= f < self.n:
+                raise ValueError(f"--follow: ids go from 0 to {self.n - 1}")
+            xyz = np.stack([a["x"][:, f], a["y"][:, f], np.zeros(len(ticks), np.float32)], 1)
+            st.send_columns("/world/follow", indexes=times, columns=rr.Transform3D.columns(translation=xyz))
+        for i in self.robots.tolist():
+            xy = np.stack([a["x"][:, i], a["y"][:, i]], 1)
+            s = a["state"][:, i]
+            path = f"/world/robots/{i}"
+            st.send_columns(path, indexes=times, columns=rr.Points2D.columns(
+                positions=xy, colors=self.palette[s], radii=np.full(len(s), radius, np.float32)))
+            ch = np.flatnonzero(np.diff(s.astype(np.int16), prepend=self.last_state[i]))
+            self.last_state[i] = s[-1]
+            if len(ch):
+                labels = [f"{i} {ROLE_OF_STATE.get(names[v], names[v])}" for v in s[ch].tolist()]
+                st.send_columns(path, indexes=_times(ticks[ch], dt), columns=rr.Points2D.columns(labels=labels))
+                st.send_columns(f"/states/{i}", indexes=_times(ticks[ch], dt),
+                                columns=rr.StateChange.columns(state=[names[v] for v in s[ch].tolist()]))
+            th = a["theta"][:, i]
+            vec = np.stack([np.cos(th), np.sin(th)], 1) * (radius * 1.8)
+            st.send_columns(f"{path}/heading", indexes=times, columns=rr.Arrows2D.columns(
+                origins=xy, vectors=vec.astype(np.float32), colors=self.palette[s]))
+            st.send_columns(f"/plots/battery/{i}", indexes=times,
                             columns=rr.Scalars.columns(scalars=a["battery"][:, i].astype(np.float64)))
-        stream.send_columns(f"/plots/buffer/{i}", indexes=times,
+            st.send_columns(f"/plots/buffer/{i}", indexes=times,
                             columns=rr.Scalars.columns(scalars=a["buffer"][:, i].astype(np.float64)))
-        if trails and len(ticks) > 1:
-            step = max(1, int(round(1.0 / dt / max(1, (ticks[1] - ticks[0])))))
-            span = max(2, int(TRAIL_SECONDS / dt / max(1, ticks[1] - ticks[0])))
-            rows = np.arange(0, len(ticks), step)
-            strips = [xy[max(0, r - span): r + 1: max(1, step // 2)] for r in rows]
-            stream.send_columns(f"{path}/trail", indexes=_times(ticks[rows], dt),
-                                columns=rr.LineStrips2D.columns(
-                                    strips=strips, radii=np.full(len(rows), 0.01, np.float32),
-                                    colors=np.full(len(rows), 0x7F7F7F80, np.uint32)))
+            if trails:
+                self._trail(i, ticks, hist[:, i], len(hist) - len(ticks))
 
-
-def send_messages(stream, rec: Recording, a: dict, row_of_tick: dict, lo: int, hi: int,
-                  robots: set[int] | None) -> None:
-    msgs = rec.messages()
-    d = msgs.filter((msgs["status"] == "delivered") & (msgs["tick"] >= lo) & (msgs["tick"] <= hi))
-    if robots is not None:
-        d = d.filter(d["sender"].is_in(list(robots)) | d["receiver"].is_in(list(robots)))
-    x_all, y_all = a["x_full"], a["y_full"]
-    for mtype in sorted(set(d["type"].to_list())):
-        sub = d.filter(d["type"] == mtype).sort("tick")
-        t = sub["tick"].to_numpy()
-        s, r = sub["sender"].to_numpy(), sub["receiver"].to_numpy()
-        rows = np.array([row_of_tick[v] for v in t.tolist()])
-        o = np.stack([x_all[rows, s], y_all[rows, s]], 1)
-        v = np.stack([x_all[rows, r], y_all[rows, r]], 1) - o
-        uniq, counts = np.unique(t, return_counts=True)
-        colour = (*MESSAGE_COLOURS.get(mtype, FALLBACK), 200)
-        stream.send_columns(f"/world/messages/{mtype}", indexes=_times(uniq, rec.dt),
-                            columns=rr.Arrows2D.columns(
-                                origins=o.astype(np.float32), vectors=v.astype(np.float32),
-                                colors=np.full(len(t), pack_rgba(np.array([colour], np.uint8))[0], np.uint32),
-                                radii=np.full(len(t), 0.015, np.float32)).partition(counts))
-
-
-def send_events(stream, rec: Recording, lo: int, hi: int) -> None:
-    ev = rec.events()
-    ev = ev.filter((ev["tick"] >= lo) & (ev["tick"] <= hi)).sort("tick")
-    if not ev.height:
-        return
-    texts = [f"{k} robot {r} {d}" if r >= 0 else f"{k} {d}"
-             for k, r, d in zip(ev["kind"].to_list(), ev["robot"].to_list(), ev["data"].to_list(),
-                                strict=True)]
-    levels = ["WARN" if k in ("robot_dead", "data_lost", "stuck", "handoff_failed") else "INFO"
-              for k in ev["kind"].to_list()]
-    t = ev["tick"].to_numpy()
-    uniq, counts = np.unique(t, return_counts=True)
-    stream.send_columns("/events", indexes=_times(uniq, rec.dt),
-                        columns=rr.TextLog.columns(text=texts, level=levels).partition(counts))
-    dep = ev.filter(ev["kind"] == "deposit")
-    for role in ("gatherer", "relayer"):
-        rows = [(tk, json.loads(d)["units"]) for tk, d in zip(dep["tick"].to_list(), dep["data"].to_list(), strict=True)
-                if json.loads(d)["role"] == role]
+    def _trail(self, i: int, ticks: np.ndarray, hist: np.ndarray, offset: int) -> None:
+        per_s = max(1, int(round(1.0 / self.dt / max(1, self.opts.every))))
+        span = max(2, int(TRAIL_SECONDS / self.dt / max(1, self.opts.every)))
+        rows = [r for r in range(len(ticks)) if int(ticks[r]) % (per_s * max(1, self.opts.every)) == 0]
         if not rows:
-            continue
-        tk = np.array([r[0] for r in rows])
-        cum = np.cumsum([r[1] for r in rows]).astype(np.float64)
-        stream.send_columns(f"/plots/deposits/{role}", indexes=_times(tk, rec.dt),
-                            columns=rr.Scalars.columns(scalars=cum))
+            return
+        strips = [hist[max(0, offset + r - span): offset + r + 1: max(1, per_s // 2)] for r in rows]
+        self.stream.send_columns(f"/world/robots/{i}/trail", indexes=_times(ticks[rows], self.dt),
+                                 columns=rr.LineStrips2D.columns(
+                                     strips=strips, radii=np.full(len(rows), 0.01, np.float32),
+                                     colors=np.full(len(rows), 0x7F7F7F80, np.uint32)))
+
+    def _messages(self, b: Batch, lo: int, hi: int) -> None:
+        msgs = b.messages
+        d = msgs.filter((pl.col("status") == "delivered") & (pl.col("tick") >= lo) & (pl.col("tick") <= hi))
+        if self.opts.robots is not None:
+            keep = self.robots.tolist()
+            d = d.filter(pl.col("sender").is_in(keep) | pl.col("receiver").is_in(keep))
+        if not d.height:
+            return
+        row_of_tick = {int(t): k for k, t in enumerate(b.ticks.tolist())}
+        x_all, y_all = b.arrays["x"], b.arrays["y"]
+        for mtype in sorted(set(d["type"].to_list())):
+            sub = d.filter(pl.col("type") == mtype).sort("tick")
+            t = sub["tick"].to_numpy()
+            s, r = sub["sender"].to_numpy(), sub["receiver"].to_numpy()
+            rows = np.array([row_of_tick[v] for v in t.tolist()])
+            o = np.stack([x_all[rows, s], y_all[rows, s]], 1)
+            v = np.stack([x_all[rows, r], y_all[rows, r]], 1) - o
+            uniq, counts = np.unique(t, return_counts=True)
+            colour = pack_rgba(np.array([(*MESSAGE_COLOURS.get(mtype, FALLBACK), 200)], np.uint8))[0]
+            self.stream.send_columns(f"/world/messages/{mtype}", indexes=_times(uniq, self.dt),
+                                     columns=rr.Arrows2D.columns(
+                                         origins=o.astype(np.float32), vectors=v.astype(np.float32),
+                                         colors=np.full(len(t), colour, np.uint32),
+                                         radii=np.full(len(t), 0.015, np.float32)).partition(counts))
+
+    def _events(self, ev: pl.DataFrame) -> None:
+        if not ev.height:
+            return
+        ev = ev.sort("tick", maintain_order=True)
+        kinds = ev["kind"].to_list()
+        texts = [f"{k} robot {r} {d}" if r >= 0 else f"{k} {d}"
+                 for k, r, d in zip(kinds, ev["robot"].to_list(), ev["data"].to_list(), strict=True)]
+        levels = ["WARN" if k in ("robot_dead", "data_lost", "stuck", "handoff_failed") else "INFO"
+                  for k in kinds]
+        uniq, counts = np.unique(ev["tick"].to_numpy(), return_counts=True)
+        self.stream.send_columns("/events", indexes=_times(uniq, self.dt),
+                                 columns=rr.TextLog.columns(text=texts, level=levels).partition(counts))
+        dep = ev.filter(pl.col("kind") == "deposit")
+        per_role: dict[str, tuple[list, list]] = {"gatherer": ([], []), "relayer": ([], [])}
+        for tk, d in zip(dep["tick"].to_list(), dep["data"].to_list(), strict=True):
+            info = json.loads(d)
+            self.deposits[info["role"]] += int(info["units"])
+            per_role[info["role"]][0].append(tk)
+            per_role[info["role"]][1].append(float(self.deposits[info["role"]]))
+        for role, (tk, cum) in per_role.items():
+            if tk:
+                self.stream.send_columns(f"/plots/deposits/{role}", indexes=_times(np.array(tk), self.dt),
+                                         columns=rr.Scalars.columns(scalars=np.array(cum)))
 
 
 def send_recording(stream: rr.RecordingStream, rec: Recording, opts: ReplayOptions) -> dict:
-    """Everything of one recording into `stream`. Returns what was sent (for messages)."""
-    a_full = rec.robot_arrays()
-    all_ticks = a_full["tick"]
-    if not len(all_ticks):
+    """Everything of one recording into `stream`, as one batch."""
+    a = rec.robot_arrays()
+    if not len(a["tick"]):
         raise ValueError("the recording holds no ticks")
-    dt = rec.dt
-    lo = 0 if opts.start is None else int(round(opts.start / dt))
-    hi = int(all_ticks[-1]) if opts.end is None else int(round(opts.end / dt))
-    rows = np.flatnonzero((all_ticks >= lo) & (all_ticks <= hi))
-    if not len(rows):
+    drawer = Drawer(stream, rec.world, rec.state_names, rec.dt, opts, rec.n_robots)
+    window = drawer._window(a["tick"])
+    if not window.any():
         raise ValueError(f"no ticks between {opts.start} s and {opts.end} s")
-    rows = rows[:: max(1, opts.every)]
-    a = {k: a_full[k][rows] for k in ("x", "y", "theta", "battery", "buffer", "state")}
-    ticks = all_ticks[rows]
-    n = rec.n_robots
-    robots = np.arange(n) if opts.robots is None else np.array(sorted(set(opts.robots)))
-    if len(robots) and (robots.min() < 0 or robots.max() >= n):
-        raise ValueError(f"--robots: ids go from 0 to {n - 1}")
-    send_static(stream, rec.world)
-    send_world_changes(stream, rec, ticks, opts)
-    send_robots(stream, ticks, a, rec.state_names, robots, float(rec.world["robot_radius"]), dt,
-                opts.trails)
-    if opts.messages:
-        row_of_tick = {int(t): k for k, t in enumerate(all_ticks.tolist())}
-        full = {"x_full": a_full["x"], "y_full": a_full["y"]}
-        send_messages(stream, rec, full, row_of_tick, int(ticks[0]), int(ticks[-1]),
-                      None if opts.robots is None else set(robots.tolist()))
-    send_events(stream, rec, int(ticks[0]), int(ticks[-1]))
-    return {"ticks": len(ticks), "robots": len(robots)}
+    arrays = {k: a[k] for k in ("x", "y", "theta", "battery", "buffer", "state")}
+    drawer.send(Batch(a["tick"], arrays, rec.events(), rec.messages()))
+    return {"ticks": drawer.ticks_sent, "robots": len(drawer.robots)}

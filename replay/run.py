@@ -9,7 +9,7 @@ import rerun as rr
 
 from swarmlog import SwarmlogError
 from swarmlog.recorder.reader import open_recording
-from swarmlog.replay.entities import ReplayOptions, blueprint, send_recording
+from swarmlog.replay.entities import Playback, ReplayOptions, blueprint, send_recording
 
 APP_ID = "swarmlog"
 
@@ -21,12 +21,15 @@ def _stream(rec) -> rr.RecordingStream:
 
 def replay(path: str | Path, save: str | Path | None = None, serve: bool = False,
            connect: str | None = None, opts: ReplayOptions | None = None,
-           on_serving=None) -> dict:
+           on_serving=None, playback: Playback | None = None) -> dict:
     """Replay `path`. Exactly one of save / serve / connect, or none to spawn a viewer."""
     opts = opts or ReplayOptions()
     rec = open_recording(path)
     stream = _stream(rec)
-    bp = blueprint()
+    pb = playback or Playback()
+    if pb.start is not None and pb.end is None:
+        pb = Playback(pb.rate, pb.loop, pb.paused, pb.start, rec.duration, pb.follow)
+    bp = blueprint(pb)
     if save is not None:
         save = Path(save)
         if not save.parent.exists():

@@ -17,6 +17,22 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
 _state = {"debug": False}
 
 
+class _Pacer:
+    """--realtime without --live: sleep so simulated time runs at FACTOR x wall time."""
+
+    def __init__(self, dt: float, factor: float):
+        import time
+        self.dt, self.factor, self.t0, self.first = dt, factor, time.perf_counter(), None
+
+    def __call__(self, out) -> None:
+        import time
+        if self.first is None:
+            self.first = out.tick
+        ahead = (out.tick - self.first + 1) * self.dt / self.factor - (time.perf_counter() - self.t0)
+        if ahead > 0:
+            time.sleep(ahead)
+
+
 def _fail(err: BaseException) -> None:
     if _state["debug"]:
         traceback.print_exception(err)
@@ -47,15 +63,34 @@ def record(
     set_: Annotated[list[str] | None, typer.Option("--set", help="Override a key: --set robots.count=14 (repeatable).")] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing file.")] = False,
     quiet: Annotated[bool, typer.Option("-q", "--quiet", help="No progress bar.")] = False,
+    live: Annotated[bool, typer.Option("--live", help="Stream to a Rerun viewer while recording (spawned, or --connect / --serve).")] = False,
+    connect: Annotated[str | None, typer.Option("--connect", help="With --live: a running viewer's address.")] = None,
+    serve: Annotated[bool, typer.Option("--serve", help="With --live: serve Rerun's web viewer.")] = False,
+    realtime: Annotated[float | None, typer.Option("--realtime", min=0.001, help="Pace the simulation to FACTOR x real time (1 = real time).")] = None,
 ) -> None:
     """Run one simulation and write it to one MCAP file."""
     from swarmlog.recorder.writer import record as do_record
-    from swarmlog.sim.config import load_config
+    from swarmlog.sim.config import config_hash, load_config
     try:
         cfg = load_config(scenario, set_ or [], seed)
         out = output or Path(f"{cfg.name}-s{cfg.run.seed}.mcap")
+        make = None
+        if (connect or serve) and not live:
+            raise SwarmlogError("--connect and --serve go with --live")
+        if live or realtime:
+            from swarmlog.replay.live import LiveObserver, live_stream
+            stream = None
+            if live:
+                stream = live_stream(f"{config_hash(cfg)}-s{cfg.run.seed}", serve=serve, connect=connect,
+                                     on_serving=lambda url: typer.echo(f"serving: open http://localhost:9090/?url={url}"))
+
+            def make(world: dict):
+                if stream is None:  # pacing only
+                    return _Pacer(cfg.run.dt, realtime)
+                return LiveObserver(stream, world, world["vocabulary"], cfg.run.dt, cfg.robots.count,
+                                    realtime=realtime)
         if quiet or not sys.stderr.isatty():
-            res = do_record(cfg, out, force=force)
+            res = do_record(cfg, out, force=force, make_observer=make)
         else:
             from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
             with Progress(TextColumn("[bold]recording"), BarColumn(),
@@ -65,7 +100,7 @@ def record(
 
                 def progress(tick: int, max_ticks: int) -> None:
                     bar.update(task, completed=tick, total=max_ticks, sim=tick * cfg.run.dt)
-                res = do_record(cfg, out, force=force, progress=progress)
+                res = do_record(cfg, out, force=force, progress=progress, make_observer=make)
     except SwarmlogError as e:
         _fail(e)
     typer.echo(f"{res.outcome}: {res.sim_seconds:.1f} s simulated in {res.wall_seconds:.2f} s "
@@ -173,6 +208,11 @@ def replay(
     every: Annotated[int, typer.Option("--every", min=1, help="Keep one tick in K of the per-tick data.")] = 1,
     no_trails: Annotated[bool, typer.Option("--no-trails", help="Do not draw trails.")] = False,
     no_messages: Annotated[bool, typer.Option("--no-messages", help="Do not draw message arrows.")] = False,
+    rate: Annotated[float | None, typer.Option("--rate", min=0.001, help="Playback speed (2 = twice real time).")] = None,
+    loop: Annotated[bool, typer.Option("--loop", help="Loop the playback.")] = False,
+    paused: Annotated[bool, typer.Option("--paused", help="Open paused.")] = False,
+    play_from: Annotated[float | None, typer.Option("--start", help="Select the time from S seconds on (the viewer starts there).")] = None,
+    follow: Annotated[int | None, typer.Option("--follow", help="Add a view that follows this robot.")] = None,
 ) -> None:
     """Replay a recording into the Rerun viewer (spawned, served, connected) or an .rrd file."""
     from swarmlog.replay import replay as do_replay
@@ -186,9 +226,11 @@ def replay(
                 ids = tuple(int(v) for v in robots.split(",") if v.strip())
             except ValueError:
                 raise SwarmlogError(f"--robots {robots!r}: expected ids like 1,3,5") from None
+        from swarmlog.replay.entities import Playback
         opts = ReplayOptions(start=start, end=end, robots=ids, every=every, trails=not no_trails,
-                             messages=not no_messages)
-        info = do_replay(recording, save=save, serve=serve, connect=connect, opts=opts,
+                             messages=not no_messages, follow=follow)
+        pb = Playback(rate=rate, loop=loop, paused=paused, start=play_from, follow=follow)
+        info = do_replay(recording, save=save, serve=serve, connect=connect, opts=opts, playback=pb,
                          on_serving=lambda url: typer.echo(f"serving: open http://localhost:9090/?url={url}"))
     except SwarmlogError as e:
         _fail(e)

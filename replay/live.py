@@ -1,0 +1,101 @@
+"""Live streaming while recording: the recorder's per-tick output, drawn as replay draws it.
+
+The observer encodes each tick exactly as the MCAP writer does (recorder.codec), decodes a batch
+of ticks with the reader's own channel decoders, and hands the batch to the replay Drawer: the
+viewer sees the entities `swarmlog replay` would produce from the finished file, through one code
+path. It never touches the simulation: the recording is byte-identical with or without it.
+"""
+
+from __future__ import annotations
+
+import time
+
+import rerun as rr
+
+from swarmlog.recorder import codec
+from swarmlog.recorder.reader import decode_events, decode_messages, decode_robots
+from swarmlog.replay.entities import Batch, Drawer, ReplayOptions, blueprint
+
+
+class LiveObserver:
+    """Call with each tick's output; `close()` at the end. Optionally paces to real time.
+
+    A batch goes out when it holds at least `every` ticks and `interval` seconds of wall time
+    have passed since the last one: each batch costs a few dozen `send_columns` calls whatever
+    its size, so an unpaced run sends few large batches (small overhead) and a run paced to
+    real time sends a batch every `interval` seconds (small lag)."""
+
+    def __init__(self, stream: rr.RecordingStream, world: dict, vocabulary: dict, dt: float,
+                 n_robots: int, every: int = 10, realtime: float | None = None,
+                 opts: ReplayOptions | None = None, interval: float = 0.25):
+        self.stream = stream
+        self.world = dict(world, vocabulary=vocabulary)
+        self.vocab = vocabulary
+        self.dt = dt
+        self.n = n_robots
+        self.every = max(1, every)
+        self.interval = interval
+        self._last_flush = time.perf_counter()
+        self.realtime = realtime
+        self.drawer = Drawer(stream, self.world, vocabulary["states"], dt, opts or ReplayOptions(),
+                             n_robots)
+        self._robots: list[bytes] = []
+        self._events: list[bytes] = []
+        self._messages: list[bytes] = []
+        self._t0: float | None = None
+        self._first_tick = 0
+
+    def __call__(self, out) -> None:
+        if self._t0 is None:
+            self._t0, self._first_tick = time.perf_counter(), out.tick
+        self._robots.append(codec.encode_robot_states(out))
+        if out.events:
+            self._events.append(codec.encode_events(out))
+        if out.messages:
+            self._messages.append(codec.encode_messages(out))
+        if len(self._robots) >= self.every and time.perf_counter() - self._last_flush >= self.interval:
+            self.flush()
+        if self.realtime:
+            ahead = (out.tick - self._first_tick + 1) * self.dt / self.realtime - (time.perf_counter() - self._t0)
+            if ahead > 0:
+                time.sleep(ahead)
+
+    def flush(self) -> None:
+        if not self._robots:
+            return
+        a = decode_robots(self._robots, self.n)
+        arrays = {k: a[k] for k in ("x", "y", "theta", "battery", "buffer", "state")}
+        self.drawer.send(Batch(a["tick"], arrays, decode_events(self._events),
+                               decode_messages(self._messages, self.vocab)))
+        self._robots, self._events, self._messages = [], [], []
+        self._last_flush = time.perf_counter()
+
+    def close(self) -> None:
+        self.flush()
+        self.stream.flush()
+
+
+def live_stream(recording_id: str, save=None, serve: bool = False, connect: str | None = None,
+                memory: bool = False, on_serving=None) -> rr.RecordingStream:
+    """A Rerun stream for live viewing: spawned viewer, web viewer, a running viewer, a file."""
+    import os
+
+    from swarmlog import SwarmlogError
+    stream = rr.RecordingStream("swarmlog", recording_id=recording_id, send_properties=False)
+    bp = blueprint()
+    if memory:
+        stream.memory_recording()
+    elif save is not None:
+        stream.save(str(save), default_blueprint=bp)
+    elif connect is not None:
+        stream.connect_grpc(connect, default_blueprint=bp)
+    elif serve:
+        url = stream.serve_grpc(default_blueprint=bp)
+        rr.serve_web_viewer(connect_to=url, open_browser=False)
+        if on_serving:
+            on_serving(url)
+    else:
+        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            raise SwarmlogError("--live: no display to spawn a viewer on; use --connect ADDR or --serve")
+        stream.spawn(default_blueprint=bp)
+    return stream
