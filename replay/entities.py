@@ -173,6 +173,7 @@ class Drawer:
         global_rows = self.rows_seen + np.arange(len(rows_all))
         rows = rows_all[global_rows % k == 0]
         self.rows_seen += len(rows_all)
+        self._catch_up(b.events.filter(pl.col("tick") < lo), lo)
         ev = b.events.filter((pl.col("tick") >= lo) & (pl.col("tick") <= hi))
         self._world_changes(ev, lo)
         if len(rows):
@@ -183,6 +184,27 @@ class Drawer:
         self._events(ev)
 
     # -- pieces --
+    def _catch_up(self, before: pl.DataFrame, lo: int) -> None:
+        """Events before the --from window: fold them into the state, draw that state at lo."""
+        if not before.height:
+            return
+        for kind, d in zip(before["kind"].to_list(), before["data"].to_list(), strict=True):
+            if kind == "cell_visited":
+                self.visited.append(json.loads(d)["cell"])
+            elif kind == "blob_sensed":
+                self.blob_alive[self.blob_index[json.loads(d)["cell"]]] = False
+            elif kind == "deposit":
+                info = json.loads(d)
+                self.deposits[info["role"]] += int(info["units"])
+        if self.visited:
+            ids = np.array(self.visited)
+            g, c = self.grid, self.cell
+            centres = np.stack([(ids % g + 0.5) * c, (ids // g + 0.5) * c], 1).astype(np.float32)
+            self.stream.send_columns("/world/cells/visited", indexes=_times(np.array([lo]), self.dt),
+                                     columns=rr.Boxes2D.columns(
+                                         centers=centres, half_sizes=np.full_like(centres, c / 2 * 0.96),
+                                         colors=np.full(len(centres), 0xB4DCF03C, np.uint32)).partition([len(ids)]))
+
     def _world_changes(self, ev: pl.DataFrame, first_tick: int) -> None:
         st, dt, g, c = self.stream, self.dt, self.grid, self.cell
         visits = ev.filter(pl.col("kind") == "cell_visited")

@@ -126,3 +126,18 @@ def test_rrd_carries_the_default_blueprint(mcap, tmp_path):
         if "ViewBlueprint:class_identifier" in rb.schema.names:
             classes += [v[0] for v in rb.column("ViewBlueprint:class_identifier").to_pylist() if v]
     assert sorted(classes) == ["2D", "StateTimeline", "TextLog", "TimeSeries", "TimeSeries", "TimeSeries"]
+
+
+def test_from_window_starts_with_what_was_visited_and_sensed_before(mcap, tmp_path):
+    rrd = tmp_path / "late.rrd"
+    replay(mcap, save=rrd, opts=ReplayOptions(start=60.0, messages=False, trails=False))
+    rec = open_recording(mcap)
+    ev = rec.events()
+    before = ev.filter((ev["kind"] == "cell_visited") & (ev["tick"] < 600)).height
+    data = read_rrd(rrd)
+    ticks, boxes = data["/world/cells/visited"]["Boxes2D:centers"]
+    first = boxes[int(np.argmin(ticks))]
+    assert min(ticks) == 600 and len(first) >= before > 0
+    sensed_before = ev.filter((ev["kind"] == "blob_sensed") & (ev["tick"] < 600)).height
+    bt, blobs = data["/world/blobs"]["Points2D:positions"]
+    assert len(blobs[int(np.argmin(bt))]) == len(rec.world["blobs"]) - sensed_before
