@@ -15,6 +15,7 @@ import rerun as rr
 from swarmlog.recorder import codec
 from swarmlog.recorder.reader import decode_events, decode_messages, decode_robots
 from swarmlog.replay.entities import Batch, Drawer, ReplayOptions, blueprint
+from swarmlog.replay.sink import open_stream
 
 
 class LiveObserver:
@@ -77,25 +78,10 @@ class LiveObserver:
 
 def live_stream(recording_id: str, save=None, serve: bool = False, connect: str | None = None,
                 memory: bool = False, on_serving=None) -> rr.RecordingStream:
-    """A Rerun stream for live viewing: spawned viewer, web viewer, a running viewer, a file."""
-    import os
-
+    """A Rerun stream for live viewing (see replay.sink.open_stream)."""
     from swarmlog import SwarmlogError
-    stream = rr.RecordingStream("swarmlog", recording_id=recording_id, send_properties=False)
-    bp = blueprint()
-    if memory:
-        stream.memory_recording()
-    elif save is not None:
-        stream.save(str(save), default_blueprint=bp)
-    elif connect is not None:
-        stream.connect_grpc(connect, default_blueprint=bp)
-    elif serve:
-        url = stream.serve_grpc(default_blueprint=bp)
-        rr.serve_web_viewer(connect_to=url, open_browser=False)
-        if on_serving:
-            on_serving(url)
-    else:
-        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-            raise SwarmlogError("--live: no display to spawn a viewer on; use --connect ADDR or --serve")
-        stream.spawn(default_blueprint=bp)
-    return stream
+    try:
+        return open_stream(recording_id, blueprint(), save=save, serve=serve, connect=connect,
+                           memory=memory, on_serving=on_serving)
+    except SwarmlogError as e:
+        raise SwarmlogError(f"--live: {e}") from None

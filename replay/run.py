@@ -2,21 +2,12 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
-
-import rerun as rr
 
 from swarmlog import SwarmlogError
 from swarmlog.recorder.reader import open_recording
 from swarmlog.replay.entities import Playback, ReplayOptions, blueprint, send_recording
-
-APP_ID = "swarmlog"
-
-
-def _stream(rec) -> rr.RecordingStream:
-    rid = f"{rec.config_record['config_hash']}-s{rec.seed}"
-    return rr.RecordingStream(APP_ID, recording_id=rid, send_properties=False)
+from swarmlog.replay.sink import open_stream
 
 
 def replay(path: str | Path, save: str | Path | None = None, serve: bool = False,
@@ -25,27 +16,12 @@ def replay(path: str | Path, save: str | Path | None = None, serve: bool = False
     """Replay `path`. Exactly one of save / serve / connect, or none to spawn a viewer."""
     opts = opts or ReplayOptions()
     rec = open_recording(path)
-    stream = _stream(rec)
     pb = playback or Playback()
     if pb.start is not None and pb.end is None:
         pb = Playback(pb.rate, pb.loop, pb.paused, pb.start, rec.duration, pb.follow)
     bp = blueprint(pb)
-    if save is not None:
-        save = Path(save)
-        if not save.parent.exists():
-            raise SwarmlogError(f"{save.parent}: no such directory")
-        stream.save(str(save), default_blueprint=bp)
-    elif connect is not None:
-        stream.connect_grpc(connect, default_blueprint=bp)
-    elif serve:
-        url = stream.serve_grpc(default_blueprint=bp)
-        rr.serve_web_viewer(connect_to=url, open_browser=False)
-        if on_serving:
-            on_serving(url)
-    else:
-        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-            raise SwarmlogError("no display to spawn a viewer on: use --save out.rrd, --serve or --connect")
-        stream.spawn(default_blueprint=bp)
+    stream = open_stream(f"{rec.config_record['config_hash']}-s{rec.seed}", bp, save=save,
+                         serve=serve, connect=connect, on_serving=on_serving)
     try:
         info = send_recording(stream, rec, opts)
     except ValueError as e:
