@@ -116,17 +116,21 @@ class RecordingWriter:
         t = tick * self.dt_ns
         self._w.add_message(self._ids[topic], log_time=t, data=data, publish_time=t)
 
-    def write_tick(self, out: TickOutput) -> None:
-        self._put(ROBOTS.topic, out.tick, codec.encode_robot_states(out))
+    def write_tick(self, out: TickOutput) -> dict[str, bytes]:
+        """Write one tick; returns the encoded message of each channel written."""
+        enc = {ROBOTS.topic: codec.encode_robot_states(out)}
         if out.transitions:
-            self._put(FSM.topic, out.tick, codec.encode_transitions(out))
+            enc[FSM.topic] = codec.encode_transitions(out)
         if out.messages:
-            self._put(MESSAGES.topic, out.tick, codec.encode_messages(out))
+            enc[MESSAGES.topic] = codec.encode_messages(out)
         if out.events:
-            self._put(EVENTS.topic, out.tick, codec.encode_events(out))
+            enc[EVENTS.topic] = codec.encode_events(out)
+        for topic, data in enc.items():
+            self._put(topic, out.tick, data)
         self.last_tick = out.tick
         # a finished chunk goes to the OS at once, so a SIGKILL keeps it (no-op mid-chunk)
         self._file.flush()
+        return enc
 
     def finish(self, outcome: str, end_tick: int) -> None:
         """Close the file with its summary. `interrupted` runs also get their run_end event."""
@@ -169,11 +173,12 @@ class RecordResult:
 def record(cfg: Config, path: str | Path, force: bool = False,
            progress: Callable[[int, int], None] | None = None,
            observers: tuple[Callable[[TickOutput], None], ...] = (),
-           make_observer: Callable[[dict], Callable[[TickOutput], None]] | None = None) -> RecordResult:
+           make_observer: Callable[[dict], Callable] | None = None) -> RecordResult:
     """Run `cfg` and write it to `path`. Ctrl-C ends the file cleanly as `interrupted`.
 
     Observers see every tick's output after it is written; `make_observer(world_record)` builds
-    one from the world message (what live streaming needs). They never change the recording."""
+    one from the world message that is also handed each tick's encoded messages, by topic (what
+    live streaming needs). Observers never change the recording."""
     path = Path(path)
     if path.exists() and not force:
         raise SwarmlogError(f"{path} exists: pass --force to overwrite it")
@@ -181,8 +186,7 @@ def record(cfg: Config, path: str | Path, force: bool = False,
         raise SwarmlogError(f"{path.parent}: no such directory")
     t0 = time.perf_counter()
     sim = Simulation(cfg)
-    if make_observer is not None:
-        observers = (*observers, make_observer(world_record(sim.world, cfg)))
+    encoded_observer = make_observer(world_record(sim.world, cfg)) if make_observer else None
     outcome, last = "", -1
     stop = threading.Event()
     previous = None
@@ -192,9 +196,11 @@ def record(cfg: Config, path: str | Path, force: bool = False,
     try:
         with RecordingWriter(path, cfg, sim.world) as w:
             for out in sim.run():
-                w.write_tick(out)
+                enc = w.write_tick(out)
                 for ob in observers:
                     ob(out)
+                if encoded_observer is not None:
+                    encoded_observer(out, enc)
                 last = out.tick
                 if progress is not None and out.tick % 50 == 0:
                     progress(out.tick, sim.max_ticks)
@@ -202,7 +208,7 @@ def record(cfg: Config, path: str | Path, force: bool = False,
                     break
             outcome = sim.outcome if sim.done else "interrupted"
             w.finish(outcome, max(last, 0))
-        for ob in observers:
+        for ob in (*observers, encoded_observer):
             if hasattr(ob, "close"):
                 ob.close()
     finally:

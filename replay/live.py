@@ -1,19 +1,21 @@
 """Live streaming while recording: the recorder's per-tick output, drawn as replay draws it.
 
-The observer encodes each tick exactly as the MCAP writer does (recorder.codec), decodes a batch
-of ticks with the reader's own channel decoders, and hands the batch to the replay Drawer: the
-viewer sees the entities `swarmlog replay` would produce from the finished file, through one code
-path. It never touches the simulation: the recording is byte-identical with or without it.
+The observer takes each tick's output with the messages the MCAP writer encoded for it, decodes
+a batch of ticks' events and messages with the reader's own channel decoders, and hands the
+batch to the replay Drawer: the viewer sees the entities `swarmlog replay` would produce from the
+finished file, through one code path. It never touches the simulation: the recording is byte-identical with or without it.
 """
 
 from __future__ import annotations
 
 import time
 
+import numpy as np
 import rerun as rr
 
 from swarmlog.recorder import codec
-from swarmlog.recorder.reader import decode_events, decode_messages, decode_robots
+from swarmlog.recorder.reader import decode_events, decode_messages
+from swarmlog.recorder.schema import EVENTS, MESSAGES
 from swarmlog.replay.entities import Batch, Drawer, ReplayOptions, blueprint
 from swarmlog.replay.sink import open_stream
 
@@ -46,14 +48,16 @@ class LiveObserver:
         self._t0: float | None = None
         self._first_tick = 0
 
-    def __call__(self, out) -> None:
+    def __call__(self, out, encoded: dict[str, bytes] | None = None) -> None:
+        """One tick: its output and, from the writer, its encoded messages by topic."""
         if self._t0 is None:
             self._t0, self._first_tick = time.perf_counter(), out.tick
-        self._robots.append(codec.encode_robot_states(out))
+        enc = encoded if encoded is not None else {}
+        self._robots.append(out)
         if out.events:
-            self._events.append(codec.encode_events(out))
+            self._events.append(enc.get(EVENTS.topic) or codec.encode_events(out))
         if out.messages:
-            self._messages.append(codec.encode_messages(out))
+            self._messages.append(enc.get(MESSAGES.topic) or codec.encode_messages(out))
         if len(self._robots) >= self.every and time.perf_counter() - self._last_flush >= self.interval:
             self.flush()
         if self.realtime:
@@ -64,9 +68,12 @@ class LiveObserver:
     def flush(self) -> None:
         if not self._robots:
             return
-        a = decode_robots(self._robots, self.n)
-        arrays = {k: a[k] for k in ("x", "y", "theta", "battery", "buffer", "state")}
-        self.drawer.send(Batch(a["tick"], arrays, decode_events(self._events),
+        # robot arrays straight from the outputs: exactly what the writer encodes (the round-trip
+        # test proves it); events and messages through the reader's decoders, as replay sees them
+        ticks = np.array([o.tick for o in self._robots], np.int64)
+        arrays = {k: np.stack([getattr(o, k) for o in self._robots])
+                  for k in ("x", "y", "theta", "battery", "buffer", "state")}
+        self.drawer.send(Batch(ticks, arrays, decode_events(self._events),
                                decode_messages(self._messages, self.vocab)))
         self._robots, self._events, self._messages = [], [], []
         self._last_flush = time.perf_counter()

@@ -24,7 +24,7 @@ class _Pacer:
         import time
         self.dt, self.factor, self.t0, self.first = dt, factor, time.perf_counter(), None
 
-    def __call__(self, out) -> None:
+    def __call__(self, out, encoded=None) -> None:
         import time
         if self.first is None:
             self.first = out.tick
