@@ -301,7 +301,20 @@ def report(
 
 
 def run() -> None:
-    app()
+    """Console entry point: an unexpected failure is still one line (the traceback with --debug)."""
+    try:
+        app()
+    except SystemExit:
+        raise
+    except KeyboardInterrupt:
+        typer.echo("interrupted", err=True)
+        raise SystemExit(130) from None
+    except Exception as e:  # noqa: BLE001
+        if _state["debug"]:
+            raise
+        typer.echo(f"error: internal error: {type(e).__name__}: {e} (run with --debug for the traceback)",
+                   err=True)
+        raise SystemExit(2) from None
 
 
 if __name__ == "__main__":
