@@ -39,8 +39,9 @@ class Radio:
     """
 
     def __init__(self, n: int, comm_range: float, hop_limit: int, loss: float,
-                 rng: np.random.Generator):
+                 rng: np.random.Generator, side: float | None = None):
         self.n = n
+        self.side = side
         self.range = comm_range
         self.hop_limit = hop_limit
         self.loss = loss
@@ -65,7 +66,7 @@ class Radio:
         records: list[MessageRecord] = []
         if not self.active:
             return deliveries, records
-        indptr, indices = radio_neighbours(pos, self.range)
+        indptr, indices = radio_neighbours(pos, self.range, self.side)
         still: list[_InFlight] = []
         for f in self.active:
             src, dst = _gather(indptr, indices, f.frontier)

@@ -87,7 +87,8 @@ class Simulation:
         self.sensors = ProximitySensors(cfg.sensors.proximity_count, cfg.sensors.proximity_range,
                                         cfg.robots.radius, self.world.side,
                                         cfg.nav.front_half_angle)
-        self.radio = Radio(n, cfg.comm.range, cfg.comm.hop_limit, cfg.comm.loss, rng_comm)
+        self.radio = Radio(n, cfg.comm.range, cfg.comm.hop_limit, cfg.comm.loss, rng_comm,
+                           self.world.side)
         self.mems = [Mem(id=i, slot=(float(s[0]), float(s[1])), reach=cfg.nav.reach)
                      for i, s in enumerate(self.world.slots)]
         cap = self.params.capacity
@@ -346,8 +347,7 @@ class Simulation:
             sensing, prox.front, prox.angle_sum, t, self.dt, self.vmax, self.w_turn,
             self.wheel_base, nav.turn_threshold, nav.k_heading, self.physics.velocities)
         self._pos_now = pos
-        escaping = self.escape_until > t
-        self._progress(t, self.has_goal & self.alive & ~escaping, dgoal, prox)
+        self._progress(t, dgoal, prox)
         self.physics.apply_velocities()
         self.physics.step()
 
@@ -356,11 +356,11 @@ class Simulation:
         d = np.hypot(pos[:, None, 0] - st[None, :, 0], pos[:, None, 1] - st[None, :, 1])
         return d.min(axis=1) >= self.cfg.robots.slot_keepout
 
-    def _progress(self, t: int, tracked: np.ndarray, dgoal: np.ndarray, prox) -> None:
+    def _progress(self, t: int, dgoal: np.ndarray, prox) -> None:
         """Guarantee progress: no robot stays stuck. Detect, escape, report."""
-        homing = self.state == _TERMINATE
         term, stuck = kernels.progress(
-            tracked, dgoal, self.best_d, self.best_tick, self.home_best, self.term_since, homing, t,
+            self.has_goal, self.alive, self.escape_until, self.state, _TERMINATE,
+            dgoal, self.best_d, self.best_tick, self.home_best, self.term_since, t,
             self.cfg.nav.stuck_progress, self.window_ticks, self.fallback_ticks,
             self.park_anywhere_ticks, self.cfg.terminate.fallback_radius)
         if term.any():  # never park where others must get through: sinks and docks

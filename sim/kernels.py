@@ -206,22 +206,23 @@ def count_states(state_ticks, state):
 
 
 @njit(cache=True)
-def progress(tracked, dgoal, best_d, best_tick, home_best, term_since, homing, t, prog,
-             window, fallback_ticks, park_ticks, fallback_radius):
+def progress(has_goal, alive, escape_until, state, terminate_state, dgoal, best_d, best_tick,
+             home_best, term_since, t, prog, window, fallback_ticks, park_ticks, fallback_radius):
     """Stuck detection: no 0.05 m of progress toward the goal within the window. Also the
     terminate rules (near the slot after fallback_ticks; anywhere after park_ticks).
     Returns (term, stuck) masks, not exclusive; updates the trackers in place."""
-    n = tracked.shape[0]
+    n = has_goal.shape[0]
     term = np.zeros(n, np.bool_)
     stuck = np.zeros(n, np.bool_)
     for i in range(n):
-        if not tracked[i]:
+        # tracked: moving toward a goal and not in an escape manoeuvre
+        if not (has_goal[i] and alive[i] and escape_until[i] <= t):
             continue
         d = dgoal[i]
         if d < best_d[i] - prog:
             best_d[i] = d
             best_tick[i] = t
-        if homing[i]:
+        if state[i] == terminate_state:
             if d < home_best[i] - prog:
                 home_best[i] = d
                 term_since[i] = t
@@ -231,3 +232,62 @@ def progress(tracked, dgoal, best_d, best_tick, home_best, term_since, homing, t
         if t - best_tick[i] >= window:
             stuck[i] = True
     return term, stuck
+
+
+@njit(cache=True)
+def radio_pairs(pos, comm_range, side):
+    """CSR adjacency (indptr, indices) of robots within radio range, neighbours sorted by id,
+    through a cell list of cells no smaller than the range."""
+    n = pos.shape[0]
+    r2 = comm_range * comm_range
+    ncell = max(1, min(int(side / comm_range), int(math.sqrt(n)) + 1))
+    cell_size = side / ncell
+    cx = np.empty(n, np.int64)
+    cy = np.empty(n, np.int64)
+    counts = np.zeros(ncell * ncell + 1, np.int64)
+    for i in range(n):
+        a = min(max(int(pos[i, 0] / cell_size), 0), ncell - 1)
+        b = min(max(int(pos[i, 1] / cell_size), 0), ncell - 1)
+        cx[i] = a
+        cy[i] = b
+        counts[b * ncell + a + 1] += 1
+    for k in range(1, ncell * ncell + 1):
+        counts[k] += counts[k - 1]
+    order = np.empty(n, np.int64)
+    fill = counts.copy()
+    for i in range(n):  # ascending ids within each cell
+        c = cy[i] * ncell + cx[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    degree = np.zeros(n + 1, np.int64)
+    for pass_ in range(2):
+        if pass_ == 1:
+            for i in range(n):
+                degree[i + 1] += degree[i]
+            indices = np.empty(degree[n], np.int64)
+            cursor = degree[:n].copy()
+        for i in range(n):
+            for db in range(-1, 2):
+                b = cy[i] + db
+                if b < 0 or b >= ncell:
+                    continue
+                for da in range(-1, 2):
+                    a = cx[i] + da
+                    if a < 0 or a >= ncell:
+                        continue
+                    c = b * ncell + a
+                    for k in range(counts[c], counts[c + 1]):
+                        j = order[k]
+                        if j == i:
+                            continue
+                        dx = pos[j, 0] - pos[i, 0]
+                        dy = pos[j, 1] - pos[i, 1]
+                        if dx * dx + dy * dy <= r2:
+                            if pass_ == 0:
+                                degree[i + 1] += 1
+                            else:
+                                indices[cursor[i]] = j
+                                cursor[i] += 1
+    for i in range(n):  # neighbours by id, as the radio's deterministic order wants
+        indices[degree[i]:degree[i + 1]].sort()
+    return degree, indices

@@ -66,8 +66,8 @@ class Physics:
         self.apply_velocities()
 
     def apply_velocities(self) -> None:
-        """Hand `velocities` (filled in place by the controller) to the bodies."""
-        self._set.set_float_buf(self.velocities.ravel())
+        """Hand `velocities` (filled in place by the controller) to the bodies. The batch
+        buffer wraps the array itself (set once in __init__), so nothing is copied here."""
         batch.set_space_bodies(self.space, _SET, self._set)
 
     def step(self) -> None:

@@ -6,8 +6,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
-
 from swarmlog.sim import kernels
 
 
@@ -35,15 +33,8 @@ class ProximitySensors:
                                             self.n_sensors, self.front_half_angle))
 
 
-def radio_neighbours(pos: np.ndarray, comm_range: float) -> tuple[np.ndarray, np.ndarray]:
+def radio_neighbours(pos: np.ndarray, comm_range: float, side: float | None = None):
     """CSR adjacency (indptr, indices) of robots within radio range, neighbours sorted by id."""
-    n = len(pos)
-    if n < 2:
-        return np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    pairs = cKDTree(pos).query_pairs(comm_range, output_type="ndarray")
-    src = np.concatenate([pairs[:, 0], pairs[:, 1]])
-    dst = np.concatenate([pairs[:, 1], pairs[:, 0]])
-    order = np.lexsort((dst, src))
-    src, dst = src[order], dst[order]
-    indptr = np.searchsorted(src, np.arange(n + 1)).astype(np.int64)
-    return indptr, dst.astype(np.int64)
+    if side is None:
+        side = float(max(pos.max(initial=0.0), comm_range)) + 1e-9
+    return kernels.radio_pairs(pos, comm_range, side)
