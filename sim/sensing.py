@@ -1,4 +1,4 @@
-"""Proximity sensing (24 IR sensors) and radio neighbourhoods, through a k-d tree."""
+"""Proximity sensing (24 IR sensors) and radio neighbourhoods, through compiled cell lists."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from swarmlog.sim import kernels
 
 
