@@ -1,0 +1,51 @@
+"""The compiled kernels against plain-Python references on random layouts."""
+
+import math
+
+import numpy as np
+import pytest
+
+from swarmlog.sim import kernels
+
+
+def ref_proximity(pos, theta, r, rng, side, n_s, front_half):
+    step = 2 * math.pi / n_s
+    hits = [set() for _ in pos]
+
+    def sensor(b):
+        return min(int(((b + math.pi) % (2 * math.pi)) // step), n_s - 1)
+    for i in range(len(pos)):
+        for j in range(len(pos)):
+            if i != j and math.dist(pos[i], pos[j]) <= 2 * r + rng:
+                b = math.atan2(pos[j][1] - pos[i][1], pos[j][0] - pos[i][0])
+                hits[i].add(sensor(b - theta[i]))
+        x, y = pos[i]
+        for cond, bearing in ((x < r + rng, math.pi), (x > side - r - rng, 0.0),
+                              (y < r + rng, -math.pi / 2), (y > side - r - rng, math.pi / 2)):
+            if cond:
+                hits[i].add(sensor(bearing - theta[i]))
+    ang = [-math.pi + (k + 0.5) * step for k in range(n_s)]
+    coll = np.array([bool(h) for h in hits])
+    front = np.array([any(abs(ang[k]) < front_half for k in h) for h in hits])
+    asum = np.array([sum(ang[k] for k in sorted(h)) for h in hits])
+    return coll, front, asum
+
+
+@pytest.mark.parametrize("n, side, seed", [(2, 1.0, 0), (20, 3.0, 1), (200, 8.0, 2), (60, 15.0, 3)])
+def test_proximity_matches_the_reference(n, side, seed):
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(0, side, (n, 2))
+    theta = rng.uniform(-math.pi, math.pi, n)
+    got = kernels.proximity(pos, theta, 0.085, 0.10, side, 24, math.pi / 3)
+    want = ref_proximity(pos.tolist(), theta.tolist(), 0.085, 0.10, side, 24, math.pi / 3)
+    assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+    np.testing.assert_allclose(got[2], want[2], atol=1e-12)
+
+
+@pytest.mark.parametrize("n, side, r", [(1, 15.0, 3.0), (30, 15.0, 3.0), (500, 60.0, 3.0), (40, 10.0, 30.0)])
+def test_radio_pairs_match_brute_force(n, side, r):
+    pos = np.random.default_rng(n).uniform(0, side, (n, 2))
+    indptr, idx = kernels.radio_pairs(pos, r, side)
+    for i in range(n):
+        want = [j for j in range(n) if j != i and math.dist(pos[i], pos[j]) <= r]
+        assert idx[indptr[i]:indptr[i + 1]].tolist() == want
