@@ -9,7 +9,6 @@ into numpy arrays and polars DataFrames.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -379,7 +378,3 @@ def _scan(path: Path, f, size: int) -> Recording:
     return Recording(path=path, size=size, header_library=header.library, complete=complete,
                      problem=problem, config_record=cfg, world=world, channels=info,
                      metadata=metadata, _raw=raw)
-
-
-def is_recording(path: str | os.PathLike) -> bool:
-    return str(path).endswith(".mcap")

@@ -287,7 +287,7 @@ def decide(m: Mem, o: Obs, p: FsmParams) -> tuple[Mem, Effects]:
         m = _on_message(m, o, p, fx, msg)
     if fx.transitions:
         return m, fx  # a message changed the task: the rest of obs was about the old goal
-    if o.battery_low and m.state in _MOVING_CHECKED:
+    if o.battery_low and m.state in MOVING_CHECKED:
         return _on_battery_low(m, o, p, fx), fx
     handler = _HANDLERS.get(m.state)
     if handler is not None:
@@ -518,6 +518,5 @@ _HANDLERS = {
 }
 
 # states in which the battery is checked every tick while the robot moves (not recharge itself)
-_MOVING_CHECKED = frozenset({State.EXPLORE, State.RECRUIT, State.EXCHANGE, State.TO_EXCHANGE,
-                             State.RELAY, State.DEPOSIT, State.TERMINATE})
-MOVING_CHECKED = _MOVING_CHECKED
+MOVING_CHECKED = frozenset({State.EXPLORE, State.RECRUIT, State.EXCHANGE, State.TO_EXCHANGE,
+                            State.RELAY, State.DEPOSIT, State.TERMINATE})

@@ -27,19 +27,6 @@ class World:
     def n_cells(self) -> int:
         return self.grid * self.grid
 
-    def cell_centre(self, cell: int) -> tuple[float, float]:
-        row, col = divmod(int(cell), self.grid)
-        return ((col + 0.5) * self.cell, (row + 0.5) * self.cell)
-
-    def cell_centres(self) -> np.ndarray:
-        ids = np.arange(self.n_cells)
-        return np.stack([(ids % self.grid + 0.5) * self.cell, (ids // self.grid + 0.5) * self.cell], 1)
-
-    def cell_of(self, x: float, y: float) -> int:
-        col = min(max(int(x // self.cell), 0), self.grid - 1)
-        row = min(max(int(y // self.cell), 0), self.grid - 1)
-        return row * self.grid + col
-
 
 def start_slots(cfg: Config, side: float, sinks: np.ndarray, docks: np.ndarray) -> np.ndarray:
     """Rows along the south wall, centred on the arena's middle, keeping clear of sinks and docks.
