@@ -283,12 +283,19 @@ class Drawer:
                 self._trail(i, ticks, hist[:, i], len(hist) - len(ticks))
 
     def _trail(self, i: int, ticks: np.ndarray, hist: np.ndarray, offset: int) -> None:
-        per_s = max(1, int(round(1.0 / self.dt / max(1, self.opts.every))))
-        span = max(2, int(TRAIL_SECONDS / self.dt / max(1, self.opts.every)))
-        rows = [r for r in range(len(ticks)) if int(ticks[r]) % (per_s * max(1, self.opts.every)) == 0]
-        if not rows:
+        """Once a simulated second, the last TRAIL_SECONDS of the path (sampled twice a second).
+        Strips are built as one (rows, points, 2) array - equal lengths, the first point repeated
+        while the history is short - which Rerun converts in one go."""
+        every = max(1, self.opts.every)
+        per_s = max(1, int(round(1.0 / self.dt / every)))
+        span = max(2, int(TRAIL_SECONDS / self.dt / every))
+        rows = np.flatnonzero(ticks % (per_s * every) == 0)
+        if not len(rows):
             return
-        strips = [hist[max(0, offset + r - span): offset + r + 1: max(1, per_s // 2)] for r in rows]
+        stride = max(1, per_s // 2)
+        k = np.arange(span // stride + 1)[::-1] * stride  # how far back each point is
+        idx = np.clip(offset + rows[:, None] - k[None, :], 0, None)
+        strips = np.ascontiguousarray(hist[idx], dtype=np.float32)
         self.stream.send_columns(f"/world/robots/{i}/trail", indexes=_times(ticks[rows], self.dt),
                                  columns=rr.LineStrips2D.columns(
                                      strips=strips, radii=np.full(len(rows), 0.01, np.float32),
