@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -12,7 +12,7 @@ from swarmlog.sim import fsm, kernels
 from swarmlog.sim.cells import CellTable
 from swarmlog.sim.comm import Radio
 from swarmlog.sim.config import Config, energy_capacity, timeout_seconds
-from swarmlog.sim.fsm import Effects, FsmParams, Mem, Obs
+from swarmlog.sim.fsm import Effects, FsmParams, Mem, Obs, replace
 from swarmlog.sim.physics import Physics
 from swarmlog.sim.sensing import ProximitySensors
 from swarmlog.sim.types import (

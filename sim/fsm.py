@@ -8,7 +8,8 @@ range, hand-off result) and applies the effects (messages, claims, deposits) in 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
+from dataclasses import replace as _dc_replace
 from typing import Protocol
 
 from swarmlog.sim.types import Event, Message, Msg, State
@@ -123,6 +124,21 @@ class Effects:
     handoff: int = -1
     events: list[Event] = field(default_factory=list)
     transitions: list[tuple[State, State, str]] = field(default_factory=list)
+
+
+def replace(obj, **changes):
+    """dataclasses.replace for the FSM's frozen records without re-running __init__: the FSM
+    makes a few new memories per decision, and the generic replace was a fifth of a tick."""
+    if not changes:
+        return obj
+    new = object.__new__(type(obj))
+    d = new.__dict__
+    d.update(obj.__dict__)
+    for k in changes:
+        if k not in d:
+            return _dc_replace(obj, **changes)  # let dataclasses raise its usual error
+    d.update(changes)
+    return new
 
 
 def dist(a: Point, b: Point) -> float:
