@@ -22,6 +22,34 @@ def _sensor_index(bearing: float, step: float, n_sensors: int) -> int:
 
 
 @njit(cache=True)
+def cell_list(pos, side, min_cell):
+    """Uniform grid over the arena, cells no smaller than `min_cell` (so neighbours within it
+    are in the 3x3 block) and about one per robot (so building it is O(N)). Returns
+    (ncell, cx, cy, start, order): robots of cell c are order[start[c]:start[c+1]], by id."""
+    n = pos.shape[0]
+    ncell = max(1, min(int(side / min_cell), int(math.sqrt(n)) + 1))
+    cell_size = side / ncell
+    cx = np.empty(n, np.int64)
+    cy = np.empty(n, np.int64)
+    start = np.zeros(ncell * ncell + 1, np.int64)
+    for i in range(n):
+        a = min(max(int(pos[i, 0] / cell_size), 0), ncell - 1)
+        b = min(max(int(pos[i, 1] / cell_size), 0), ncell - 1)
+        cx[i] = a
+        cy[i] = b
+        start[b * ncell + a + 1] += 1
+    for k in range(1, ncell * ncell + 1):
+        start[k] += start[k - 1]
+    order = np.empty(n, np.int64)
+    fill = start.copy()
+    for i in range(n):
+        c = cy[i] * ncell + cx[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    return ncell, cx, cy, start, order
+
+
+@njit(cache=True)
 def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle):
     """Sensor hits of every robot: (in_collision, front, angle_sum, away), thesis Alg. 2.
 
@@ -34,29 +62,7 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
     reach = 2 * radius + sensor_range
     reach2 = reach * reach
     if n > 1:
-        # cells no smaller than the reach (so neighbours are in the 3x3 block) and about one
-        # per robot (so building the list costs O(N), not O(arena area))
-        ncell = max(1, min(int(side / reach), int(math.sqrt(n)) + 1))
-        cell_size = side / ncell
-        cx = np.empty(n, np.int64)
-        cy = np.empty(n, np.int64)
-        counts = np.zeros(ncell * ncell + 1, np.int64)
-        for i in range(n):
-            a = int(pos[i, 0] / cell_size)
-            b = int(pos[i, 1] / cell_size)
-            a = 0 if a < 0 else (ncell - 1 if a >= ncell else a)
-            b = 0 if b < 0 else (ncell - 1 if b >= ncell else b)
-            cx[i] = a
-            cy[i] = b
-            counts[b * ncell + a + 1] += 1
-        for k in range(1, ncell * ncell + 1):
-            counts[k] += counts[k - 1]
-        order = np.empty(n, np.int64)
-        fill = counts.copy()
-        for i in range(n):
-            c = cy[i] * ncell + cx[i]
-            order[fill[c]] = i
-            fill[c] += 1
+        ncell, cx, cy, counts, order = cell_list(pos, side, reach)
         for i in range(n):
             for db in range(-1, 2):
                 b = cy[i] + db
@@ -240,25 +246,7 @@ def radio_pairs(pos, comm_range, side):
     through a cell list of cells no smaller than the range."""
     n = pos.shape[0]
     r2 = comm_range * comm_range
-    ncell = max(1, min(int(side / comm_range), int(math.sqrt(n)) + 1))
-    cell_size = side / ncell
-    cx = np.empty(n, np.int64)
-    cy = np.empty(n, np.int64)
-    counts = np.zeros(ncell * ncell + 1, np.int64)
-    for i in range(n):
-        a = min(max(int(pos[i, 0] / cell_size), 0), ncell - 1)
-        b = min(max(int(pos[i, 1] / cell_size), 0), ncell - 1)
-        cx[i] = a
-        cy[i] = b
-        counts[b * ncell + a + 1] += 1
-    for k in range(1, ncell * ncell + 1):
-        counts[k] += counts[k - 1]
-    order = np.empty(n, np.int64)
-    fill = counts.copy()
-    for i in range(n):  # ascending ids within each cell
-        c = cy[i] * ncell + cx[i]
-        order[fill[c]] = i
-        fill[c] += 1
+    ncell, cx, cy, counts, order = cell_list(pos, side, comm_range)
     degree = np.zeros(n + 1, np.int64)
     for pass_ in range(2):
         if pass_ == 1:

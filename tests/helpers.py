@@ -36,3 +36,15 @@ def run_all(overrides: list[str], seed: int = 0, path=None):
     sim = Simulation(cfg)
     outs = list(sim.run())
     return sim, outs
+
+
+def ros2_file(path):
+    """A small MCAP written by someone else (ROS 2 std_msgs/String via mcap-ros2-support)."""
+    from mcap_ros2.writer import Writer
+    with open(path, "wb") as f:
+        w = Writer(f)
+        schema = w.register_msgdef("std_msgs/String", "string data")
+        for i in range(5):
+            w.write_message("/chatter", schema, {"data": f"hi {i}"}, log_time=i)
+        w.finish()
+    return path

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import ros2_file
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
@@ -80,21 +81,10 @@ def build_corpus(good: Path, out: Path) -> list[Path]:
         p = out / f"{name}.mcap"
         p.write_bytes(blob)
         paths.append(p)
-    paths.append(_ros2(out / "ros2.mcap"))
+    paths.append(ros2_file(out / "ros2.mcap"))
     paths.append(_future_schema(out / "future.mcap"))
     paths.append(_many_channels(out / "channels.mcap"))
     return paths
-
-
-def _ros2(p: Path) -> Path:
-    from mcap_ros2.writer import Writer as Ros2Writer
-    with open(p, "wb") as f:
-        w = Ros2Writer(f)
-        schema = w.register_msgdef("std_msgs/String", "string data")
-        for i in range(5):
-            w.write_message("/chatter", schema, {"data": f"hi {i}"}, log_time=i)
-        w.finish()
-    return p
 
 
 def _future_schema(p: Path) -> Path:

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import ros2_file
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
@@ -192,16 +193,6 @@ def test_sigint_finishes_the_file_as_interrupted(tmp_path):
     assert rec.complete and rec.outcome == "interrupted" and rec.ticks > 0
 
 
-def _ros2_file(path: Path) -> None:
-    from mcap_ros2.writer import Writer
-    with open(path, "wb") as f:
-        w = Writer(f)
-        schema = w.register_msgdef("std_msgs/String", "string data")
-        for i in range(5):
-            w.write_message("/chatter", schema, {"data": f"hi {i}"}, log_time=i)
-        w.finish()
-
-
 @pytest.mark.parametrize("kind", ["missing", "empty", "text", "truncated_header", "ros2", "dir"])
 def test_bad_input_is_one_clear_line(tmp_path, small_run, kind):
     p = tmp_path / "bad.mcap"
@@ -212,7 +203,7 @@ def test_bad_input_is_one_clear_line(tmp_path, small_run, kind):
     elif kind == "truncated_header":
         p.write_bytes(small_run[0].path.read_bytes()[:20])
     elif kind == "ros2":
-        _ros2_file(p)
+        ros2_file(p)
     elif kind == "dir":
         p.mkdir()
     r = swarmlog("info", str(p))
