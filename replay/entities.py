@@ -4,8 +4,9 @@ Entity paths (one code path for replay and, later, live streaming):
   /world/walls, /world/grid, /world/sinks, /world/docks, /world/exchange_points   static
   /world/cells/visited   boxes of the visited cells, growing over time
   /world/blobs           data blobs in their colours, gone once sensed
-  /world/robots/{i}      disc of the robot's radius, coloured by FSM state, labelled id + role
-  /world/robots/{i}/heading, /world/robots/{i}/trail
+  /world/robots/{i}      disc of the robot's radius, coloured by FSM state, labelled id + role,
+                         with its heading as an arrow
+  /world/robots/{i}/trail
   /world/messages/{type} arrows sender -> receiver at the delivery tick
   /plots/battery/{i}, /plots/buffer/{i}, /plots/deposits/{role}
   /states/{i}            state timeline (StateChange)
@@ -157,6 +158,8 @@ class Drawer:
         self.trail_tail = np.zeros((0, n_robots, 2), np.float32)
         self.ticks_sent = 0
         send_static(stream, world)
+        for i in robots.tolist():  # the disc's real radius never changes
+            stream.log(f"/world/robots/{i}", rr.Points2D.from_fields(radii=self.radius), static=True)
 
     def _window(self, ticks: np.ndarray) -> np.ndarray:
         lo = -np.inf if self.opts.start is None else round(self.opts.start / self.dt)
@@ -262,8 +265,13 @@ class Drawer:
             xy = np.stack([a["x"][:, i], a["y"][:, i]], 1)
             s = a["state"][:, i]
             path = f"/world/robots/{i}"
-            st.send_columns(path, indexes=times, columns=rr.Points2D.columns(
-                positions=xy, colors=self.palette[s], radii=np.full(len(s), radius, np.float32)))
+            th = a["theta"][:, i]
+            vec = np.stack([np.cos(th), np.sin(th)], 1) * (radius * 1.8)
+            colours = self.palette[s]
+            # pose, state colour and heading in one call: the disc and its arrow share the entity
+            st.send_columns(path, indexes=times, columns=[
+                *rr.Points2D.columns(positions=xy, colors=colours),
+                *rr.Arrows2D.columns(origins=xy, vectors=vec.astype(np.float32), colors=colours)])
             ch = np.flatnonzero(np.diff(s.astype(np.int16), prepend=self.last_state[i]))
             self.last_state[i] = s[-1]
             if len(ch):
@@ -271,10 +279,6 @@ class Drawer:
                 st.send_columns(path, indexes=_times(ticks[ch], dt), columns=rr.Points2D.columns(labels=labels))
                 st.send_columns(f"/states/{i}", indexes=_times(ticks[ch], dt),
                                 columns=rr.StateChange.columns(state=[names[v] for v in s[ch].tolist()]))
-            th = a["theta"][:, i]
-            vec = np.stack([np.cos(th), np.sin(th)], 1) * (radius * 1.8)
-            st.send_columns(f"{path}/heading", indexes=times, columns=rr.Arrows2D.columns(
-                origins=xy, vectors=vec.astype(np.float32), colors=self.palette[s]))
             st.send_columns(f"/plots/battery/{i}", indexes=times,
                             columns=rr.Scalars.columns(scalars=a["battery"][:, i].astype(np.float64)))
             st.send_columns(f"/plots/buffer/{i}", indexes=times,
