@@ -58,7 +58,7 @@ def record(
     scenario: Annotated[Path | None, typer.Argument(
         help="Scenario TOML; default: the thesis scenario (N=20, 2emin, 2tmin, strategy 1).")] = None,
     output: Annotated[Path | None, typer.Option("-o", "--output",
-                                                help="MCAP file to write [default: <scenario>-s<seed>.mcap].")] = None,
+                                                help="MCAP file to write (default: <scenario>-s<seed>.mcap).")] = None,
     seed: Annotated[int | None, typer.Option("--seed", help="Random seed (overrides run.seed).")] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="Override a key: --set robots.count=14 (repeatable).")] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing file.")] = False,
