@@ -6,9 +6,9 @@ Entity paths (one code path for replay and, later, live streaming):
   /world/blobs           data blobs in their colours, gone once sensed
   /world/robots/{i}      disc of the robot's radius, coloured by FSM state, labelled id + role,
                          with its heading as an arrow
-  /world/robots/{i}/trail
+  /world/trails          the last 30 s of every robot's path, one strip per robot
   /world/messages/{type} arrows sender -> receiver at the delivery tick
-  /plots/battery/{i}, /plots/buffer/{i}, /plots/deposits/{role}
+  /plots/battery, /plots/buffer   one series per robot; /plots/deposits/{role}
   /states/{i}            state timeline (StateChange)
   /events                text log
 Timelines: `tick` (sequence) and `sim_time` (duration, seconds).
@@ -160,6 +160,9 @@ class Drawer:
         send_static(stream, world)
         for i in robots.tolist():  # the disc's real radius never changes
             stream.log(f"/world/robots/{i}", rr.Points2D.from_fields(radii=self.radius), static=True)
+        names = [f"robot {i}" for i in robots.tolist()]
+        for plot in ("battery", "buffer"):
+            stream.log(f"/plots/{plot}", rr.SeriesLines(names=names), static=True)
 
     def _window(self, ticks: np.ndarray) -> np.ndarray:
         lo = -np.inf if self.opts.start is None else round(self.opts.start / self.dt)
@@ -279,17 +282,20 @@ class Drawer:
                 st.send_columns(path, indexes=_times(ticks[ch], dt), columns=rr.Points2D.columns(labels=labels))
                 st.send_columns(f"/states/{i}", indexes=_times(ticks[ch], dt),
                                 columns=rr.StateChange.columns(state=[names[v] for v in s[ch].tolist()]))
-            st.send_columns(f"/plots/battery/{i}", indexes=times,
-                            columns=rr.Scalars.columns(scalars=a["battery"][:, i].astype(np.float64)))
-            st.send_columns(f"/plots/buffer/{i}", indexes=times,
-                            columns=rr.Scalars.columns(scalars=a["buffer"][:, i].astype(np.float64)))
-            if trails:
-                self._trail(i, ticks, hist[:, i], len(hist) - len(ticks))
+        # one series per robot, all robots in one call per plot
+        sel = self.robots
+        st.send_columns("/plots/battery", indexes=times,
+                        columns=rr.Scalars.columns(scalars=a["battery"][:, sel].astype(np.float64)))
+        st.send_columns("/plots/buffer", indexes=times,
+                        columns=rr.Scalars.columns(scalars=a["buffer"][:, sel].astype(np.float64)))
+        if trails:
+            self._trails(ticks, hist[:, sel], len(hist) - len(ticks))
 
-    def _trail(self, i: int, ticks: np.ndarray, hist: np.ndarray, offset: int) -> None:
-        """Once a simulated second, the last TRAIL_SECONDS of the path (sampled twice a second).
-        Strips are built as one (rows, points, 2) array - equal lengths, the first point repeated
-        while the history is short - which Rerun converts in one go."""
+    def _trails(self, ticks: np.ndarray, hist: np.ndarray, offset: int) -> None:
+        """Once a simulated second, every robot's last TRAIL_SECONDS of path (sampled twice a
+        second), as one entity with a strip per robot. Strips are one (rows x robots, points, 2)
+        array - equal lengths, the first point repeated while the history is short - which Rerun
+        converts in one go."""
         every = max(1, self.opts.every)
         per_s = max(1, int(round(1.0 / self.dt / every)))
         span = max(2, int(TRAIL_SECONDS / self.dt / every))
@@ -298,12 +304,15 @@ class Drawer:
             return
         stride = max(1, per_s // 2)
         k = np.arange(span // stride + 1)[::-1] * stride  # how far back each point is
-        idx = np.clip(offset + rows[:, None] - k[None, :], 0, None)
-        strips = np.ascontiguousarray(hist[idx], dtype=np.float32)
-        self.stream.send_columns(f"/world/robots/{i}/trail", indexes=_times(ticks[rows], self.dt),
+        idx = np.clip(offset + rows[:, None] - k[None, :], 0, None)  # (rows, points)
+        strips = hist[idx]  # (rows, points, robots, 2)
+        n_rob = strips.shape[2]
+        strips = np.ascontiguousarray(strips.transpose(0, 2, 1, 3).reshape(-1, len(k), 2), dtype=np.float32)
+        self.stream.send_columns("/world/trails", indexes=_times(ticks[rows], self.dt),
                                  columns=rr.LineStrips2D.columns(
-                                     strips=strips, radii=np.full(len(rows), 0.01, np.float32),
-                                     colors=np.full(len(rows), 0x7F7F7F80, np.uint32)))
+                                     strips=strips, radii=np.full(len(strips), 0.01, np.float32),
+                                     colors=np.full(len(strips), 0x7F7F7F80, np.uint32)).partition(
+                                         np.full(len(rows), n_rob)))
 
     def _messages(self, b: Batch, lo: int, hi: int) -> None:
         msgs = b.messages

@@ -63,7 +63,10 @@ def test_replay_to_rrd_matches_the_recording(mcap, tmp_path):
         ct, cols = ent["Points2D:colors"]
         colours = np.array([c[0] for c in cols], dtype=np.uint32)[np.argsort(ct)]
         assert np.array_equal(colours, palette[a["state"][:, i]])  # colour = FSM state at that tick
-        assert f"/plots/battery/{i}" in data and f"/states/{i}" in data
+        assert f"/states/{i}" in data
+    bt, bv = data["/plots/battery"]["Scalars:scalars"]
+    order = np.argsort(bt)
+    np.testing.assert_allclose(np.array(bv)[order], a["battery"], rtol=1e-6)  # a series per robot
     msgs = rec.messages()
     delivered = msgs.filter(msgs["status"] == "delivered")
     for mtype in set(delivered["type"].to_list()):
@@ -83,7 +86,7 @@ def test_every_k_and_robot_subset(mcap, tmp_path):
     ticks, _ = data["/world/robots/1"]["Points2D:positions"]
     assert len(ticks) == len(range(0, rec.ticks, 4))
     assert not any(e.startswith("/world/messages") for e in data)
-    assert not any(e.endswith("/trail") for e in data)
+    assert "/world/trails" not in data
 
 
 def test_from_to_window(mcap, tmp_path):
