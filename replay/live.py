@@ -23,14 +23,15 @@ from swarmlog.replay.sink import open_stream
 class LiveObserver:
     """Call with each tick's output; `close()` at the end. Optionally paces to real time.
 
-    A batch goes out when it holds at least `every` ticks and `interval` seconds of wall time
-    have passed since the last one: each batch costs a few dozen `send_columns` calls whatever
-    its size, so an unpaced run sends few large batches (small overhead) and a run paced to
-    real time sends a batch every `interval` seconds (small lag)."""
+    A batch goes out when it holds at least `every` ticks and enough wall time has passed since
+    the last one: `interval`, or four times what drawing the last batch took, whichever is
+    longer. Each batch costs a few `send_columns` calls per robot whatever its length, so this
+    bounds the drawing to about a fifth of the wall time at any swarm size; a run paced to real
+    time gets a batch every `interval` seconds (small lag)."""
 
     def __init__(self, stream: rr.RecordingStream, world: dict, vocabulary: dict, dt: float,
                  n_robots: int, every: int = 10, realtime: float | None = None,
-                 opts: ReplayOptions | None = None, interval: float = 0.25):
+                 opts: ReplayOptions | None = None, interval: float = 0.5):
         self.stream = stream
         self.world = dict(world, vocabulary=vocabulary)
         self.vocab = vocabulary
@@ -38,6 +39,7 @@ class LiveObserver:
         self.n = n_robots
         self.every = max(1, every)
         self.interval = interval
+        self._gap = interval
         self._last_flush = time.perf_counter()
         self.realtime = realtime
         self.drawer = Drawer(stream, self.world, vocabulary["states"], dt, opts or ReplayOptions(),
@@ -58,7 +60,7 @@ class LiveObserver:
             self._events.append(enc.get(EVENTS.topic) or codec.encode_events(out))
         if out.messages:
             self._messages.append(enc.get(MESSAGES.topic) or codec.encode_messages(out))
-        if len(self._robots) >= self.every and time.perf_counter() - self._last_flush >= self.interval:
+        if len(self._robots) >= self.every and time.perf_counter() - self._last_flush >= self._gap:
             self.flush()
         if self.realtime:
             ahead = (out.tick - self._first_tick + 1) * self.dt / self.realtime - (time.perf_counter() - self._t0)
@@ -68,6 +70,7 @@ class LiveObserver:
     def flush(self) -> None:
         if not self._robots:
             return
+        t0 = time.perf_counter()
         # robot arrays straight from the outputs: exactly what the writer encodes (the round-trip
         # test proves it); events and messages through the reader's decoders, as replay sees them
         ticks = np.array([o.tick for o in self._robots], np.int64)
@@ -77,6 +80,7 @@ class LiveObserver:
                                decode_messages(self._messages, self.vocab)))
         self._robots, self._events, self._messages = [], [], []
         self._last_flush = time.perf_counter()
+        self._gap = max(self.interval, 4 * (self._last_flush - t0))
 
     def close(self) -> None:
         self.flush()
