@@ -1,0 +1,156 @@
+"""What the task-allocation FSM reads and writes: parameters, a robot's memory, its observation,
+the effects of a decision, and the geometry helpers the decisions use."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from dataclasses import replace as _dc_replace
+from typing import Protocol
+
+from swarmlog.sim.types import Event, Message, Msg, State
+
+Point = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class FsmParams:
+    capacity: float  # full battery E
+    lam: float
+    margin: float
+    reserve: float
+    buffer_capacity: int
+    sinks: tuple[Point, ...]
+    docks: tuple[Point, ...]
+    xps: tuple[Point, ...]
+    strategy: int  # 0 max energy, 1 nearest to the exchange point
+    far_threshold: float
+    area_radius: float
+    reach: float
+    term_reach: float
+    timeout_ticks: int
+    sense_ticks: int
+    transfer_ticks: int
+    transfer_range: float
+    rendezvous_ticks: int
+    request_slack_ticks: int
+    charge_ticks: int
+
+
+class CellQuery(Protocol):
+    """Read-only view of the shared table of visited / claimed cells and of the blobs."""
+
+    def nearest(self, x: float, y: float, exclude: int = -1) -> int: ...
+    def centre(self, cell: int) -> Point: ...
+    def free_count(self) -> int: ...
+    def blob_at(self, cell: int) -> int: ...
+
+
+@dataclass(frozen=True)
+class Request:
+    id: int
+    gatherer: int
+    xp: int
+    expires: int
+
+
+@dataclass(frozen=True)
+class Applicant:
+    robot: int
+    energy: float
+    dist: float
+
+
+@dataclass(frozen=True)
+class Mem:
+    """A robot's own memory. Everything the FSM knows between ticks."""
+
+    id: int
+    slot: Point
+    state: State = State.DISPATCH
+    goal: Point | None = None
+    reach: float = 0.2
+    tail: float = 0.0  # distance from the goal on to a dock, for the battery check
+    follow: int = -1  # partner to close in on near the exchange point
+    wake: int = -1
+    cell: int = -1
+    avoid_cell: int = -1
+    buffer: tuple[tuple[int, int], ...] = ()  # (colour, cell)
+    relayed: bool = False  # holds data received from a gatherer
+    phase: str = ""
+    timer: int = -1
+    deadline: int = -1
+    xp: int = -1
+    request: int = -1
+    requests_made: int = 0
+    applicants: tuple[Applicant, ...] = ()
+    partner: int = -1
+    heard: tuple[Request, ...] = ()
+    answered: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class Obs:
+    tick: int
+    x: float
+    y: float
+    battery: float
+    cells: CellQuery
+    arrived: bool = False
+    battery_low: bool = False
+    inbox: tuple[Message, ...] = ()
+    partner_dist: float = math.inf
+    handoff: str = ""  # "ok" / "failed" (gatherer), "in" (relayer)
+    handoff_units: tuple[tuple[int, int], ...] = ()
+    stuck_giveup: bool = False
+
+
+@dataclass
+class Effects:
+    """What the world must do for this decision (applied by the engine in robot-id order)."""
+
+    send: list[tuple[Msg, int, tuple]] = field(default_factory=list)
+    claim: int = -1
+    release: int = -1
+    visit: int = -1
+    take_blob: int = -1
+    deposit: tuple[tuple[int, int], ...] = ()
+    deposit_role: str = ""
+    recharge: bool = False
+    handoff: int = -1
+    events: list[Event] = field(default_factory=list)
+    transitions: list[tuple[State, State, str]] = field(default_factory=list)
+
+
+def replace(obj, **changes):
+    """dataclasses.replace for the FSM's frozen records without re-running __init__: the FSM
+    makes a few new memories per decision, and the generic replace was a fifth of a tick."""
+    if not changes:
+        return obj
+    new = object.__new__(type(obj))
+    d = new.__dict__
+    d.update(obj.__dict__)
+    for k in changes:
+        if k not in d:
+            return _dc_replace(obj, **changes)  # let dataclasses raise its usual error
+    d.update(changes)
+    return new
+
+
+def dist(a: Point, b: Point) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
+
+
+def nearest(points: tuple[Point, ...], p: Point) -> tuple[int, float]:
+    """Index of the nearest point (ties: lowest index) and its distance."""
+    best, bd = 0, math.inf
+    for i, q in enumerate(points):
+        d = dist(p, q)
+        if d < bd:
+            best, bd = i, d
+    return best, bd
+
+
+def needed_energy(p: FsmParams, pos: Point, goal: Point, tail: float) -> float:
+    """Thesis Alg. 6 with margin: energy to reach the goal and then a dock, plus a reserve."""
+    return p.lam * (dist(pos, goal) + tail) * (1.0 + p.margin) + p.reserve
