@@ -144,3 +144,47 @@ def test_from_window_starts_with_what_was_visited_and_sensed_before(mcap, tmp_pa
     sensed_before = ev.filter((ev["kind"] == "blob_sensed") & (ev["tick"] < 600)).height
     bt, blobs = data["/world/blobs"]["Points2D:positions"]
     assert len(blobs[int(np.argmin(bt))]) == len(rec.world["blobs"]) - sensed_before
+
+
+def _free_port() -> int:
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_connect_streams_to_a_running_grpc_server(mcap):
+    import shutil
+    import time
+    port = _free_port()
+    server = subprocess.Popen([shutil.which("rerun"), "--serve-grpc", "--port", str(port)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(2.0)
+        r = subprocess.run([sys.executable, "-m", "swarmlog.cli", "replay", str(mcap), "--every", "10",
+                            "--connect", f"rerun+http://127.0.0.1:{port}/proxy"],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        assert "replayed" in r.stdout and server.poll() is None
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
+
+
+def test_serve_prints_the_url_and_stops_on_ctrl_c(mcap):
+    import signal
+    proc = subprocess.Popen([sys.executable, "-m", "swarmlog.cli", "replay", str(mcap), "--serve",
+                             "--every", "20", "--no-trails"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        lines = []
+        for _ in range(20):
+            lines.append(proc.stdout.readline())
+            if lines[-1].startswith("press Ctrl-C"):
+                break
+        assert lines[0].startswith("serving: open http://localhost:9090/?url=rerun+http://")
+        assert any(ln.startswith("replayed") for ln in lines)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=60)
+    assert proc.returncode == 0
