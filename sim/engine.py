@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -41,15 +41,20 @@ class Counters:
 
     distance: np.ndarray
     state_ticks: np.ndarray  # (N, n_states)
-    deposits: dict = field(default_factory=lambda: {"gatherer": 0, "relayer": 0})
-    deposits_by_robot: np.ndarray | None = None  # (N, 2) gatherer, relayer
-    recharges: np.ndarray | None = None
+    deposits_by_robot: np.ndarray  # (N, 2) gatherer, relayer
+    recharges: np.ndarray
+    min_battery: np.ndarray
     units_sensed: int = 0
     units_lost: int = 0
     dead: int = 0
     stuck: int = 0
     messages_sent: int = 0
-    min_battery: np.ndarray | None = None
+
+    @property
+    def deposits(self) -> dict[str, int]:
+        """Units deposited at the sink by role."""
+        g, r = self.deposits_by_robot.sum(axis=0).tolist()
+        return {"gatherer": int(g), "relayer": int(r)}
 
 
 def fsm_params(cfg: Config) -> FsmParams:
@@ -248,7 +253,6 @@ class Simulation:
             role = fx.deposit_role
             for colour, cell in fx.deposit:
                 self.server.append((cell, colour, i, role, t))
-            self.counters.deposits[role] += len(fx.deposit)
             self.counters.deposits_by_robot[i, 0 if role == "gatherer" else 1] += len(fx.deposit)
             out_ev.append(Event("deposit", i, (("role", role), ("units", len(fx.deposit)),
                                                ("cells", ",".join(str(c) for _, c in fx.deposit)))))
@@ -346,17 +350,17 @@ class Simulation:
             pos, theta, self.goal, self.has_goal, self.alive, self.escape_until, self.escape_heading,
             sensing, prox.front, prox.angle_sum, t, self.dt, self.vmax, self.w_turn,
             self.wheel_base, nav.turn_threshold, nav.k_heading, self.physics.velocities)
-        self._pos_now = pos
-        self._progress(t, dgoal, prox)
+        self._progress(t, pos, dgoal, prox)
         self.physics.apply_velocities()
         self.physics.step()
 
     def _clear_of_stations(self, pos: np.ndarray) -> np.ndarray:
+        """For the given positions (k, 2): farther than the keepout from every sink and dock."""
         st = self._stations
         d = np.hypot(pos[:, None, 0] - st[None, :, 0], pos[:, None, 1] - st[None, :, 1])
         return d.min(axis=1) >= self.cfg.robots.slot_keepout
 
-    def _progress(self, t: int, dgoal: np.ndarray, prox) -> None:
+    def _progress(self, t: int, pos: np.ndarray, dgoal: np.ndarray, prox) -> None:
         """Guarantee progress: no robot stays stuck. Detect, escape, report."""
         term, stuck = kernels.progress(
             self.has_goal, self.alive, self.escape_until, self.state, _TERMINATE,
@@ -364,7 +368,8 @@ class Simulation:
             self.cfg.nav.stuck_progress, self.window_ticks, self.fallback_ticks,
             self.park_anywhere_ticks, self.cfg.terminate.fallback_radius)
         if term.any():  # never park where others must get through: sinks and docks
-            term &= self._clear_of_stations(self._pos_now)
+            cand = np.flatnonzero(term)
+            term[cand] = self._clear_of_stations(pos[cand])
             for i in np.flatnonzero(term).tolist():
                 self.pending.setdefault(i, {})["arrived"] = True
             stuck &= ~term  # parking, not stuck; but one that may not park here is stuck

@@ -306,8 +306,6 @@ def _recruit(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
 
 
 def _exchange(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
-    if m.state != State.EXCHANGE:
-        return m
     if o.handoff == "ok":
         return dispatch(replace(m, buffer=(), partner=-1, applicants=()), o, p, fx, "transferred")
     if o.handoff == "failed":  # the partner was not (or no longer) ours: as a decline
@@ -329,8 +327,6 @@ def _exchange(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
 
 
 def _to_exchange(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
-    if m.state != State.TO_EXCHANGE:
-        return m
     if o.handoff == "in":
         fx.send.append((Msg.TRANSFER_ACK, m.partner, (("request", m.request),
                                                       ("units", len(o.handoff_units)))))
@@ -346,8 +342,6 @@ def _to_exchange(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
 
 
 def _available(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
-    if m.state != State.AVAILABLE:
-        return m
     if not _open_requests(m, o.tick):
         return dispatch(m, o, p, fx, "requests_expired")
     return replace(m, heard=_open_requests(m, o.tick), wake=_next_expiry(m))
