@@ -81,8 +81,11 @@ def encode_messages(out: TickOutput) -> bytes:
 
 
 def encode_events(out: TickOutput) -> bytes:
-    ev = out.events
-    return Events(tick=out.tick, kind=[e.kind for e in ev], robot=[e.robot for e in ev],
+    return encode_event_list(out.tick, out.events)
+
+
+def encode_event_list(tick: int, ev) -> bytes:
+    return Events(tick=tick, kind=[e.kind for e in ev], robot=[e.robot for e in ev],
                   data=[_json(e.data) for e in ev]).SerializeToString(deterministic=True)
 
 

@@ -137,10 +137,9 @@ class RecordingWriter:
         if self.finished:
             return
         if outcome == "interrupted":
-            ev = TickOutput(end_tick, *([None] * 6), events=[Event(
-                "run_end", -1, (("outcome", outcome), ("tick", end_tick),
-                                ("time", end_tick * self.cfg.run.dt)))])
-            self._put(EVENTS.topic, end_tick, codec.encode_events(ev))
+            end = Event("run_end", -1, (("outcome", outcome), ("tick", end_tick),
+                                        ("time", end_tick * self.cfg.run.dt)))
+            self._put(EVENTS.topic, end_tick, codec.encode_event_list(end_tick, [end]))
         self._w.add_metadata(META_END, {"outcome": outcome, "end_tick": str(end_tick),
                                         "duration_s": repr(end_tick * self.cfg.run.dt)})
         self._w.finish()

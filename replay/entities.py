@@ -63,15 +63,16 @@ class Playback:
     paused: bool = False
     start: float | None = None  # seconds: the time selection starts here (Rerun 0.41 has no
     end: float | None = None    # blueprint setting for the playhead itself)
-    follow: int | None = None  # a view centred on this robot
 
 
-def blueprint(pb: Playback | None = None) -> rrb.Blueprint:
+def blueprint(pb: Playback | None = None, follow: int | None = None) -> rrb.Blueprint:
+    """The default layout; with `follow`, a second arena view centred on that robot
+    (ReplayOptions.follow sends the /world/follow frame it needs)."""
     pb = pb or Playback()
     arena = [rrb.Spatial2DView(origin="/world", name="arena")]
-    if pb.follow is not None:
+    if follow is not None:
         arena.append(rrb.Spatial2DView(origin="/world/follow", contents="/world/**",
-                                       name=f"following robot {pb.follow}"))
+                                       name=f"following robot {follow}"))
     panel: dict = {"timeline": "sim_time"}
     if pb.rate is not None:
         panel["playback_speed"] = pb.rate

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from swarmlog import SwarmlogError
@@ -18,8 +19,8 @@ def replay(path: str | Path, save: str | Path | None = None, serve: bool = False
     rec = open_recording(path)
     pb = playback or Playback()
     if pb.start is not None and pb.end is None:
-        pb = Playback(pb.rate, pb.loop, pb.paused, pb.start, rec.duration, pb.follow)
-    bp = blueprint(pb)
+        pb = dataclasses.replace(pb, end=rec.duration)
+    bp = blueprint(pb, follow=opts.follow)
     stream = open_stream(f"{rec.config_record['config_hash']}-s{rec.seed}", bp, save=save,
                          serve=serve, connect=connect, on_serving=on_serving)
     try:

@@ -229,7 +229,7 @@ def replay(
         from swarmlog.replay.entities import Playback
         opts = ReplayOptions(start=start, end=end, robots=ids, every=every, trails=not no_trails,
                              messages=not no_messages, follow=follow)
-        pb = Playback(rate=rate, loop=loop, paused=paused, start=play_from, follow=follow)
+        pb = Playback(rate=rate, loop=loop, paused=paused, start=play_from)
         info = do_replay(recording, save=save, serve=serve, connect=connect, opts=opts, playback=pb,
                          on_serving=lambda url: typer.echo(f"serving: open http://localhost:9090/?url={url}"))
     except SwarmlogError as e:
