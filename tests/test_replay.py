@@ -157,8 +157,10 @@ def test_connect_streams_to_a_running_grpc_server(mcap):
     import shutil
     import time
     port = _free_port()
+    # its own process group: `rerun` is a launcher that starts the real binary as a child
     server = subprocess.Popen([shutil.which("rerun"), "--serve-grpc", "--port", str(port)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)
     try:
         time.sleep(2.0)
         r = subprocess.run([sys.executable, "-m", "swarmlog.cli", "replay", str(mcap), "--every", "10",
@@ -167,7 +169,9 @@ def test_connect_streams_to_a_running_grpc_server(mcap):
         assert r.returncode == 0, r.stderr
         assert "replayed" in r.stdout and server.poll() is None
     finally:
-        server.terminate()
+        import os
+        import signal
+        os.killpg(server.pid, signal.SIGTERM)
         server.wait(timeout=30)
 
 
