@@ -241,8 +241,8 @@ def replay(
     typer.echo(f"replayed {info['ticks']} ticks of {info['robots']} robots {where}")
     if serve:
         import time
-        typer.echo("press Ctrl-C to stop serving")
-        try:
+        try:  # Ctrl-C right after the prompt still ends cleanly
+            typer.echo("press Ctrl-C to stop serving")
             while True:
                 time.sleep(1)
         except KeyboardInterrupt:
