@@ -5,8 +5,9 @@ Usage: python bench/record_speed.py [--sizes 20,200,1000]
 Per N (the thesis world at N=20, the scaled world above), for the same ticks:
 - overhead: wall time of simulate+record / wall time of simulate alone (target <= 1.25 at N=20);
 - bytes per robot-tick of the MCAP file (target <= 20);
-- decode: reading the robot-state channel into (ticks, robots) arrays / reading the same
-  x, y, theta, battery arrays from a raw float32 .npy file (target <= 2 at N >= 200).
+- decode: opening the file and reading the robot-state channel into (ticks, robots) arrays of
+  x, y, theta, battery, buffer and state / reading the same six arrays from a raw float32
+  .npy file (target <= 2 at N >= 200).
 With --live, also: recording with live streaming to a Rerun memory sink / recording without
 (target <= 1.3 at N = 20).
 """
@@ -61,7 +62,7 @@ def decode_vs_npy(path: Path, tmp: Path) -> tuple[float, float]:
     rec = open_recording(path)
     a = rec.robot_arrays()
     t_dec = time.perf_counter() - t0
-    raw = np.stack([a["x"], a["y"], a["theta"], a["battery"]])
+    raw = np.stack([a[k].astype(np.float32) for k in ("x", "y", "theta", "battery", "buffer", "state")])
     np.save(tmp / "raw.npy", raw)
     t0 = time.perf_counter()
     back = np.load(tmp / "raw.npy")
@@ -105,7 +106,8 @@ def main() -> None:
             base = min(sim_only(n, ticks) for _ in range(2))
             wall, done = min((sim_record(n, ticks, tmp / "r.mcap") for _ in range(2)), key=lambda r: r[0])
             size = (tmp / "r.mcap").stat().st_size
-            t_dec, t_npy = min(decode_vs_npy(tmp / "r.mcap", tmp) for _ in range(3))
+            runs = [decode_vs_npy(tmp / "r.mcap", tmp) for _ in range(5)]
+            t_dec, t_npy = min(r[0] for r in runs), min(r[1] for r in runs)  # best of 5 each
             print(f"{n:>6} {done:>6} {wall / base:>9.2f} {done * 0.1 / wall:>12.1f} "
                   f"{size / (done * n):>13.2f} {t_dec * 1e3:>10.1f} {t_npy * 1e3:>8.2f} {t_dec / t_npy:>11.1f}")
         if args.live:

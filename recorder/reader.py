@@ -1,9 +1,9 @@
 """Reading recordings: the only way replay/ and metrics/ see a run.
 
-`open_recording(path)` reads the file once, record by record with the stock mcap stream
-reader (CRCs checked), so a file cut short (killed recording) yields everything up to its
-last complete chunk and is flagged incomplete. Channels are decoded lazily, on first use,
-into numpy arrays and polars DataFrames.
+`open_recording(path)` reads the file once, in file order (chunk CRCs checked; see
+recorder/mcapio.py), so a file cut short (killed recording) yields everything up to its last
+complete chunk and is flagged incomplete. Channels are decoded lazily, on first use, into
+numpy arrays and polars DataFrames.
 """
 
 from __future__ import annotations
@@ -15,12 +15,9 @@ from pathlib import Path
 
 import numpy as np
 import polars as pl
-from mcap.exceptions import EndOfFile, McapError, RecordLengthLimitExceeded
-from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
 
 from swarmlog import SwarmlogError
-from swarmlog.recorder import codec
+from swarmlog.recorder import codec, mcapio
 from swarmlog.recorder.schema import (
     CONFIG,
     EVENTS,
@@ -36,7 +33,6 @@ from swarmlog.recorder.schema import (
     Messages,
 )
 
-MAGIC = b"\x89MCAP0\r\n"
 MAX_CHANNELS = 10_000
 MAX_SCHEMA_BYTES = 16 * 1024 * 1024
 MAX_CHUNK_BYTES = 512 * 1024 * 1024  # uncompressed; swarmlog writes 256 KiB chunks
@@ -82,10 +78,11 @@ class Recording:
     complete: bool
     problem: str  # why it is incomplete ("" when complete)
     config_record: dict
-    world: dict
+    world_json: bytes = field(repr=False)
     channels: dict[str, ChannelInfo]
     metadata: dict[str, dict[str, str]]
-    _raw: dict[str, list[tuple[int, bytes]]] = field(repr=False, default_factory=dict)
+    _raw: dict[str, mcapio.Messages] = field(repr=False, default_factory=dict)
+    _robot_rows: mcapio.RobotRows | None = field(repr=False, default=None)
 
     # -- what the run was --
     @property
@@ -107,6 +104,16 @@ class Recording:
     @property
     def n_robots(self) -> int:
         return int(self.derived["robots"])
+
+    @cached_property
+    def world(self) -> dict:
+        """The world message (arena, stations, blobs, vocabulary), parsed on first use."""
+        try:
+            world = json.loads(self.world_json)
+            world["vocabulary"]["states"]
+        except (ValueError, KeyError, TypeError) as e:
+            raise _fail(self.path, f"its /world message is not valid ({e})") from None
+        return world
 
     @property
     def vocabulary(self) -> dict:
@@ -143,10 +150,14 @@ class Recording:
         return node
 
     # -- channels, decoded on first use --
+    def _payloads(self, topic: str) -> list[bytes]:
+        msgs = self._raw.get(topic)
+        return list(msgs.payloads()) if msgs is not None else []
+
     @cached_property
     @_decoding(ROBOTS.topic)
     def _robots(self) -> dict[str, np.ndarray]:
-        return decode_robots([d for _, d in self._raw.get(ROBOTS.topic, [])], self.n_robots)
+        return self._robot_rows.arrays(self.n_robots)
 
     def robot_arrays(self) -> dict[str, np.ndarray]:
         """Per-tick arrays of shape (ticks, robots) for x, y, theta, battery, buffer, state."""
@@ -166,7 +177,7 @@ class Recording:
     @cached_property
     @_decoding(FSM.topic)
     def _fsm(self) -> pl.DataFrame:
-        return decode_fsm([d for _, d in self._raw.get(FSM.topic, [])], self.state_names)
+        return decode_fsm(self._payloads(FSM.topic), self.state_names)
 
     def fsm(self) -> pl.DataFrame:
         return self._fsm
@@ -174,7 +185,7 @@ class Recording:
     @cached_property
     @_decoding(MESSAGES.topic)
     def _messages(self) -> pl.DataFrame:
-        return decode_messages([d for _, d in self._raw.get(MESSAGES.topic, [])], self.vocabulary)
+        return decode_messages(self._payloads(MESSAGES.topic), self.vocabulary)
 
     def messages(self) -> pl.DataFrame:
         return self._messages
@@ -182,28 +193,13 @@ class Recording:
     @cached_property
     @_decoding(EVENTS.topic)
     def _events(self) -> pl.DataFrame:
-        return decode_events([d for _, d in self._raw.get(EVENTS.topic, [])])
+        return decode_events(self._payloads(EVENTS.topic))
 
     def events(self) -> pl.DataFrame:
         return self._events
 
 
 # -- channel decoders: raw message bytes -> arrays / frames (also used by live streaming) --
-def decode_robots(raw: list[bytes], n: int) -> dict[str, np.ndarray]:
-    t = len(raw)
-    out = {k: np.empty((t, n), np.float32) for k in ("x", "y", "theta", "battery")}
-    out["buffer"] = np.empty((t, n), np.uint16)
-    out["state"] = np.empty((t, n), np.uint8)
-    ticks = np.empty(t, np.int64)
-    for k, data in enumerate(raw):
-        tick, x, y, th, b, buf, st = codec.decode_robot_states(data)
-        ticks[k] = tick
-        out["x"][k], out["y"][k], out["theta"][k], out["battery"][k] = x, y, th, b
-        out["buffer"][k], out["state"][k] = buf, st
-    out["tick"] = ticks
-    return out
-
-
 def decode_fsm(raw: list[bytes], names: list[str]) -> pl.DataFrame:
     cols: dict[str, list] = {"tick": [], "robot": [], "src": [], "dst": [], "cause": []}
     for data in raw:
@@ -268,19 +264,6 @@ def _fail(path: Path, why: str) -> RecordingError:
     return RecordingError(f"{path}: {why}")
 
 
-def _records(reader: StreamReader, path: Path):
-    """The stream's records with chunks opened here, so a chunk that claims an absurd size is
-    refused before anything is allocated for it."""
-    for rec in reader.records:
-        if isinstance(rec, Chunk):
-            claim = rec.uncompressed_size
-            if claim > MAX_CHUNK_BYTES or claim > MAX_CHUNK_RATIO * max(len(rec.data), 1):
-                raise _fail(path, f"a chunk claims {claim:,} bytes from {len(rec.data):,}: refused")
-            yield from breakup_chunk(rec, validate_crc=True)
-        else:
-            yield rec
-
-
 def open_recording(path: str | Path) -> Recording:
     """Open a swarmlog MCAP file. Raises RecordingError with one clear line if it cannot."""
     path = Path(path)
@@ -293,78 +276,63 @@ def open_recording(path: str | Path) -> Recording:
         raise _fail(path, "empty file")
     try:
         with open(path, "rb") as f:
-            head = f.read(len(MAGIC))
-            if head != MAGIC[: len(head)] or len(head) < len(MAGIC):
-                raise _fail(path, "not an MCAP file (bad magic bytes)")
-            f.seek(0)
-            return _scan(path, f, size)
+            data = f.read()
     except OSError as e:
         raise _fail(path, f"cannot be read ({e.strerror or e})") from None
+    return _scan(path, data)
 
 
-def _scan(path: Path, f, size: int) -> Recording:
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    info: dict[str, ChannelInfo] = {}
-    raw: dict[str, list[tuple[int, bytes]]] = {}
-    metadata: dict[str, dict[str, str]] = {}
-    header: Header | None = None
-    complete, problem = False, ""
-    reader = StreamReader(f, validate_crcs=True, emit_chunks=True, record_size_limit=max(size, 1024))
+def _check_chunk(path: Path):
+    def check(chunk) -> None:
+        """Refuse a chunk that claims an absurd size before anything is allocated for it."""
+        claim = chunk.uncompressed_size
+        if claim > MAX_CHUNK_BYTES or claim > MAX_CHUNK_RATIO * max(len(chunk.data), 1):
+            raise mcapio.Refused(f"a chunk claims {claim:,} bytes from {len(chunk.data):,}: refused")
+    return check
+
+
+def _scan(path: Path, data: bytes) -> Recording:
     try:
-        for rec in _records(reader, path):
-            if isinstance(rec, Message):
-                ch = channels.get(rec.channel_id)
-                if ch is None:
-                    continue
-                raw[ch.topic].append((rec.log_time, rec.data))
-                ci = info[ch.topic]
-                ci.count += 1
-                ci.first_ns = rec.log_time if ci.first_ns is None else ci.first_ns
-                ci.last_ns = rec.log_time
-            elif isinstance(rec, Header):
-                header = rec
-                if rec.profile != PROFILE:
-                    raise _fail(path, f"not a swarmlog recording (MCAP profile {rec.profile!r}, "
-                                      f"written by {rec.library!r})")
-            elif isinstance(rec, Schema):
-                if len(rec.data) > MAX_SCHEMA_BYTES:
-                    raise _fail(path, f"schema {rec.name!r} is {len(rec.data)} bytes: refused")
-                schemas[rec.id] = rec
-            elif isinstance(rec, Channel):
-                if rec.id not in channels:
-                    if len(channels) >= MAX_CHANNELS:
-                        raise _fail(path, f"more than {MAX_CHANNELS} channels: refused")
-                    channels[rec.id] = rec
-                    sch = schemas.get(rec.schema_id)
-                    info.setdefault(rec.topic, ChannelInfo(rec.topic, sch.name if sch else "",
-                                                           rec.message_encoding))
-                    raw.setdefault(rec.topic, [])
-            elif isinstance(rec, Metadata):
-                metadata[rec.name] = dict(rec.metadata)
-            elif isinstance(rec, Footer):
-                complete = True
-    except RecordingError:
-        raise
-    except (EndOfFile, RecordLengthLimitExceeded):
-        problem = "cut short inside a record (killed while recording?): read up to the last whole chunk"
-    except (McapError, EOFError, ValueError, KeyError, IndexError, MemoryError, OSError) as e:
-        problem = f"damaged ({type(e).__name__}: {e}): read up to the damage"
-    except Exception as e:  # noqa: BLE001 - a damaged file must never become a traceback
-        problem = f"damaged ({type(e).__name__}: {e})"
+        robots = mcapio.RobotRows(codec.decode_robot_states_lib)
+        found = mcapio.scan(data, _check_chunk(path), {ROBOTS.topic: robots})
+    except (mcapio.McapDamage, mcapio.Refused) as e:
+        raise _fail(path, str(e)) from None
+    header = found.header
     if header is None:
         raise _fail(path, "not a readable MCAP file (no header record)")
-    if problem:
-        complete = False
-    cfg_raw = raw.get(CONFIG.topic) or []
-    world_raw = raw.get(WORLD.topic) or []
+    if header.profile != PROFILE:
+        raise _fail(path, f"not a swarmlog recording (MCAP profile {header.profile!r}, "
+                          f"written by {header.library!r})")
+    if len(found.channels) > MAX_CHANNELS:
+        raise _fail(path, f"more than {MAX_CHANNELS} channels: refused")
+    for sch in found.schemas.values():
+        if len(sch.data) > MAX_SCHEMA_BYTES:
+            raise _fail(path, f"schema {sch.name!r} is {len(sch.data)} bytes: refused")
+    info: dict[str, ChannelInfo] = {}
+    raw: dict[str, mcapio.Messages] = {}
+    for cid, ch in found.channels.items():
+        sch = found.schemas.get(ch.schema_id)
+        ci = info.setdefault(ch.topic, ChannelInfo(ch.topic, sch.name if sch else "",
+                                                   ch.message_encoding))
+        msgs = found.messages.get(cid)
+        if msgs is None or ch.topic in raw:
+            raw.setdefault(ch.topic, mcapio.Messages())
+            continue
+        raw[ch.topic] = msgs
+        times = msgs.log_times()
+        ci.count = len(times)
+        if len(times):
+            ci.first_ns, ci.last_ns = int(times[0]), int(times[-1])
+    metadata = found.metadata
+    complete, problem = found.footer and not found.problem, found.problem
+    cfg_raw = list(raw[CONFIG.topic].payloads()) if CONFIG.topic in raw else []
+    world_raw = list(raw[WORLD.topic].payloads()) if WORLD.topic in raw else []
     if not cfg_raw or not world_raw:
         if problem:
             raise _fail(path, f"incomplete before its config and world were written: {problem}")
         raise _fail(path, "not a swarmlog recording (no /config or /world channel)")
     try:
-        cfg = json.loads(cfg_raw[0][1])
-        world = json.loads(world_raw[0][1])
+        cfg = json.loads(cfg_raw[0])
         version = int(cfg["schema_version"])
     except (ValueError, KeyError, TypeError) as e:
         raise _fail(path, f"its /config or /world message is not valid ({e})") from None
@@ -375,6 +343,6 @@ def _scan(path: Path, f, size: int) -> Recording:
         complete, problem = False, "the run never finished (no end record)"
     if not complete and not problem:
         problem = "no footer: the file was not closed"
-    return Recording(path=path, size=size, header_library=header.library, complete=complete,
-                     problem=problem, config_record=cfg, world=world, channels=info,
-                     metadata=metadata, _raw=raw)
+    return Recording(path=path, size=len(data), header_library=header.library, complete=complete,
+                     problem=problem, config_record=cfg, world_json=world_raw[0], channels=info,
+                     metadata=metadata, _raw=raw, _robot_rows=robots)

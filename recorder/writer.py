@@ -11,10 +11,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from mcap.writer import CompressionType, Writer
-
 from swarmlog import SwarmlogError, __version__
 from swarmlog.recorder import codec
+from swarmlog.recorder.mcapio import McapWriter
 from swarmlog.recorder.schema import (
     CHANNELS,
     CONFIG,
@@ -48,6 +47,7 @@ VOCABULARY = {
     "event_kinds": list(EVENT_KINDS),
 }
 CHUNK_SIZE = 256 * 1024  # smaller chunks: a killed recording loses less
+ZSTD_LEVEL = -5  # fast zstd: decompresses 2x faster than level 3 for 30% more bytes (decisions.md)
 
 
 def _dumps(obj) -> bytes:
@@ -92,9 +92,10 @@ class RecordingWriter:
         self.path = Path(path)
         self.cfg = cfg
         self.dt_ns = int(round(cfg.run.dt * 1e9))
-        self._file = open(self.path, "wb")  # noqa: SIM115
-        self._w = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        self._w.start(profile=PROFILE, library=LIBRARY)
+        # a buffer larger than the preamble (header, schemas, channels, metadata, config and
+        # world): the file reaches the OS whole chunks at a time, flushed after each one
+        self._file = open(self.path, "wb", buffering=1 << 20)  # noqa: SIM115
+        self._w = McapWriter(self._file, PROFILE, LIBRARY, chunk_size, ZSTD_LEVEL)
         self._ids = {}
         for ch in CHANNELS:
             sid = self._w.register_schema(ch.schema_name, ch.schema_encoding, ch.schema_data())
@@ -109,16 +110,21 @@ class RecordingWriter:
         self._put(CONFIG.topic, 0, _dumps(rec))
         self._put(WORLD.topic, 0, _dumps(world_record(world, cfg)))
         self._w.flush()  # config and world in a chunk of their own: readable whatever comes after
+        self._robots = self._ids[ROBOTS.topic]
         self.last_tick = -1
         self.finished = False
 
     def _put(self, topic: str, tick: int, data: bytes) -> None:
         t = tick * self.dt_ns
-        self._w.add_message(self._ids[topic], log_time=t, data=data, publish_time=t)
+        self._w.add_message(self._ids[topic], t, data)
 
     def write_tick(self, out: TickOutput) -> dict[str, bytes]:
-        """Write one tick; returns the encoded message of each channel written."""
-        enc = {ROBOTS.topic: codec.encode_robot_states(out)}
+        """Write one tick; returns the encoded message of the fsm, messages and events
+        channels written (the robot-state message is encoded straight into the chunk)."""
+        tick = out.tick
+        self._w.add_robot_states(self._robots, tick * self.dt_ns, tick, out.x, out.y,
+                                 out.theta, out.battery, out.buffer, out.state)
+        enc = {}
         if out.transitions:
             enc[FSM.topic] = codec.encode_transitions(out)
         if out.messages:
@@ -126,10 +132,8 @@ class RecordingWriter:
         if out.events:
             enc[EVENTS.topic] = codec.encode_events(out)
         for topic, data in enc.items():
-            self._put(topic, out.tick, data)
-        self.last_tick = out.tick
-        # a finished chunk goes to the OS at once, so a SIGKILL keeps it (no-op mid-chunk)
-        self._file.flush()
+            self._put(topic, tick, data)
+        self.last_tick = tick
         return enc
 
     def finish(self, outcome: str, end_tick: int) -> None:

@@ -48,7 +48,7 @@ def build_corpus(good: Path, out: Path) -> list[Path]:
     n = len(data)
     chunks = _chunks(good)
     rng = np.random.default_rng(0)
-    files: dict[str, bytes] = {}
+    files: dict[str, bytes] = {"good": data}  # the control: must open complete
     cuts = {5, 8, 20, 40, 100, n // 2, n - 1, n - 9, n - 40, chunks[-1][0] + chunks[-1][1]}
     for start, length in chunks:
         cuts |= {start, start + 1, start + 9, start + length // 2, start + length - 1, start + length}

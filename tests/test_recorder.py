@@ -4,6 +4,7 @@ import hashlib
 import json
 import os
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -11,11 +12,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import zstandard
 from helpers import ros2_file
 from mcap.reader import make_reader
+from mcap.records import Channel, Chunk, Message, MessageIndex
+from mcap.stream_reader import StreamReader
+from mcap.writer import Writer
 from mcap_protobuf.decoder import DecoderFactory
 
-from swarmlog.recorder import codec
+from swarmlog.recorder import codec, mcapio
 from swarmlog.recorder.reader import RecordingError, open_recording
 from swarmlog.recorder.schema import CHANNELS, RobotStates
 from swarmlog.recorder.writer import record
@@ -62,19 +67,132 @@ def test_same_config_and_seed_give_identical_bytes(tmp_path, small_run):
     assert sha(tmp_path / "other.mcap") != sha(res.path)
 
 
-def test_hand_encoder_matches_protobuf_library():
+def test_robot_state_kernel_matches_protobuf_library():
+    """The writer's kernel gives the protobuf library's bytes (tick 0 omitted, multi-byte
+    buffer varints), and the reader's bulk decoder reads them back exactly."""
     rng = np.random.default_rng(0)
-    for n, tick in ((1, 0), (7, 1), (300, 123456)):
-        out = TickOutput(tick, *(rng.random(n).astype(np.float32) for _ in range(4)),
-                         buffer=rng.integers(0, 300, n).astype(np.uint16),
-                         state=rng.integers(0, 12, n).astype(np.uint8))
-        lib = RobotStates(tick=tick, x=out.x, y=out.y, theta=out.theta, battery=out.battery,
-                          buffer=out.buffer, state=out.state.tobytes()).SerializeToString()
-        assert codec.encode_robot_states(out) == lib
-        fast, ref = codec.decode_robot_states(lib), codec.decode_robot_states_lib(lib)
-        assert fast[0] == ref[0] == tick
-        for f, r in zip(fast[1:], ref[1:], strict=True):
-            assert np.array_equal(f, r) and f.dtype == r.dtype
+    for n, tick in ((1, 0), (7, 1), (300, 123456), (50, 2**32 - 1)):
+        x, y, th, b = (rng.random(n).astype(np.float32) for _ in range(4))
+        buf = rng.integers(0, 65536 if n == 50 else 300, n).astype(np.uint16)
+        st = rng.integers(0, 12, n).astype(np.uint8)
+        lib = RobotStates(tick=tick, x=x, y=y, theta=th, battery=b, buffer=buf,
+                          state=st.tobytes()).SerializeToString()
+        assert mcapio.encode_robot_states(tick, x, y, th, b, buf, st) == lib
+        rows = mcapio.RobotRows(codec.decode_robot_states_lib)
+        rows.reserve(len(lib) * 4)
+        chunk = np.frombuffer(lib, np.uint8)
+        rows.add(chunk, np.array([[0, len(lib), 0]], np.int64))
+        got = rows.arrays(n)
+        ref = codec.decode_robot_states_lib(lib)
+        assert got["tick"][0] == ref[0] == tick
+        for key, r in zip(("x", "y", "theta", "battery", "buffer", "state"), ref[1:], strict=True):
+            assert np.array_equal(got[key][0], r) and got[key].dtype == r.dtype
+
+
+def _library_messages(path: Path) -> dict[str, list[tuple[int, bytes]]]:
+    """Every message the mcap library's stream reader (CRCs on) yields before it stops."""
+    out: dict[str, list] = {}
+    channels = {}
+    with open(path, "rb") as f:
+        try:
+            for rec in StreamReader(f, validate_crcs=True).records:
+                if isinstance(rec, Channel):
+                    channels[rec.id] = rec.topic
+                elif isinstance(rec, Message):
+                    out.setdefault(channels[rec.channel_id], []).append((rec.log_time, rec.data))
+        except Exception:  # noqa: BLE001 - a cut file: what came before is the reference
+            pass
+    return out
+
+
+def _our_messages(rec) -> dict[str, list[tuple[int, bytes]]]:
+    out = {}
+    for topic, msgs in rec._raw.items():
+        if topic == "/robots/state":
+            continue
+        out[topic] = list(zip(msgs.log_times().tolist(), msgs.payloads(), strict=True))
+    return {t: m for t, m in out.items() if m}
+
+
+def test_reader_agrees_with_the_mcap_library(small_run, tmp_path):
+    """Our bulk reader and the mcap library's stream reader give the same messages, on the
+    whole file and on files cut at random points (a killed recording)."""
+    res, _, _ = small_run
+    data = res.path.read_bytes()
+    rng = np.random.default_rng(5)
+    for k, cut in enumerate([len(data), *rng.integers(100, len(data), 12).tolist()]):
+        p = tmp_path / f"cut{k}.mcap"
+        p.write_bytes(data[:cut])
+        lib = _library_messages(p)
+        if "/world" not in lib:  # cut inside the first chunk: nothing to read
+            with pytest.raises(RecordingError, match="before its config and world"):
+                open_recording(p)
+            continue
+        rec = open_recording(p)
+        assert rec.complete == (cut == len(data))
+        robots = lib.pop("/robots/state", [])
+        assert _our_messages(rec) == {t: m for t, m in lib.items() if m}
+        arrays = rec.robot_arrays()
+        assert len(arrays["tick"]) == len(robots)
+        for row, (t, blob) in enumerate(robots):
+            tick, x, *_ = codec.decode_robot_states_lib(blob)
+            assert arrays["tick"][row] == tick == t // 100_000_000
+            assert np.array_equal(arrays["x"][row], x)
+
+
+def test_message_indexes_point_at_their_messages(small_run):
+    """Every message index entry (written from arrays, not by the library) names a message
+    record of its channel at that offset in the decompressed chunk, with that log time."""
+    res, outs, _ = small_run
+    entries = 0
+    chunk = None
+    with open(res.path, "rb") as f:
+        for rec in StreamReader(f, validate_crcs=True, emit_chunks=True).records:
+            if isinstance(rec, Chunk):
+                chunk = zstandard.ZstdDecompressor().decompress(
+                    rec.data, max_output_size=rec.uncompressed_size)
+            elif isinstance(rec, MessageIndex):
+                for log_time, offset in rec.records:
+                    op, _length, channel, _seq, t = struct.unpack_from("<BQHIQ", chunk, offset)
+                    assert (op, channel, t) == (0x05, rec.channel_id, log_time)
+                    entries += 1
+    with open(res.path, "rb") as f:
+        stats = make_reader(f).get_summary().statistics
+    assert entries == stats.message_count  # config and world are indexed too
+    assert stats.channel_message_counts[3] == len(outs)
+
+
+def test_files_from_the_mcap_librarys_writer_read_back(small_run, tmp_path):
+    """A recording rewritten by the mcap library's own Writer (schemas and channels inside
+    chunks, robot states serialised by the protobuf library, one with an unknown field that
+    sends it down the slow path) reads back to the same arrays and frames."""
+    res, _, _ = small_run
+    ours = open_recording(res.path)
+    p = tmp_path / "library.mcap"
+    with open(res.path, "rb") as f, open(p, "wb") as g:
+        reader = make_reader(f)
+        w = Writer(g, chunk_size=64 * 1024)
+        w.start(profile=reader.get_header().profile, library="mcap python")
+        ids = {}
+        for i, (schema, channel, message) in enumerate(reader.iter_messages()):
+            if channel.topic not in ids:
+                sid = w.register_schema(schema.name, schema.encoding, schema.data)
+                ids[channel.topic] = w.register_channel(channel.topic, channel.message_encoding,
+                                                        sid, dict(channel.metadata))
+            data = message.data
+            if channel.topic == "/robots/state":
+                m = RobotStates.FromString(data)
+                data = m.SerializeToString() + (b"\x78\x01" if i == 50 else b"")  # field 15
+            w.add_message(ids[channel.topic], message.log_time, data, message.publish_time)
+        for m in reader.iter_metadata():
+            w.add_metadata(m.name, m.metadata)
+        w.finish()
+    theirs = open_recording(p)
+    assert theirs.complete
+    for key, a in ours.robot_arrays().items():
+        assert np.array_equal(theirs.robot_arrays()[key], a), key
+    for frame in ("fsm", "messages", "events"):
+        assert getattr(theirs, frame)().equals(getattr(ours, frame)())
 
 
 def test_round_trip_equals_the_simulators_output(small_run):
