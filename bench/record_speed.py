@@ -57,17 +57,23 @@ def sim_record(n: int, ticks: int, path: Path) -> tuple[float, int]:
     return time.perf_counter() - t0, done
 
 
-def decode_vs_npy(path: Path, tmp: Path) -> tuple[float, float]:
-    t0 = time.perf_counter()
-    rec = open_recording(path)
-    a = rec.robot_arrays()
-    t_dec = time.perf_counter() - t0
+def decode_vs_npy(path: Path, tmp: Path, reps: int = 7) -> tuple[float, float]:
+    """Open + decode the robot-state channel, and np.load of the same six arrays (float32,
+    saved once), interleaved under the same conditions; best of `reps` each."""
+    a = open_recording(path).robot_arrays()
     raw = np.stack([a[k].astype(np.float32) for k in ("x", "y", "theta", "battery", "buffer", "state")])
     np.save(tmp / "raw.npy", raw)
-    t0 = time.perf_counter()
-    back = np.load(tmp / "raw.npy")
-    t_npy = time.perf_counter() - t0
-    assert back.shape == raw.shape
+    del a, raw
+    t_dec = t_npy = float("inf")
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        a = open_recording(path).robot_arrays()
+        t1 = time.perf_counter()
+        back = np.load(tmp / "raw.npy")
+        t2 = time.perf_counter()
+        assert back.shape[1:] == a["x"].shape
+        t_dec, t_npy = min(t_dec, t1 - t0), min(t_npy, t2 - t1)
+        del a, back
     return t_dec, t_npy
 
 
@@ -103,11 +109,13 @@ def main() -> None:
         tmp = Path(d)
         for n in [int(s) for s in args.sizes.split(",")]:
             ticks = {20: 4000, 200: 1500, 1000: 400}.get(n, 200)
-            base = min(sim_only(n, ticks) for _ in range(2))
-            wall, done = min((sim_record(n, ticks, tmp / "r.mcap") for _ in range(2)), key=lambda r: r[0])
+            base, wall = float("inf"), (float("inf"), 0)
+            for _ in range(3):  # interleaved, best of 3 each: the machine's noise hits both
+                base = min(base, sim_only(n, ticks))
+                wall = min(wall, sim_record(n, ticks, tmp / "r.mcap"), key=lambda r: r[0])
+            wall, done = wall
             size = (tmp / "r.mcap").stat().st_size
-            runs = [decode_vs_npy(tmp / "r.mcap", tmp) for _ in range(5)]
-            t_dec, t_npy = min(r[0] for r in runs), min(r[1] for r in runs)  # best of 5 each
+            t_dec, t_npy = decode_vs_npy(tmp / "r.mcap", tmp)
             print(f"{n:>6} {done:>6} {wall / base:>9.2f} {done * 0.1 / wall:>12.1f} "
                   f"{size / (done * n):>13.2f} {t_dec * 1e3:>10.1f} {t_npy * 1e3:>8.2f} {t_dec / t_npy:>11.1f}")
         if args.live:

@@ -126,6 +126,32 @@ def _put_robot_states(buf, pos, idx, n, channel, log_time, tick, x, y, theta, ba
     return p
 
 
+@njit(cache=True)
+def _put_extra(buf, pos, idx, n, channel, log_time, data):
+    """A message record holding `data` (bytes) unless it is empty; returns (pos, n)."""
+    if len(data) == 0:
+        return pos, n
+    _message_header(buf, pos, idx, n, channel, log_time, len(data))
+    p = pos + MESSAGE_HEADER
+    for k in range(len(data)):
+        buf[p + k] = data[k]
+    return p + len(data), n + 1
+
+
+@njit(cache=True)
+def _put_tick(buf, pos, idx, n, channels, log_time, tick, x, y, theta, battery, buffer,
+              state, fsm, messages, events):
+    """One tick's message records in channel order: robot states, then the fsm, messages
+    and events payloads (already encoded; empty ones are not written). Returns (pos, n)."""
+    pos = _put_robot_states(buf, pos, idx, n, channels[0], log_time, tick, x, y, theta,
+                            battery, buffer, state)
+    n += 1
+    pos, n = _put_extra(buf, pos, idx, n, channels[1], log_time, fsm)
+    pos, n = _put_extra(buf, pos, idx, n, channels[2], log_time, messages)
+    pos, n = _put_extra(buf, pos, idx, n, channels[3], log_time, events)
+    return pos, n
+
+
 @njit(cache=True, nogil=True)
 def _split_chunk(buf, out):
     """Walk the records of an uncompressed chunk. Rows of `out`: opcode, start of the
@@ -160,7 +186,7 @@ def _split_chunk(buf, out):
     return k
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _group_messages(rows):
     """The message rows of a split chunk grouped by channel, file order kept within each:
     (rows of content start, length, log time; channel ids ascending; group bounds)."""
@@ -357,6 +383,22 @@ class McapWriter:
                                       log_time, tick, x, y, theta, battery, buffer, state)
         self._added()
 
+    def add_tick(self, channels: np.ndarray, log_time: int, tick: int, x: np.ndarray,
+                 y: np.ndarray, theta: np.ndarray, battery: np.ndarray, buffer: np.ndarray,
+                 state: np.ndarray, fsm: bytes, messages: bytes, events: bytes) -> None:
+        """A tick in one kernel call: its RobotStates message (from contiguous float32 x, y,
+        theta, battery, uint16 buffer, uint8 state) and the fsm / messages / events
+        payloads on channels[1:] (empty ones skipped). A chunk ends between ticks."""
+        if self._n + 4 > len(self._idx):
+            self._finish_chunk()
+        self._room(4 * MESSAGE_HEADER + 64 + 20 * len(state) + len(fsm) + len(messages)
+                   + len(events))
+        self._pos, self._n = _put_tick(self._buf, self._pos, self._idx, self._n, channels,
+                                       log_time, tick, x, y, theta, battery, buffer, state,
+                                       fsm, messages, events)
+        if self._pos > self._chunk_size:
+            self._finish_chunk()
+
     def _finish_chunk(self) -> None:
         if not self._n:
             return
@@ -443,7 +485,7 @@ class Refused(Exception):
     """Raised by a scan's `check_chunk` to refuse the whole file."""
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _gather(buf, rows):
     """Copy the payloads (rows of start, length) out of a chunk into one compact buffer;
     returns it and the rows in it."""

@@ -11,6 +11,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from swarmlog import SwarmlogError, __version__
 from swarmlog.recorder import codec
 from swarmlog.recorder.mcapio import McapWriter
@@ -47,7 +49,7 @@ VOCABULARY = {
     "event_kinds": list(EVENT_KINDS),
 }
 CHUNK_SIZE = 256 * 1024  # smaller chunks: a killed recording loses less
-ZSTD_LEVEL = -5  # fast zstd: decompresses 2x faster than level 3 for 30% more bytes (decisions.md)
+ZSTD_LEVEL = -1  # negative: no Huffman-coded literals, decodes 1.4x faster than level 3 for 8% more bytes
 
 
 def _dumps(obj) -> bytes:
@@ -110,7 +112,8 @@ class RecordingWriter:
         self._put(CONFIG.topic, 0, _dumps(rec))
         self._put(WORLD.topic, 0, _dumps(world_record(world, cfg)))
         self._w.flush()  # config and world in a chunk of their own: readable whatever comes after
-        self._robots = self._ids[ROBOTS.topic]
+        self._tick_channels = np.array([self._ids[c.topic] for c in (ROBOTS, FSM, MESSAGES, EVENTS)],
+                                       np.int64)
         self.last_tick = -1
         self.finished = False
 
@@ -121,19 +124,17 @@ class RecordingWriter:
     def write_tick(self, out: TickOutput) -> dict[str, bytes]:
         """Write one tick; returns the encoded message of the fsm, messages and events
         channels written (the robot-state message is encoded straight into the chunk)."""
-        tick = out.tick
-        self._w.add_robot_states(self._robots, tick * self.dt_ns, tick, out.x, out.y,
-                                 out.theta, out.battery, out.buffer, out.state)
         enc = {}
+        fsm = msgs = events = b""
         if out.transitions:
-            enc[FSM.topic] = codec.encode_transitions(out)
+            fsm = enc[FSM.topic] = codec.encode_transitions(out)
         if out.messages:
-            enc[MESSAGES.topic] = codec.encode_messages(out)
+            msgs = enc[MESSAGES.topic] = codec.encode_messages(out)
         if out.events:
-            enc[EVENTS.topic] = codec.encode_events(out)
-        for topic, data in enc.items():
-            self._put(topic, tick, data)
-        self.last_tick = tick
+            events = enc[EVENTS.topic] = codec.encode_events(out)
+        self._w.add_tick(self._tick_channels, out.tick * self.dt_ns, out.tick, out.x, out.y,
+                         out.theta, out.battery, out.buffer, out.state, fsm, msgs, events)
+        self.last_tick = out.tick
         return enc
 
     def finish(self, outcome: str, end_tick: int) -> None:
