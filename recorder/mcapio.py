@@ -81,13 +81,6 @@ def _message_header(buf, pos, idx, n, channel, log_time, length):
 
 
 @njit(cache=True)
-def _put_bytes(buf, pos, idx, n, channel, log_time, data):
-    _message_header(buf, pos, idx, n, channel, log_time, data.size)
-    buf[pos + MESSAGE_HEADER:pos + MESSAGE_HEADER + data.size] = data
-    return pos + MESSAGE_HEADER + data.size
-
-
-@njit(cache=True)
 def _packed_bytes(buf, pos, number, data):
     """A length-delimited protobuf field holding `data` (omitted when empty, as proto3 does)."""
     if data.size == 0:
@@ -362,26 +355,15 @@ class McapWriter:
             grown[:self._pos] = self._buf[:self._pos]
             self._buf = grown
 
-    def _added(self) -> None:
-        self._n += 1
-        if self._pos > self._chunk_size or self._n == len(self._idx):
-            self._finish_chunk()
-
     def add_message(self, channel: int, log_time: int, data: bytes) -> None:
+        """One message record (the rare channels; an empty payload is not written)."""
+        if self._n + 1 > len(self._idx):
+            self._finish_chunk()
         self._room(MESSAGE_HEADER + len(data))
-        self._pos = _put_bytes(self._buf, self._pos, self._idx, self._n, channel, log_time,
-                               np.frombuffer(data, np.uint8))
-        self._added()
-
-    def add_robot_states(self, channel: int, log_time: int, tick: int, x: np.ndarray,
-                         y: np.ndarray, theta: np.ndarray, battery: np.ndarray,
-                         buffer: np.ndarray, state: np.ndarray) -> None:
-        """One RobotStates message from contiguous float32 x, y, theta, battery, uint16
-        buffer and uint8 state arrays."""
-        self._room(MESSAGE_HEADER + 64 + 20 * len(state))  # at most 42 + 20 N bytes
-        self._pos = _put_robot_states(self._buf, self._pos, self._idx, self._n, channel,
-                                      log_time, tick, x, y, theta, battery, buffer, state)
-        self._added()
+        self._pos, self._n = _put_extra(self._buf, self._pos, self._idx, self._n, channel,
+                                        log_time, data)
+        if self._pos > self._chunk_size:
+            self._finish_chunk()
 
     def add_tick(self, channels: np.ndarray, log_time: int, tick: int, x: np.ndarray,
                  y: np.ndarray, theta: np.ndarray, battery: np.ndarray, buffer: np.ndarray,
