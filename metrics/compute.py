@@ -11,6 +11,7 @@ Definitions (SPEC section 8):
 from __future__ import annotations
 
 import json
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,9 +51,31 @@ class RunMetrics:
 
 
 def _event_data(ev: pl.DataFrame, kind: str) -> list[tuple[int, int, dict]]:
-    sub = ev.filter(pl.col("kind") == kind)
+    # Series operations: eager, a few us each (a DataFrame filter goes through the lazy engine)
+    m = ev["kind"] == kind
     return [(t, r, json.loads(d)) for t, r, d in
-            zip(sub["tick"].to_list(), sub["robot"].to_list(), sub["data"].to_list(), strict=True)]
+            zip(ev["tick"].filter(m).to_list(), ev["robot"].filter(m).to_list(),
+                ev["data"].filter(m).to_list(), strict=True)]
+
+
+def _throughput(rows: list[tuple[int, str, int]], dt: float) -> pl.DataFrame:
+    """Deposits in tick order (stable) with the cumulative units of their role."""
+    total: dict[str, int] = {}
+    out = []
+    for t, role, units in sorted(rows, key=lambda r: r[0]):
+        total[role] = total.get(role, 0) + units
+        out.append((t, t * dt, role, units, total[role]))
+    return pl.DataFrame(out, schema={"tick": pl.Int64, "time_s": pl.Float64, "role": pl.String,
+                                     "units": pl.Int64, "cumulative": pl.Int64}, orient="row")
+
+
+def _message_counts(msgs: pl.DataFrame) -> pl.DataFrame:
+    """Messages by type and status, sorted by both."""
+    pairs = Counter(zip(msgs["type"].to_list(), msgs["status"].to_list(), strict=True))
+    keys = sorted(pairs)
+    return pl.DataFrame({"type": pl.Series([k[0] for k in keys], dtype=pl.String),
+                         "status": pl.Series([k[1] for k in keys], dtype=pl.String),
+                         "count": pl.Series([pairs[k] for k in keys], dtype=pl.UInt32)})
 
 
 def state_ticks(state: np.ndarray, n_states: int) -> np.ndarray:
@@ -109,21 +132,17 @@ def compute(rec: Recording) -> RunMetrics:
 
     kinds = ev["kind"]
     n_cells = rec.world["grid"] ** 2
-    visited = ev.filter(kinds == "cell_visited").group_by("tick").len().sort("tick")
-    cum = visited["len"].cum_sum()
-    coverage = pl.DataFrame({"tick": visited["tick"], "time_s": visited["tick"] * dt,
-                             "cells_visited": cum, "coverage": cum / n_cells})
-    if deposit_rows:
-        dr = pl.DataFrame(deposit_rows, schema=["tick", "role", "units"], orient="row")
-        throughput = (dr.sort("tick").with_columns(pl.col("units").cum_sum().over("role").alias("cumulative"))
-                      .with_columns((pl.col("tick") * dt).alias("time_s"))
-                      .select("tick", "time_s", "role", "units", "cumulative"))
-    else:
-        throughput = pl.DataFrame(schema={"tick": pl.Int64, "time_s": pl.Float64, "role": pl.String,
-                                          "units": pl.Int64, "cumulative": pl.Int64})
+    vticks, per_tick = np.unique(ev["tick"].filter(kinds == "cell_visited").to_numpy(),
+                                 return_counts=True)
+    cum = np.cumsum(per_tick)
+    coverage = pl.DataFrame({"tick": pl.Series(vticks, dtype=pl.Int64), "time_s": vticks * dt,
+                             "cells_visited": pl.Series(cum, dtype=pl.UInt32),
+                             "coverage": cum / n_cells})
+    throughput = _throughput(deposit_rows, dt)
     msgs = rec.messages()
-    mcount = msgs.group_by("type", "status").len("count").sort("type", "status")
-    status_total = {s: int(msgs.filter(pl.col("status") == s).height) for s in ("sent", "delivered", "dropped")}
+    mcount = _message_counts(msgs)
+    status = msgs["status"]
+    status_total = {s: int((status == s).sum()) for s in ("sent", "delivered", "dropped")}
     outcome = rec.outcome
     end_tick = ticks - 1
     per_run = {

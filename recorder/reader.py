@@ -127,9 +127,9 @@ class Recording:
     def outcome(self) -> str:
         """completed / timeout / all_dead / interrupted, or incomplete when it never ended."""
         ev = self.events()
-        ends = ev.filter(pl.col("kind") == "run_end")
+        ends = ev["data"].filter(ev["kind"] == "run_end")
         if len(ends):
-            return json.loads(ends["data"][-1])["outcome"]
+            return json.loads(ends[-1])["outcome"]
         return "incomplete"
 
     @property
