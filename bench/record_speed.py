@@ -93,8 +93,9 @@ def live_ratio(tmp: Path) -> tuple[float, float]:
         record(cfg, tmp / "l.mcap", force=True, make_observer=lambda w: LiveObserver(
             stream, w, w["vocabulary"], cfg.run.dt, cfg.robots.count))
         return time.perf_counter() - t0
-    a = min(plain() for _ in range(3))
-    b = min(live() for _ in range(3))
+    a = b = float("inf")
+    for _ in range(5):  # interleaved, best of 5 each
+        a, b = min(a, plain()), min(b, live())
     return a, b
 
 

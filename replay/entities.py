@@ -214,9 +214,11 @@ class Drawer:
 
     def _world_changes(self, ev: pl.DataFrame, first_tick: int) -> None:
         st, dt, g, c = self.stream, self.dt, self.grid, self.cell
-        visits = ev.filter(pl.col("kind") == "cell_visited")
+        kind = ev["kind"]
+        is_visit = kind == "cell_visited"
         snap_t, centres = [], []
-        for t, d in zip(visits["tick"].to_list(), visits["data"].to_list(), strict=True):
+        for t, d in zip(ev["tick"].filter(is_visit).to_list(), ev["data"].filter(is_visit).to_list(),
+                        strict=True):
             self.visited.append(json.loads(d)["cell"])
             ids = np.array(self.visited)
             if snap_t and snap_t[-1] == t:
@@ -231,7 +233,8 @@ class Drawer:
                                 centers=allc, half_sizes=np.full_like(allc, c / 2 * 0.96),
                                 colors=np.full(len(allc), 0xB4DCF03C, np.uint32)).partition(
                                     [len(x) for x in centres]))
-        sensed = ev.filter(pl.col("kind") == "blob_sensed")
+        is_sensed = kind == "blob_sensed"
+        sensed = {"tick": ev["tick"].filter(is_sensed), "data": ev["data"].filter(is_sensed)}
         snap_t, idx = [], []
         if not self.blobs_sent:
             snap_t.append(first_tick)
@@ -265,17 +268,20 @@ class Drawer:
                 raise ValueError(f"--follow: ids go from 0 to {self.n - 1}")
             xyz = np.stack([a["x"][:, f], a["y"][:, f], np.zeros(len(ticks), np.float32)], 1)
             st.send_columns("/world/follow", indexes=times, columns=rr.Transform3D.columns(translation=xyz))
+        # (robots, ticks, 2) positions and heading vectors, computed once for all robots
+        xy_all = np.ascontiguousarray(np.stack([a["x"].T, a["y"].T], 2), dtype=np.float32)
+        th = a["theta"].T
+        vec_all = np.ascontiguousarray(np.stack([np.cos(th), np.sin(th)], 2) * (radius * 1.8),
+                                       dtype=np.float32)
         for i in self.robots.tolist():
-            xy = np.stack([a["x"][:, i], a["y"][:, i]], 1)
+            xy, vec = xy_all[i], vec_all[i]
             s = a["state"][:, i]
             path = f"/world/robots/{i}"
-            th = a["theta"][:, i]
-            vec = np.stack([np.cos(th), np.sin(th)], 1) * (radius * 1.8)
             colours = self.palette[s]
             # pose, state colour and heading in one call: the disc and its arrow share the entity
             st.send_columns(path, indexes=times, columns=[
                 *rr.Points2D.columns(positions=xy, colors=colours),
-                *rr.Arrows2D.columns(origins=xy, vectors=vec.astype(np.float32), colors=colours)])
+                *rr.Arrows2D.columns(origins=xy, vectors=vec, colors=colours)])
             ch = np.flatnonzero(np.diff(s.astype(np.int16), prepend=self.last_state[i]))
             self.last_state[i] = s[-1]
             if len(ch):
@@ -317,18 +323,23 @@ class Drawer:
 
     def _messages(self, b: Batch, lo: int, hi: int) -> None:
         msgs = b.messages
-        d = msgs.filter((pl.col("status") == "delivered") & (pl.col("tick") >= lo) & (pl.col("tick") <= hi))
-        if self.opts.robots is not None:
-            keep = self.robots.tolist()
-            d = d.filter(pl.col("sender").is_in(keep) | pl.col("receiver").is_in(keep))
-        if not d.height:
+        if not msgs.height:
             return
+        # numpy masks over the columns: a DataFrame filter per type went through polars' lazy engine
+        tick = msgs["tick"].to_numpy()
+        sender, receiver = msgs["sender"].to_numpy(), msgs["receiver"].to_numpy()
+        keep = (msgs["status"] == "delivered").to_numpy() & (tick >= lo) & (tick <= hi)
+        if self.opts.robots is not None:
+            keep &= np.isin(sender, self.robots) | np.isin(receiver, self.robots)
+        if not keep.any():
+            return
+        types = np.array(msgs["type"].to_list(), dtype=object)
         row_of_tick = {int(t): k for k, t in enumerate(b.ticks.tolist())}
         x_all, y_all = b.arrays["x"], b.arrays["y"]
-        for mtype in sorted(set(d["type"].to_list())):
-            sub = d.filter(pl.col("type") == mtype).sort("tick")
-            t = sub["tick"].to_numpy()
-            s, r = sub["sender"].to_numpy(), sub["receiver"].to_numpy()
+        for mtype in sorted(set(types[keep].tolist())):
+            sel = np.flatnonzero(keep & (types == mtype))
+            sel = sel[np.argsort(tick[sel], kind="stable")]
+            t, s, r = tick[sel], sender[sel], receiver[sel]
             rows = np.array([row_of_tick[v] for v in t.tolist()])
             o = np.stack([x_all[rows, s], y_all[rows, s]], 1)
             v = np.stack([x_all[rows, r], y_all[rows, r]], 1) - o
@@ -343,7 +354,9 @@ class Drawer:
     def _events(self, ev: pl.DataFrame) -> None:
         if not ev.height:
             return
-        ev = ev.sort("tick", maintain_order=True)
+        ticks = ev["tick"].to_numpy()
+        if np.any(np.diff(ticks) < 0):
+            ev = ev.sort("tick", maintain_order=True)
         kinds = ev["kind"].to_list()
         texts = [f"{k} robot {r} {d}" if r >= 0 else f"{k} {d}"
                  for k, r, d in zip(kinds, ev["robot"].to_list(), ev["data"].to_list(), strict=True)]
@@ -352,7 +365,8 @@ class Drawer:
         uniq, counts = np.unique(ev["tick"].to_numpy(), return_counts=True)
         self.stream.send_columns("/events", indexes=_times(uniq, self.dt),
                                  columns=rr.TextLog.columns(text=texts, level=levels).partition(counts))
-        dep = ev.filter(pl.col("kind") == "deposit")
+        is_dep = ev["kind"] == "deposit"
+        dep = {"tick": ev["tick"].filter(is_dep), "data": ev["data"].filter(is_dep)}
         per_role: dict[str, tuple[list, list]] = {"gatherer": ([], []), "relayer": ([], [])}
         for tk, d in zip(dep["tick"].to_list(), dep["data"].to_list(), strict=True):
             info = json.loads(d)

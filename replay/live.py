@@ -44,7 +44,7 @@ class LiveObserver:
         self.realtime = realtime
         self.drawer = Drawer(stream, self.world, vocabulary["states"], dt, opts or ReplayOptions(),
                              n_robots)
-        self._robots: list[bytes] = []
+        self._robots: list = []  # the ticks' outputs since the last batch
         self._events: list[bytes] = []
         self._messages: list[bytes] = []
         self._t0: float | None = None
@@ -74,7 +74,8 @@ class LiveObserver:
         # robot arrays straight from the outputs: exactly what the writer encodes (the round-trip
         # test proves it); events and messages through the reader's decoders, as replay sees them
         ticks = np.array([o.tick for o in self._robots], np.int64)
-        arrays = {k: np.stack([getattr(o, k) for o in self._robots])
+        n = len(self._robots)  # one concatenate per array: np.stack costs ~1 us per tick
+        arrays = {k: np.concatenate([getattr(o, k) for o in self._robots]).reshape(n, -1)
                   for k in ("x", "y", "theta", "battery", "buffer", "state")}
         self.drawer.send(Batch(ticks, arrays, decode_events(self._events),
                                decode_messages(self._messages, self.vocab)))
