@@ -384,3 +384,35 @@ def test_foxglove_typescript_reader_decodes_every_channel(small_run, foxglove_re
     assert got["lastTick"] == outs[-1].tick
     assert got["robotsFirst"] == {"x": 8, "stateBytes": 8}
     assert got["configSeed"] == 3 and got["blobs"] == 50 and got["profile"] == "swarmlog"
+
+
+def test_messages_larger_than_a_chunk(tmp_path):
+    """A tick whose robot-state message outgrows the chunk buffer (N = 30,000 at 4 KiB chunks):
+    the writer grows its buffer, every chunk holds one tick, the reader gets them all back."""
+    rng = np.random.default_rng(2)
+    n, ticks = 30_000, 3
+    p = tmp_path / "big.mcap"
+    rows = []
+    with open(p, "wb") as f:
+        w = mcapio.McapWriter(f, "swarmlog", "test", chunk_size=4096, level=-1)
+        sid = w.register_schema("swarmlog.RobotStates", "protobuf", b"")
+        ids = np.array([w.register_channel(t, "protobuf", sid, {}) for t in ("/r", "/f", "/m", "/e")])
+        for t in range(ticks):
+            x, y, th, b = (rng.random(n).astype(np.float32) for _ in range(4))
+            buf = rng.integers(0, 1000, n).astype(np.uint16)
+            st = rng.integers(0, 12, n).astype(np.uint8)
+            rows.append((x, buf, st))
+            w.add_tick(ids, t * 100, t, x, y, th, b, buf, st, b"", b"\x08\x01" if t == 1 else b"", b"")
+        w.finish()
+    with open(p, "rb") as f:
+        summary = make_reader(f, validate_crcs=True).get_summary()
+    assert summary.statistics.chunk_count == ticks
+    assert summary.statistics.channel_message_counts == {1: ticks, 3: 1}
+    decoder = mcapio.RobotRows(codec.decode_robot_states_lib)
+    found = mcapio.scan(p.read_bytes(), None, {"/r": decoder})
+    assert found.footer and not found.problem
+    got = decoder.arrays(n)
+    for t, (x, buf, st) in enumerate(rows):
+        assert np.array_equal(got["x"][t], x) and np.array_equal(got["buffer"][t], buf)
+        assert np.array_equal(got["state"][t], st) and got["tick"][t] == t
+    assert list(found.messages[3].payloads()) == [b"\x08\x01"]
