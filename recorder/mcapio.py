@@ -44,7 +44,7 @@ from numba import njit
 
 MAGIC = b"\x89MCAP0\r\n"
 MESSAGE_HEADER = 31  # opcode 1 + length 8 + channel 2 + sequence 4 + log time 8 + publish time 8
-crc32 = isal_zlib.crc32  # the zlib CRC-32 MCAP uses, 10x faster than zlib's on this machine
+crc32 = isal_zlib.crc32  # the zlib CRC-32 MCAP uses, about 15x faster than zlib's here
 
 
 # -- kernels: message records in a chunk buffer ---------------------------------------------
@@ -597,9 +597,10 @@ def _chunk(content: memoryview) -> Chunk:
                  message_end_time=t1, uncompressed_crc=crc, uncompressed_size=size)
 
 
-def scan(data: bytes, check_chunk=None, bulk: dict | None = None) -> Scan:
+def scan(data: bytes, check_chunk=None, bulk: dict | None = None, check_header=None) -> Scan:
     """Read every record of an MCAP file held in memory, in order, until the footer or the
-    first damage. `check_chunk(chunk)` may raise Refused before a chunk is decompressed.
+    first damage. `check_header(header)` and `check_chunk(chunk)` may raise Refused: the
+    header is checked as soon as it is read, a chunk before it is decompressed.
     `bulk` maps topics to decoders (`reserve(total_bytes)`, `add(chunk, rows)`) that take
     that channel's messages chunk by chunk while the chunk is in cache; other channels'
     payloads are kept in `Scan.messages`. Raises McapDamage only for the magic; later damage
@@ -621,6 +622,8 @@ def scan(data: bytes, check_chunk=None, bulk: dict | None = None) -> Scan:
             pos += 9 + length
             if op == Opcode.HEADER:
                 out.header = _parse(Header, content)
+                if check_header is not None:
+                    check_header(out.header)
             elif op == Opcode.SCHEMA:
                 s = _parse(Schema, content)
                 out.schemas.setdefault(s.id, s)

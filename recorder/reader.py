@@ -291,18 +291,22 @@ def _check_chunk(path: Path):
     return check
 
 
+def _check_header(header) -> None:
+    """Refuse another tool's file at its header, before any chunk is decompressed."""
+    if header.profile != PROFILE:
+        raise mcapio.Refused(f"not a swarmlog recording (MCAP profile {header.profile!r}, "
+                             f"written by {header.library!r})")
+
+
 def _scan(path: Path, data: bytes) -> Recording:
     try:
         robots = mcapio.RobotRows(codec.decode_robot_states_lib)
-        found = mcapio.scan(data, _check_chunk(path), {ROBOTS.topic: robots})
+        found = mcapio.scan(data, _check_chunk(path), {ROBOTS.topic: robots}, _check_header)
     except (mcapio.McapDamage, mcapio.Refused) as e:
         raise _fail(path, str(e)) from None
     header = found.header
     if header is None:
         raise _fail(path, "not a readable MCAP file (no header record)")
-    if header.profile != PROFILE:
-        raise _fail(path, f"not a swarmlog recording (MCAP profile {header.profile!r}, "
-                          f"written by {header.library!r})")
     if len(found.channels) > MAX_CHANNELS:
         raise _fail(path, f"more than {MAX_CHANNELS} channels: refused")
     for sch in found.schemas.values():
