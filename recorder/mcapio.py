@@ -551,7 +551,10 @@ class _Opener:
                     got += k
         elif chunk.compression in ("", "lz4"):
             if chunk.compression == "lz4":
-                import lz4.frame  # the mcap library's optional dependency: other tools' files
+                try:
+                    import lz4.frame  # the mcap library's optional dependency
+                except ImportError:
+                    raise McapDamage("lz4-compressed chunks need the lz4 package") from None
                 data = lz4.frame.decompress(chunk.data)
             else:
                 data = chunk.data
