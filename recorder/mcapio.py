@@ -617,10 +617,10 @@ def scan(data: bytes, check_chunk=None, bulk: dict | None = None, check_header=N
     try:
         while pos < size:
             if pos + 9 > size:
-                raise EOFError("cut short inside a record")
+                raise EOFError("inside a record (killed while recording?)")
             op, length = struct.unpack_from("<BQ", data, pos)
             if length > size - pos - 9:
-                raise EOFError("cut short inside a record")
+                raise EOFError("inside a record (killed while recording?)")
             content = view[pos + 9:pos + 9 + length]
             pos += 9 + length
             if op == Opcode.HEADER:
@@ -648,7 +648,7 @@ def scan(data: bytes, check_chunk=None, bulk: dict | None = None, check_header=N
             elif op == Opcode.FOOTER:
                 _parse(Footer, content)
                 if data[pos:pos + len(MAGIC)] != MAGIC:
-                    raise EOFError("no closing magic after the footer")
+                    raise EOFError("after the footer, before the closing magic")
                 out.footer = True
                 break
             # message indexes, chunk indexes, statistics, summary offsets, attachments: the
@@ -656,7 +656,7 @@ def scan(data: bytes, check_chunk=None, bulk: dict | None = None, check_header=N
     except Refused:
         raise
     except EOFError as e:
-        out.problem = f"cut short ({e}): read up to the last whole chunk"
+        out.problem = f"cut short {e}: read up to the last whole chunk"
     except McapDamage as e:
         out.problem = f"damaged ({e}): read up to the damage"
     except Exception as e:  # noqa: BLE001 - a damaged record must never become a traceback
