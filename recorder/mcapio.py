@@ -314,7 +314,6 @@ class McapWriter:
         self._chunk_indexes: list[ChunkIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._counts = np.zeros(1, np.int64)  # messages per channel id
-        self._time = [None, None]  # first and last log time
         self._buf = np.empty(chunk_size + (1 << 16), np.uint8)
         self._idx = np.empty((chunk_size // MESSAGE_HEADER + 2, 3), np.int64)
         self._pos = self._n = 0
@@ -349,7 +348,10 @@ class McapWriter:
         self._metadata_indexes.append(MetadataIndex(offset=offset,
                                                     length=self._out.tell() - offset, name=name))
 
-    def _room(self, need: int) -> None:
+    def _room(self, messages: int, need: int) -> None:
+        """Room in the open chunk for `messages` more index rows and `need` more bytes."""
+        if self._n + messages > len(self._idx):
+            self._finish_chunk()
         if self._pos + need > self._buf.size:
             grown = np.empty(max(2 * self._buf.size, self._pos + need), np.uint8)
             grown[:self._pos] = self._buf[:self._pos]
@@ -357,9 +359,7 @@ class McapWriter:
 
     def add_message(self, channel: int, log_time: int, data: bytes) -> None:
         """One message record (the rare channels; an empty payload is not written)."""
-        if self._n + 1 > len(self._idx):
-            self._finish_chunk()
-        self._room(MESSAGE_HEADER + len(data))
+        self._room(1, MESSAGE_HEADER + len(data))
         self._pos, self._n = _put_extra(self._buf, self._pos, self._idx, self._n, channel,
                                         log_time, data)
         if self._pos > self._chunk_size:
@@ -371,9 +371,7 @@ class McapWriter:
         """A tick in one kernel call: its RobotStates message (from contiguous float32 x, y,
         theta, battery, uint16 buffer, uint8 state) and the fsm / messages / events
         payloads on channels[1:] (empty ones skipped). A chunk ends between ticks."""
-        if self._n + 4 > len(self._idx):
-            self._finish_chunk()
-        self._room(4 * MESSAGE_HEADER + 64 + 20 * len(state) + len(fsm) + len(messages)
+        self._room(4, 4 * MESSAGE_HEADER + 64 + 20 * len(state) + len(fsm) + len(messages)
                    + len(events))
         self._pos, self._n = _put_tick(self._buf, self._pos, self._idx, self._n, channels,
                                        log_time, tick, x, y, theta, battery, buffer, state,
@@ -388,8 +386,6 @@ class McapWriter:
         data = self._buf[:self._pos].tobytes()
         times = idx[:, 1]
         t0, t1 = int(times.min()), int(times.max())
-        self._time = [t0 if self._time[0] is None else min(self._time[0], t0),
-                      t1 if self._time[1] is None else max(self._time[1], t1)]
         self._counts += np.bincount(idx[:, 0], minlength=len(self._counts))
         compressed = self._cctx.compress(data)
         chunk = Chunk(compression="zstd", data=compressed, message_start_time=t0,
@@ -435,13 +431,15 @@ class McapWriter:
                                          group_length=rb.count - begin))
 
         counts = {c.id: int(self._counts[c.id]) for c in self._channels}
+        chunks = self._chunk_indexes
         group(Opcode.SCHEMA, self._schemas)
         group(Opcode.CHANNEL, self._channels)
         group(Opcode.STATISTICS, [Statistics(
             message_count=sum(counts.values()), schema_count=len(self._schemas),
             channel_count=len(self._channels), attachment_count=0,
             metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
-            message_start_time=self._time[0] or 0, message_end_time=self._time[1] or 0,
+            message_start_time=min((c.message_start_time for c in chunks), default=0),
+            message_end_time=max((c.message_end_time for c in chunks), default=0),
             channel_message_counts={k: v for k, v in counts.items() if v})])
         group(Opcode.CHUNK_INDEX, self._chunk_indexes)
         group(Opcode.METADATA_INDEX, self._metadata_indexes)
@@ -525,6 +523,17 @@ class Scan:
 
 def _parse(cls, content: memoryview, *extra):
     return cls.read(ReadDataStream(BytesIO(content)), *extra)
+
+
+def _definition(out: Scan, op: int, content: memoryview) -> None:
+    """File a schema or channel record (in the data section or inside a chunk); the first
+    one with an id wins."""
+    if op == Opcode.SCHEMA:
+        sch = _parse(Schema, content)
+        out.schemas.setdefault(sch.id, sch)
+    else:
+        c = _parse(Channel, content)
+        out.channels.setdefault(c.id, c)
 
 
 class _Opener:
@@ -627,12 +636,8 @@ def scan(data: bytes, check_chunk=None, bulk: dict | None = None, check_header=N
                 out.header = _parse(Header, content)
                 if check_header is not None:
                     check_header(out.header)
-            elif op == Opcode.SCHEMA:
-                s = _parse(Schema, content)
-                out.schemas.setdefault(s.id, s)
-            elif op == Opcode.CHANNEL:
-                c = _parse(Channel, content)
-                out.channels.setdefault(c.id, c)
+            elif op in (Opcode.SCHEMA, Opcode.CHANNEL):
+                _definition(out, op, content)
             elif op == Opcode.METADATA:
                 m = _parse(Metadata, content)
                 out.metadata[m.name] = dict(m.metadata)
@@ -680,13 +685,8 @@ def _take(buf: np.ndarray, rows: np.ndarray, out: Scan, bulk: dict) -> None:
     msgs, chans, bounds, others = _group_messages(rows)
     if others:
         for op, start, length in rows[rows[:, 0] != _MESSAGE][:, :3].tolist():
-            content = memoryview(buf)[start:start + length]
-            if op == Opcode.SCHEMA:
-                sch = _parse(Schema, content)
-                out.schemas.setdefault(sch.id, sch)
-            elif op == Opcode.CHANNEL:
-                c = _parse(Channel, content)
-                out.channels.setdefault(c.id, c)
+            if op in (Opcode.SCHEMA, Opcode.CHANNEL):
+                _definition(out, op, memoryview(buf)[start:start + length])
     for ch, lo, hi in zip(chans.tolist(), bounds[:-1].tolist(), bounds[1:].tolist(),
                           strict=True):
         part = msgs[lo:hi]

@@ -282,13 +282,11 @@ def open_recording(path: str | Path) -> Recording:
     return _scan(path, data)
 
 
-def _check_chunk(path: Path):
-    def check(chunk) -> None:
-        """Refuse a chunk that claims an absurd size before anything is allocated for it."""
-        claim = chunk.uncompressed_size
-        if claim > MAX_CHUNK_BYTES or claim > MAX_CHUNK_RATIO * max(len(chunk.data), 1):
-            raise mcapio.Refused(f"a chunk claims {claim:,} bytes from {len(chunk.data):,}: refused")
-    return check
+def _check_chunk(chunk) -> None:
+    """Refuse a chunk that claims an absurd size before anything is allocated for it."""
+    claim = chunk.uncompressed_size
+    if claim > MAX_CHUNK_BYTES or claim > MAX_CHUNK_RATIO * max(len(chunk.data), 1):
+        raise mcapio.Refused(f"a chunk claims {claim:,} bytes from {len(chunk.data):,}: refused")
 
 
 def _check_header(header) -> None:
@@ -301,7 +299,7 @@ def _check_header(header) -> None:
 def _scan(path: Path, data: bytes) -> Recording:
     try:
         robots = mcapio.RobotRows(codec.decode_robot_states_lib)
-        found = mcapio.scan(data, _check_chunk(path), {ROBOTS.topic: robots}, _check_header)
+        found = mcapio.scan(data, _check_chunk, {ROBOTS.topic: robots}, _check_header)
     except (mcapio.McapDamage, mcapio.Refused) as e:
         raise _fail(path, str(e)) from None
     header = found.header
@@ -315,18 +313,14 @@ def _scan(path: Path, data: bytes) -> Recording:
     info: dict[str, ChannelInfo] = {}
     raw: dict[str, mcapio.Messages] = {}
     for cid, ch in found.channels.items():
-        sch = found.schemas.get(ch.schema_id)
-        ci = info.setdefault(ch.topic, ChannelInfo(ch.topic, sch.name if sch else "",
-                                                   ch.message_encoding))
-        msgs = found.messages.get(cid)
-        if msgs is None or ch.topic in raw:
-            raw.setdefault(ch.topic, mcapio.Messages())
+        if ch.topic in info:  # a second channel on a topic: the first one is read
             continue
-        raw[ch.topic] = msgs
+        sch = found.schemas.get(ch.schema_id)
+        msgs = raw[ch.topic] = found.messages.get(cid, mcapio.Messages())
         times = msgs.log_times()
-        ci.count = len(times)
-        if len(times):
-            ci.first_ns, ci.last_ns = int(times[0]), int(times[-1])
+        info[ch.topic] = ChannelInfo(ch.topic, sch.name if sch else "", ch.message_encoding,
+                                     len(times), int(times[0]) if len(times) else None,
+                                     int(times[-1]) if len(times) else None)
     metadata = found.metadata
     complete, problem = found.footer and not found.problem, found.problem
     cfg_raw = list(raw[CONFIG.topic].payloads()) if CONFIG.topic in raw else []
