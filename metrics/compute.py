@@ -10,14 +10,13 @@ Definitions (SPEC section 8):
 
 from __future__ import annotations
 
-import json
 from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
 import polars as pl
 
-from swarmlog.recorder.reader import Recording
+from swarmlog.recorder.reader import Recording, event_rows
 
 TASKS: dict[str, tuple[str, ...]] = {
     "gatherer": ("explore", "sense"),
@@ -48,14 +47,6 @@ class RunMetrics:
     coverage: pl.DataFrame  # tick, time_s, cells_visited, coverage
     throughput: pl.DataFrame  # tick, time_s, role, cumulative units
     messages: pl.DataFrame  # type, status, count
-
-
-def _event_data(ev: pl.DataFrame, kind: str) -> list[tuple[int, int, dict]]:
-    # Series operations: eager, a few us each (a DataFrame filter goes through the lazy engine)
-    m = ev["kind"] == kind
-    return [(t, r, json.loads(d)) for t, r, d in
-            zip(ev["tick"].filter(m).to_list(), ev["robot"].filter(m).to_list(),
-                ev["data"].filter(m).to_list(), strict=True)]
 
 
 def _throughput(rows: list[tuple[int, str, int]], dt: float) -> pl.DataFrame:
@@ -106,12 +97,12 @@ def compute(rec: Recording) -> RunMetrics:
     ev = rec.events()
     dep = np.zeros((n, 2), np.int64)
     deposit_rows = []
-    for t, r, d in _event_data(ev, "deposit"):
+    for t, r, d in event_rows(ev, "deposit"):
         k = ROLES.index(d["role"])
         dep[r, k] += int(d["units"])
         deposit_rows.append((t, d["role"], int(d["units"])))
     rech = np.zeros(n, np.int64)
-    for _, r, _ in _event_data(ev, "recharge"):
+    for _, r, _ in event_rows(ev, "recharge"):
         rech[r] += 1
     robot = {
         "robot": np.arange(n, dtype=np.int32),

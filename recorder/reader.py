@@ -126,11 +126,8 @@ class Recording:
     @cached_property
     def outcome(self) -> str:
         """completed / timeout / all_dead / interrupted, or incomplete when it never ended."""
-        ev = self.events()
-        ends = ev["data"].filter(ev["kind"] == "run_end")
-        if len(ends):
-            return json.loads(ends[-1])["outcome"]
-        return "incomplete"
+        ends = event_rows(self.events(), "run_end")
+        return ends[-1][2]["outcome"] if ends else "incomplete"
 
     @property
     def ticks(self) -> int:
@@ -242,6 +239,15 @@ def decode_messages(raw: list[bytes], vocabulary: dict) -> pl.DataFrame:
         "sent_tick": pl.Series(cols["sent_tick"], dtype=pl.Int64),
         "payload": pl.Series(cols["payload"], dtype=pl.String),
     })
+
+
+def event_rows(events: pl.DataFrame, kind: str) -> list[tuple[int, int, dict]]:
+    """(tick, robot, data) of the events of one kind, data parsed from its JSON. Series masks:
+    eager and a few us each, where a DataFrame filter goes through polars' lazy engine."""
+    m = events["kind"] == kind
+    return [(t, r, json.loads(d)) for t, r, d in
+            zip(events["tick"].filter(m).to_list(), events["robot"].filter(m).to_list(),
+                events["data"].filter(m).to_list(), strict=True)]
 
 
 def decode_events(raw: list[bytes]) -> pl.DataFrame:

@@ -25,7 +25,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 import rerun.blueprint.components as rrbc
 
-from swarmlog.recorder.reader import Recording
+from swarmlog.recorder.reader import Recording, event_rows
 from swarmlog.replay.style import (
     BLOB_COLOURS,
     FALLBACK,
@@ -214,12 +214,9 @@ class Drawer:
 
     def _world_changes(self, ev: pl.DataFrame, first_tick: int) -> None:
         st, dt, g, c = self.stream, self.dt, self.grid, self.cell
-        kind = ev["kind"]
-        is_visit = kind == "cell_visited"
         snap_t, centres = [], []
-        for t, d in zip(ev["tick"].filter(is_visit).to_list(), ev["data"].filter(is_visit).to_list(),
-                        strict=True):
-            self.visited.append(json.loads(d)["cell"])
+        for t, _, d in event_rows(ev, "cell_visited"):
+            self.visited.append(d["cell"])
             ids = np.array(self.visited)
             if snap_t and snap_t[-1] == t:
                 snap_t.pop()
@@ -233,15 +230,13 @@ class Drawer:
                                 centers=allc, half_sizes=np.full_like(allc, c / 2 * 0.96),
                                 colors=np.full(len(allc), 0xB4DCF03C, np.uint32)).partition(
                                     [len(x) for x in centres]))
-        is_sensed = kind == "blob_sensed"
-        sensed = {"tick": ev["tick"].filter(is_sensed), "data": ev["data"].filter(is_sensed)}
         snap_t, idx = [], []
         if not self.blobs_sent:
             snap_t.append(first_tick)
             idx.append(np.flatnonzero(self.blob_alive))
             self.blobs_sent = True
-        for t, d in zip(sensed["tick"].to_list(), sensed["data"].to_list(), strict=True):
-            self.blob_alive[self.blob_index[json.loads(d)["cell"]]] = False
+        for t, _, d in event_rows(ev, "blob_sensed"):
+            self.blob_alive[self.blob_index[d["cell"]]] = False
             if snap_t and snap_t[-1] == t:
                 snap_t.pop()
                 idx.pop()
@@ -365,11 +360,8 @@ class Drawer:
         uniq, counts = np.unique(ev["tick"].to_numpy(), return_counts=True)
         self.stream.send_columns("/events", indexes=_times(uniq, self.dt),
                                  columns=rr.TextLog.columns(text=texts, level=levels).partition(counts))
-        is_dep = ev["kind"] == "deposit"
-        dep = {"tick": ev["tick"].filter(is_dep), "data": ev["data"].filter(is_dep)}
         per_role: dict[str, tuple[list, list]] = {"gatherer": ([], []), "relayer": ([], [])}
-        for tk, d in zip(dep["tick"].to_list(), dep["data"].to_list(), strict=True):
-            info = json.loads(d)
+        for tk, _, info in event_rows(ev, "deposit"):
             self.deposits[info["role"]] += int(info["units"])
             per_role[info["role"]][0].append(tk)
             per_role[info["role"]][1].append(float(self.deposits[info["role"]]))
