@@ -43,23 +43,6 @@ class RecordingError(SwarmlogError):
     """A file that is not a readable swarmlog recording."""
 
 
-def _decoding(topic: str):
-    """Turn any failure to decode a channel into one RecordingError line."""
-    def wrap(fn):
-        def inner(self):
-            try:
-                return fn(self)
-            except RecordingError:
-                raise
-            except Exception as e:  # noqa: BLE001 - a crafted file must not become a traceback
-                raise RecordingError(f"{self.path}: the {topic} channel cannot be decoded "
-                                     f"({type(e).__name__}: {e})") from None
-        inner.__name__ = fn.__name__
-        inner.__doc__ = fn.__doc__
-        return inner
-    return wrap
-
-
 @dataclass
 class ChannelInfo:
     topic: str
@@ -83,6 +66,7 @@ class Recording:
     metadata: dict[str, dict[str, str]]
     _raw: dict[str, mcapio.Messages] = field(repr=False, default_factory=dict)
     _robot_rows: mcapio.RobotRows | None = field(repr=False, default=None)
+    _decoded: dict = field(repr=False, default_factory=dict)  # channel topic -> decoded
 
     # -- what the run was --
     @property
@@ -147,22 +131,29 @@ class Recording:
         return node
 
     # -- channels, decoded on first use --
+    def _channel(self, topic: str, decode):
+        """`decode()` once per channel, cached; any failure becomes one RecordingError line."""
+        if topic not in self._decoded:
+            try:
+                self._decoded[topic] = decode()
+            except RecordingError:
+                raise
+            except Exception as e:  # noqa: BLE001 - a crafted file must not become a traceback
+                raise RecordingError(f"{self.path}: the {topic} channel cannot be decoded "
+                                     f"({type(e).__name__}: {e})") from None
+        return self._decoded[topic]
+
     def _payloads(self, topic: str) -> list[bytes]:
         msgs = self._raw.get(topic)
         return list(msgs.payloads()) if msgs is not None else []
 
-    @cached_property
-    @_decoding(ROBOTS.topic)
-    def _robots(self) -> dict[str, np.ndarray]:
-        return self._robot_rows.arrays(self.n_robots)
-
     def robot_arrays(self) -> dict[str, np.ndarray]:
         """Per-tick arrays of shape (ticks, robots) for x, y, theta, battery, buffer, state."""
-        return self._robots
+        return self._channel(ROBOTS.topic, lambda: self._robot_rows.arrays(self.n_robots))
 
     def robot_states(self) -> pl.DataFrame:
         """Long format: one row per tick and robot. `state` is the index into `state_names`."""
-        a = self._robots
+        a = self.robot_arrays()
         t, n = a["x"].shape
         return pl.DataFrame({
             "tick": np.repeat(a["tick"], n), "robot": np.tile(np.arange(n, dtype=np.int32), t),
@@ -171,29 +162,16 @@ class Recording:
             "state": a["state"].ravel(),
         })
 
-    @cached_property
-    @_decoding(FSM.topic)
-    def _fsm(self) -> pl.DataFrame:
-        return decode_fsm(self._payloads(FSM.topic), self.state_names)
-
     def fsm(self) -> pl.DataFrame:
-        return self._fsm
-
-    @cached_property
-    @_decoding(MESSAGES.topic)
-    def _messages(self) -> pl.DataFrame:
-        return decode_messages(self._payloads(MESSAGES.topic), self.vocabulary)
+        return self._channel(FSM.topic, lambda: decode_fsm(self._payloads(FSM.topic),
+                                                           self.state_names))
 
     def messages(self) -> pl.DataFrame:
-        return self._messages
-
-    @cached_property
-    @_decoding(EVENTS.topic)
-    def _events(self) -> pl.DataFrame:
-        return decode_events(self._payloads(EVENTS.topic))
+        return self._channel(MESSAGES.topic, lambda: decode_messages(
+            self._payloads(MESSAGES.topic), self.vocabulary))
 
     def events(self) -> pl.DataFrame:
-        return self._events
+        return self._channel(EVENTS.topic, lambda: decode_events(self._payloads(EVENTS.topic)))
 
 
 # -- channel decoders: raw message bytes -> arrays / frames (also used by live streaming) --
