@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from swarmlog.recorder.reader import open_recording
+from swarmlog.recorder.schema import ROBOT_ARRAYS
 from swarmlog.recorder.writer import RecordingWriter
 from swarmlog.sim import Simulation, load_config
 from swarmlog.sim.config import DATA_DIR
@@ -61,7 +62,7 @@ def decode_vs_npy(path: Path, tmp: Path, reps: int = 7) -> tuple[float, float]:
     """Open + decode the robot-state channel, and np.load of the same six arrays (float32,
     saved once), interleaved under the same conditions; best of `reps` each."""
     a = open_recording(path).robot_arrays()
-    raw = np.stack([a[k].astype(np.float32) for k in ("x", "y", "theta", "battery", "buffer", "state")])
+    raw = np.stack([a[k].astype(np.float32) for k in ROBOT_ARRAYS])
     np.save(tmp / "raw.npy", raw)
     del a, raw
     t_dec = t_npy = float("inf")

@@ -137,6 +137,7 @@ class Channel:
 CONFIG = Channel("/config", "swarmlog.Config", "jsonschema", "json")
 WORLD = Channel("/world", "swarmlog.World", "jsonschema", "json")
 ROBOTS = Channel("/robots/state", "swarmlog.RobotStates", "protobuf", "protobuf")
+ROBOT_ARRAYS = ("x", "y", "theta", "battery", "buffer", "state")  # per robot, every tick
 FSM = Channel("/fsm", "swarmlog.FsmTransitions", "protobuf", "protobuf")
 MESSAGES = Channel("/messages", "swarmlog.Messages", "protobuf", "protobuf")
 EVENTS = Channel("/events", "swarmlog.Events", "protobuf", "protobuf")

@@ -26,6 +26,7 @@ import rerun.blueprint as rrb
 import rerun.blueprint.components as rrbc
 
 from swarmlog.recorder.reader import Recording, event_rows
+from swarmlog.recorder.schema import ROBOT_ARRAYS
 from swarmlog.replay.style import (
     BLOB_COLOURS,
     FALLBACK,
@@ -380,6 +381,6 @@ def send_recording(stream: rr.RecordingStream, rec: Recording, opts: ReplayOptio
     window = drawer._window(a["tick"])
     if not window.any():
         raise ValueError(f"no ticks between {opts.start} s and {opts.end} s")
-    arrays = {k: a[k] for k in ("x", "y", "theta", "battery", "buffer", "state")}
+    arrays = {k: a[k] for k in ROBOT_ARRAYS}
     drawer.send(Batch(a["tick"], arrays, rec.events(), rec.messages()))
     return {"ticks": drawer.ticks_sent, "robots": len(drawer.robots)}

@@ -15,7 +15,7 @@ import rerun as rr
 
 from swarmlog.recorder import codec
 from swarmlog.recorder.reader import decode_events, decode_messages
-from swarmlog.recorder.schema import EVENTS, MESSAGES
+from swarmlog.recorder.schema import EVENTS, MESSAGES, ROBOT_ARRAYS
 from swarmlog.replay.entities import Batch, Drawer, ReplayOptions, blueprint
 from swarmlog.replay.sink import open_stream
 
@@ -76,7 +76,7 @@ class LiveObserver:
         ticks = np.array([o.tick for o in self._robots], np.int64)
         n = len(self._robots)  # one concatenate per array: np.stack costs ~1 us per tick
         arrays = {k: np.concatenate([getattr(o, k) for o in self._robots]).reshape(n, -1)
-                  for k in ("x", "y", "theta", "battery", "buffer", "state")}
+                  for k in ROBOT_ARRAYS}
         self.drawer.send(Batch(ticks, arrays, decode_events(self._events),
                                decode_messages(self._messages, self.vocab)))
         self._robots, self._events, self._messages = [], [], []
