@@ -49,6 +49,20 @@ def cell_list(pos, side, min_cell):
     return ncell, cx, cy, start, order
 
 
+@njit(cache=True, inline="always")
+def _block(x, y, ncell, cells):
+    """The cells of the 3x3 block around cell (x, y) that lie in the grid, row by row, into
+    `cells`; returns how many. Every neighbour within the cell size is in one of them."""
+    m = 0
+    for b in range(y - 1, y + 2):
+        if 0 <= b < ncell:
+            for a in range(x - 1, x + 2):
+                if 0 <= a < ncell:
+                    cells[m] = b * ncell + a
+                    m += 1
+    return m
+
+
 @njit(cache=True)
 def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle):
     """Sensor hits of every robot: (in_collision, front, angle_sum, away), thesis Alg. 2.
@@ -63,26 +77,20 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
     reach2 = reach * reach
     if n > 1:
         ncell, cx, cy, counts, order = cell_list(pos, side, reach)
+        cells = np.empty(9, np.int64)
         for i in range(n):
-            for db in range(-1, 2):
-                b = cy[i] + db
-                if b < 0 or b >= ncell:
-                    continue
-                for da in range(-1, 2):
-                    a = cx[i] + da
-                    if a < 0 or a >= ncell:
+            for q in range(_block(cx[i], cy[i], ncell, cells)):
+                c = cells[q]
+                for k in range(counts[c], counts[c + 1]):
+                    j = order[k]
+                    if j <= i:
                         continue
-                    c = b * ncell + a
-                    for k in range(counts[c], counts[c + 1]):
-                        j = order[k]
-                        if j <= i:
-                            continue
-                        dx = pos[j, 0] - pos[i, 0]
-                        dy = pos[j, 1] - pos[i, 1]
-                        if dx * dx + dy * dy <= reach2:
-                            bij = math.atan2(dy, dx)
-                            hit[i, _sensor_index(bij - theta[i], step, n_sensors)] = True
-                            hit[j, _sensor_index(bij + math.pi - theta[j], step, n_sensors)] = True
+                    dx = pos[j, 0] - pos[i, 0]
+                    dy = pos[j, 1] - pos[i, 1]
+                    if dx * dx + dy * dy <= reach2:
+                        bij = math.atan2(dy, dx)
+                        hit[i, _sensor_index(bij - theta[i], step, n_sensors)] = True
+                        hit[j, _sensor_index(bij + math.pi - theta[j], step, n_sensors)] = True
     lim = radius + sensor_range
     for i in range(n):
         x = pos[i, 0]
@@ -247,6 +255,7 @@ def radio_pairs(pos, comm_range, side):
     n = pos.shape[0]
     r2 = comm_range * comm_range
     ncell, cx, cy, counts, order = cell_list(pos, side, comm_range)
+    cells = np.empty(9, np.int64)
     degree = np.zeros(n + 1, np.int64)
     for pass_ in range(2):
         if pass_ == 1:
@@ -255,27 +264,20 @@ def radio_pairs(pos, comm_range, side):
             indices = np.empty(degree[n], np.int64)
             cursor = degree[:n].copy()
         for i in range(n):
-            for db in range(-1, 2):
-                b = cy[i] + db
-                if b < 0 or b >= ncell:
-                    continue
-                for da in range(-1, 2):
-                    a = cx[i] + da
-                    if a < 0 or a >= ncell:
+            for q in range(_block(cx[i], cy[i], ncell, cells)):
+                c = cells[q]
+                for k in range(counts[c], counts[c + 1]):
+                    j = order[k]
+                    if j == i:
                         continue
-                    c = b * ncell + a
-                    for k in range(counts[c], counts[c + 1]):
-                        j = order[k]
-                        if j == i:
-                            continue
-                        dx = pos[j, 0] - pos[i, 0]
-                        dy = pos[j, 1] - pos[i, 1]
-                        if dx * dx + dy * dy <= r2:
-                            if pass_ == 0:
-                                degree[i + 1] += 1
-                            else:
-                                indices[cursor[i]] = j
-                                cursor[i] += 1
+                    dx = pos[j, 0] - pos[i, 0]
+                    dy = pos[j, 1] - pos[i, 1]
+                    if dx * dx + dy * dy <= r2:
+                        if pass_ == 0:
+                            degree[i + 1] += 1
+                        else:
+                            indices[cursor[i]] = j
+                            cursor[i] += 1
     for i in range(n):  # neighbours by id, as the radio's deterministic order wants
         indices[degree[i]:degree[i + 1]].sort()
     return degree, indices
