@@ -14,7 +14,7 @@ from pathlib import Path
 
 from swarmlog.metrics import compute, measure
 from swarmlog.recorder.reader import open_recording
-from swarmlog.recorder.writer import record
+from swarmlog.session import record
 from swarmlog.sim import load_config
 
 

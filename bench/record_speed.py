@@ -79,8 +79,8 @@ def decode_vs_npy(path: Path, tmp: Path, reps: int = 7) -> tuple[float, float]:
 
 
 def live_ratio(tmp: Path) -> tuple[float, float]:
-    from swarmlog.recorder.writer import record
     from swarmlog.replay.live import LiveObserver, live_stream
+    from swarmlog.session import record
     cfg = _cfg(20)
 
     def plain():
@@ -91,8 +91,7 @@ def live_ratio(tmp: Path) -> tuple[float, float]:
     def live():
         stream = live_stream("bench", memory=True)
         t0 = time.perf_counter()
-        record(cfg, tmp / "l.mcap", force=True, make_observer=lambda w: LiveObserver(
-            stream, w, w["vocabulary"], cfg.run.dt, cfg.robots.count))
+        record(cfg, tmp / "l.mcap", force=True, attach=[lambda w: LiveObserver(stream, w)])
         return time.perf_counter() - t0
     a = b = float("inf")
     for _ in range(5):  # interleaved, best of 5 each

@@ -13,8 +13,8 @@ import time
 from pathlib import Path
 
 from swarmlog.recorder.reader import open_recording
-from swarmlog.recorder.writer import record
 from swarmlog.replay import replay
+from swarmlog.session import record
 from swarmlog.sim import load_config
 
 

@@ -29,9 +29,13 @@ def baseline_us_per_rt(sim: Simulation, ticks: int) -> float:
     v = np.full(sim.n, sim.vmax)
     w = rng.uniform(-1, 1, sim.n)
     t0 = time.perf_counter()
+    vel = ph.velocities
     for _ in range(ticks):
         _, th = ph.read()
-        ph.command(v, w, th)
+        vel[: sim.n, 0] = v * np.cos(th)
+        vel[: sim.n, 1] = v * np.sin(th)
+        vel[: sim.n, 2] = w
+        ph.apply_velocities()
         ph.step()
     return (time.perf_counter() - t0) / ticks / sim.n * 1e6
 

@@ -3,17 +3,11 @@
 from __future__ import annotations
 
 import json
-import math
-import signal
-import threading
-import time
-from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from swarmlog import SwarmlogError, __version__
+from swarmlog import __version__
 from swarmlog.recorder import codec
 from swarmlog.recorder.mcapio import McapWriter
 from swarmlog.recorder.schema import (
@@ -34,10 +28,10 @@ from swarmlog.sim.config import (
     Config,
     config_dict,
     config_hash,
+    emin,
     energy_capacity,
     timeout_seconds,
 )
-from swarmlog.sim.engine import Counters, Simulation
 from swarmlog.sim.types import EVENT_KINDS, MSG_NAMES, STATE_NAMES, STATUS_NAMES, Event, TickOutput
 from swarmlog.sim.world import World
 
@@ -57,7 +51,6 @@ def _dumps(obj) -> bytes:
 
 
 def config_record(cfg: Config) -> dict:
-    side = cfg.arena.side
     return {
         "swarmlog_version": __version__,
         "schema_version": SCHEMA_VERSION,
@@ -66,7 +59,7 @@ def config_record(cfg: Config) -> dict:
         "config": config_dict(cfg),
         "derived": {
             "energy_capacity": energy_capacity(cfg),
-            "emin": cfg.energy.emin_diagonals * math.sqrt(2) * side * cfg.energy.lambda_,
+            "emin": emin(cfg),
             "timeout_s": timeout_seconds(cfg),
             "strategy_name": STRATEGY_NAMES[int(cfg.task.strategy)],
             "dt": cfg.run.dt,
@@ -88,7 +81,8 @@ def world_record(world: World, cfg: Config) -> dict:
 
 
 class RecordingWriter:
-    """One MCAP file for one run. Use as a context manager; `finish` writes the end record."""
+    """One MCAP file for one run, an observer of the run's ticks (`writer(out)`). Use as a
+    context manager; `finish` (or `close`, as the driver calls it) writes the end record."""
 
     def __init__(self, path: str | Path, cfg: Config, world: World, chunk_size: int = CHUNK_SIZE):
         self.path = Path(path)
@@ -103,6 +97,7 @@ class RecordingWriter:
             sid = self._w.register_schema(ch.schema_name, ch.schema_encoding, ch.schema_data())
             self._ids[ch.topic] = self._w.register_channel(ch.topic, ch.message_encoding, sid,
                                                            {"schema_version": str(SCHEMA_VERSION)})
+        self.world = world_record(world, cfg)  # the /world message, as readers see it
         rec = config_record(cfg)
         self._w.add_metadata(META_RUN, {
             "config": json.dumps(rec["config"], sort_keys=True), "seed": str(cfg.run.seed),
@@ -110,11 +105,12 @@ class RecordingWriter:
             "config_hash": rec["config_hash"], "scenario": cfg.name,
         })
         self._put(CONFIG.topic, 0, _dumps(rec))
-        self._put(WORLD.topic, 0, _dumps(world_record(world, cfg)))
+        self._put(WORLD.topic, 0, _dumps(self.world))
         self._w.flush()  # config and world in a chunk of their own: readable whatever comes after
         self._tick_channels = np.array([self._ids[c.topic] for c in (ROBOTS, FSM, MESSAGES, EVENTS)],
                                        np.int64)
         self.last_tick = -1
+        self.last_encoded: dict[str, bytes] = {}  # the last tick's fsm / messages / events payloads
         self.finished = False
 
     def _put(self, topic: str, tick: int, data: bytes) -> None:
@@ -122,8 +118,9 @@ class RecordingWriter:
         self._w.add_message(self._ids[topic], t, data)
 
     def write_tick(self, out: TickOutput) -> dict[str, bytes]:
-        """Write one tick; returns the encoded message of the fsm, messages and events
-        channels written (the robot-state message is encoded straight into the chunk)."""
+        """Write one tick; returns (and keeps as `last_encoded`) the encoded messages of the
+        fsm, messages and events channels written (the robot-state message is encoded
+        straight into the chunk)."""
         enc = {}
         fsm = msgs = events = b""
         if out.transitions:
@@ -135,7 +132,10 @@ class RecordingWriter:
         self._w.add_tick(self._tick_channels, out.tick * self.dt_ns, out.tick, out.x, out.y,
                          out.theta, out.battery, out.buffer, out.state, fsm, msgs, events)
         self.last_tick = out.tick
+        self.last_encoded = enc
         return enc
+
+    __call__ = write_tick
 
     def finish(self, outcome: str, end_tick: int) -> None:
         """Close the file with its summary. `interrupted` runs also get their run_end event."""
@@ -151,73 +151,11 @@ class RecordingWriter:
         self._file.close()
         self.finished = True
 
+    close = finish
+
     def __enter__(self) -> RecordingWriter:
         return self
 
     def __exit__(self, *exc) -> None:
         if not self.finished:
             self._file.close()  # leave what was written: readable up to its last chunk
-
-
-@dataclass
-class RecordResult:
-    path: Path
-    outcome: str
-    ticks: int
-    sim_seconds: float
-    wall_seconds: float
-    size: int
-    counters: Counters | None = None  # what the simulator counted in memory, for cross-checks
-
-    @property
-    def realtime_factor(self) -> float:
-        return self.sim_seconds / self.wall_seconds if self.wall_seconds > 0 else math.inf
-
-
-def record(cfg: Config, path: str | Path, force: bool = False,
-           progress: Callable[[int, int], None] | None = None,
-           observers: tuple[Callable[[TickOutput], None], ...] = (),
-           make_observer: Callable[[dict], Callable] | None = None) -> RecordResult:
-    """Run `cfg` and write it to `path`. Ctrl-C ends the file cleanly as `interrupted`.
-
-    Observers see every tick's output after it is written; `make_observer(world_record)` builds
-    one from the world message that is also handed each tick's encoded messages, by topic (what
-    live streaming needs). Observers never change the recording."""
-    path = Path(path)
-    if path.exists() and not force:
-        raise SwarmlogError(f"{path} exists: pass --force to overwrite it")
-    if not path.parent.exists():
-        raise SwarmlogError(f"{path.parent}: no such directory")
-    t0 = time.perf_counter()
-    sim = Simulation(cfg)
-    encoded_observer = make_observer(world_record(sim.world, cfg)) if make_observer else None
-    outcome, last = "", -1
-    stop = threading.Event()
-    previous = None
-    if threading.current_thread() is threading.main_thread():
-        # Ctrl-C stops between two ticks, never inside a write
-        previous = signal.signal(signal.SIGINT, lambda *_: stop.set())
-    try:
-        with RecordingWriter(path, cfg, sim.world) as w:
-            for out in sim.run():
-                enc = w.write_tick(out)
-                for ob in observers:
-                    ob(out)
-                if encoded_observer is not None:
-                    encoded_observer(out, enc)
-                last = out.tick
-                if progress is not None and out.tick % 50 == 0:
-                    progress(out.tick, sim.max_ticks)
-                if stop.is_set():
-                    break
-            outcome = sim.outcome if sim.done else "interrupted"
-            w.finish(outcome, max(last, 0))
-        for ob in (*observers, encoded_observer):
-            if hasattr(ob, "close"):
-                ob.close()
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
-    wall = time.perf_counter() - t0
-    return RecordResult(path, outcome, last + 1, (last + 1) * cfg.run.dt, wall, path.stat().st_size,
-                        sim.counters)

@@ -13,59 +13,49 @@ import time
 import numpy as np
 import rerun as rr
 
-from swarmlog.recorder import codec
 from swarmlog.recorder.reader import decode_events, decode_messages
 from swarmlog.recorder.schema import EVENTS, MESSAGES, ROBOT_ARRAYS
+from swarmlog.recorder.writer import RecordingWriter
 from swarmlog.replay.entities import Batch, Drawer, ReplayOptions, blueprint
 from swarmlog.replay.sink import open_stream
 
 
 class LiveObserver:
-    """Call with each tick's output; `close()` at the end. Optionally paces to real time.
+    """An observer of a recording run: call with each tick's output, `close()` at the end.
 
-    A batch goes out when it holds at least `every` ticks and enough wall time has passed since
-    the last one: `interval`, or four times what drawing the last batch took, whichever is
-    longer. Each batch costs a few `send_columns` calls per robot whatever its length, so this
-    bounds the drawing to about a fifth of the wall time at any swarm size; a run paced to real
-    time gets a batch every `interval` seconds (small lag)."""
+    It reads the world message and each tick's encoded fsm / messages / events payloads from
+    the MCAP writer it watches (`source`, observing the run before it), so nothing is encoded
+    twice. A batch goes out when it holds at least `every` ticks and enough wall time has
+    passed since the last one: `interval`, or four times what drawing the last batch took,
+    whichever is longer. Each batch costs a few `send_columns` calls per robot whatever its
+    length, so this bounds the drawing to about a fifth of the wall time at any swarm size; a
+    run paced to real time gets a batch every `interval` seconds (small lag)."""
 
-    def __init__(self, stream: rr.RecordingStream, world: dict, vocabulary: dict, dt: float,
-                 n_robots: int, every: int = 10, realtime: float | None = None,
+    def __init__(self, stream: rr.RecordingStream, source: RecordingWriter, every: int = 10,
                  opts: ReplayOptions | None = None, interval: float = 0.5):
         self.stream = stream
-        self.world = dict(world, vocabulary=vocabulary)
-        self.vocab = vocabulary
-        self.dt = dt
-        self.n = n_robots
+        self.source = source
+        self.vocab = source.world["vocabulary"]
         self.every = max(1, every)
         self.interval = interval
         self._gap = interval
         self._last_flush = time.perf_counter()
-        self.realtime = realtime
-        self.drawer = Drawer(stream, self.world, vocabulary["states"], dt, opts or ReplayOptions(),
-                             n_robots)
+        self.drawer = Drawer(stream, source.world, self.vocab["states"], source.cfg.run.dt,
+                             opts or ReplayOptions(), source.cfg.robots.count)
         self._robots: list = []  # the ticks' outputs since the last batch
         self._events: list[bytes] = []
         self._messages: list[bytes] = []
-        self._t0: float | None = None
-        self._first_tick = 0
 
-    def __call__(self, out, encoded: dict[str, bytes] | None = None) -> None:
-        """One tick: its output and, from the writer, its encoded messages by topic."""
-        if self._t0 is None:
-            self._t0, self._first_tick = time.perf_counter(), out.tick
-        enc = encoded if encoded is not None else {}
+    def __call__(self, out) -> None:
+        """One tick, after the writer wrote it."""
+        enc = self.source.last_encoded
         self._robots.append(out)
         if out.events:
-            self._events.append(enc.get(EVENTS.topic) or codec.encode_events(out))
+            self._events.append(enc[EVENTS.topic])
         if out.messages:
-            self._messages.append(enc.get(MESSAGES.topic) or codec.encode_messages(out))
+            self._messages.append(enc[MESSAGES.topic])
         if len(self._robots) >= self.every and time.perf_counter() - self._last_flush >= self._gap:
             self.flush()
-        if self.realtime:
-            ahead = (out.tick - self._first_tick + 1) * self.dt / self.realtime - (time.perf_counter() - self._t0)
-            if ahead > 0:
-                time.sleep(ahead)
 
     def flush(self) -> None:
         if not self._robots:
@@ -83,7 +73,7 @@ class LiveObserver:
         self._last_flush = time.perf_counter()
         self._gap = max(self.interval, 4 * (self._last_flush - t0))
 
-    def close(self) -> None:
+    def close(self, outcome: str = "", last_tick: int = -1) -> None:
         self.flush()
         self.stream.flush()
 

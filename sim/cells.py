@@ -22,7 +22,6 @@ class CellTable:
         n = g * g
         self.grid, self.n = g, n
         self.visited = np.zeros(n, dtype=bool)
-        self.claimed = np.full(n, -1, dtype=np.int64)
         self.free = np.ones(n, dtype=bool)
         self.blob = np.full(n, -1, dtype=np.int64)
         self.blob[world.blob_cells] = world.blob_colour
@@ -62,22 +61,18 @@ class CellTable:
         return self.nvisited == self.n
 
     def nearest(self, x: float, y: float, exclude: int = -1) -> int:
+        """The free cell nearest (x, y) other than `exclude`, or -1. Read-only."""
         if self.nfree == 0 or (self.nfree == 1 and exclude >= 0 and self.free[exclude]):
             return -1
-        restore = exclude >= 0 and bool(self.free[exclude])
-        if restore:
-            self._set_free(exclude, False)
-        try:
-            if self.n <= BRUTE_FORCE_CELLS:
-                ids = np.flatnonzero(self.free)
-                d2 = (self.cx[ids] - x) ** 2 + (self.cy[ids] - y) ** 2
-                return int(ids[np.argmin(d2)])
-            return self._nearest_blocks(x, y)
-        finally:
-            if restore:
-                self._set_free(exclude, True)
+        if self.n <= BRUTE_FORCE_CELLS:
+            ids = np.flatnonzero(self.free)
+            if exclude >= 0:
+                ids = ids[ids != exclude]
+            d2 = (self.cx[ids] - x) ** 2 + (self.cy[ids] - y) ** 2
+            return int(ids[np.argmin(d2)])
+        return self._nearest_blocks(x, y, exclude)
 
-    def _nearest_blocks(self, x: float, y: float) -> int:
+    def _nearest_blocks(self, x: float, y: float, exclude: int) -> int:
         cand = np.flatnonzero(self.block_free > 0)
         dx = np.maximum(np.maximum(self.bxmin[cand] - x, 0.0), x - self.bxmax[cand])
         dy = np.maximum(np.maximum(self.bymin[cand] - y, 0.0), y - self.bymax[cand])
@@ -89,7 +84,9 @@ class CellTable:
                 break
             b = cand[k]
             ids = self.by_block[self.block_start[b]:self.block_start[b + 1]]
-            ids = ids[self.free[ids]]
+            ids = ids[self.free[ids] & (ids != exclude)]
+            if not len(ids):  # the excluded cell was the block's only free one
+                continue
             d2 = (self.cx[ids] - x) ** 2 + (self.cy[ids] - y) ** 2
             j = int(np.argmin(d2))
             if d2[j] < best_d or (d2[j] == best_d and ids[j] < best_id):
@@ -104,15 +101,13 @@ class CellTable:
             self.nfree += delta
             self.block_free[self.block_of[cell]] += delta
 
-    def claim(self, cell: int, robot: int) -> bool:
+    def claim(self, cell: int) -> bool:
         if not self.free[cell]:
             return False
-        self.claimed[cell] = robot
         self._set_free(cell, False)
         return True
 
     def release(self, cell: int) -> None:
-        self.claimed[cell] = -1
         if not self.visited[cell]:
             self._set_free(cell, True)
 

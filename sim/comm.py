@@ -39,7 +39,7 @@ class Radio:
     """
 
     def __init__(self, n: int, comm_range: float, hop_limit: int, loss: float,
-                 rng: np.random.Generator, side: float | None = None):
+                 rng: np.random.Generator, side: float):
         self.n = n
         self.side = side
         self.range = comm_range

@@ -249,12 +249,15 @@ def _check_world(cfg: Config) -> None:
         raise ConfigError("robots.radius: robots do not fit in the arena")
 
 
+def emin(cfg: Config) -> float:
+    """E_min = k * arena diagonal * lambda (k = energy.emin_diagonals, 2 in the thesis)."""
+    return cfg.energy.emin_diagonals * math.sqrt(2.0) * cfg.arena.side * cfg.energy.lambda_
+
+
 def energy_capacity(cfg: Config) -> float:
-    """Full battery E for the config's energy level (E_min = k * diagonal * lambda)."""
-    side = cfg.arena.side or 15.0
-    emin = cfg.energy.emin_diagonals * math.sqrt(2.0) * side * cfg.energy.lambda_
+    """Full battery E for the config's energy level."""
     lvl = cfg.energy.level
-    return emin * ENERGY_LEVELS[lvl] if isinstance(lvl, str) else float(lvl)
+    return emin(cfg) * ENERGY_LEVELS[lvl] if isinstance(lvl, str) else float(lvl)
 
 
 def timeout_seconds(cfg: Config) -> float:

@@ -30,7 +30,7 @@ def _dock_tail(p: FsmParams, q: Point) -> float:
 
 def _enter(m: Mem, fx: Effects, state: State, cause: str, **kw) -> Mem:
     fx.transitions.append((m.state, state, cause))
-    defaults = dict(goal=None, follow=-1, wake=-1, phase="", timer=-1)
+    defaults = dict(goal=None, follow=-1, wake=-1, phase="")
     defaults.update(kw)
     return replace(m, state=state, **defaults)
 
@@ -145,6 +145,13 @@ def _choose(apps: tuple[Applicant, ...], strategy: int) -> tuple[Applicant, ...]
     return tuple(sorted(apps, key=lambda a: (a.dist, a.robot)))
 
 
+def hand_over(giver: Mem, taker: Mem) -> tuple[Mem, Mem, tuple[tuple[int, int], ...]]:
+    """The world moves a gatherer's whole buffer to its relayer in one step: (giver, taker,
+    the units moved). Data is never in two buffers and never in none."""
+    units = giver.buffer
+    return replace(giver, buffer=()), replace(taker, buffer=taker.buffer + units), units
+
+
 def kill(m: Mem, tick: int) -> tuple[Mem, Effects]:
     """The battery is empty: the robot stops for good; what it held is lost."""
     fx = Effects()
@@ -226,7 +233,7 @@ def _on_message(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
         return m
     if t == Msg.RELAY_DECLINE:
         if m.state == State.EXCHANGE and msg.sender == m.partner and m.phase in ("", "transfer"):
-            return _try_next(replace(m, phase="", timer=-1, wake=m.deadline), o, p, fx)
+            return _try_next(replace(m, phase="", wake=m.deadline), o, p, fx)
         return m
     if t == Msg.DATA_TRANSFER:
         if m.state == State.TO_EXCHANGE and msg.sender == m.partner:
@@ -309,15 +316,15 @@ def _exchange(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     if o.handoff == "ok":
         return dispatch(replace(m, buffer=(), partner=-1, applicants=()), o, p, fx, "transferred")
     if o.handoff == "failed":  # the partner was not (or no longer) ours: as a decline
-        return _try_next(replace(m, phase="", timer=-1, wake=m.deadline), o, p, fx)
+        return _try_next(replace(m, phase="", wake=m.deadline), o, p, fx)
     if o.arrived:
         m = replace(m, goal=None)
     if m.phase == "" and o.partner_dist <= p.transfer_range:
         fx.send.append((Msg.DATA_TRANSFER, m.partner,
                         (("request", m.request), ("units", len(m.buffer)))))
         t = o.tick + p.transfer_ticks
-        return replace(m, phase="transfer", goal=None, timer=t, wake=t)
-    if m.phase == "transfer" and o.tick >= m.timer:
+        return replace(m, phase="transfer", goal=None, wake=t)
+    if m.phase == "transfer" and o.tick >= m.wake:
         fx.handoff = m.partner
         return replace(m, phase="handoff", wake=-1)
     if m.phase == "" and o.tick >= m.deadline:

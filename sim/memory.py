@@ -78,7 +78,6 @@ class Mem:
     buffer: tuple[tuple[int, int], ...] = ()  # (colour, cell)
     relayed: bool = False  # holds data received from a gatherer
     phase: str = ""
-    timer: int = -1
     deadline: int = -1
     xp: int = -1
     request: int = -1

@@ -57,14 +57,6 @@ class Physics:
         a = np.frombuffer(self._get.float_buf(), dtype=np.float64).reshape(-1, 3)[: self.n].copy()
         return a[:, :2], a[:, 2]
 
-    def command(self, v: np.ndarray, w: np.ndarray, theta: np.ndarray) -> None:
-        """Forward speed v along heading theta and turn rate w for every robot."""
-        vel = self.velocities
-        vel[: self.n, 0] = v * np.cos(theta)
-        vel[: self.n, 1] = v * np.sin(theta)
-        vel[: self.n, 2] = w
-        self.apply_velocities()
-
     def apply_velocities(self) -> None:
         """Hand `velocities` (filled in place by the controller) to the bodies. The batch
         buffer wraps the array itself (set once in __init__), so nothing is copied here."""

@@ -34,8 +34,6 @@ class ProximitySensors:
                                             self.n_sensors, self.front_half_angle))
 
 
-def radio_neighbours(pos: np.ndarray, comm_range: float, side: float | None = None):
+def radio_neighbours(pos: np.ndarray, comm_range: float, side: float):
     """CSR adjacency (indptr, indices) of robots within radio range, neighbours sorted by id."""
-    if side is None:
-        side = float(max(pos.max(initial=0.0), comm_range)) + 1e-9
     return kernels.radio_pairs(pos, comm_range, side)

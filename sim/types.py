@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
@@ -95,7 +95,7 @@ class Event:
         return default
 
 
-@dataclass
+@dataclass(frozen=True)
 class TickOutput:
     """Everything that happened in one control step: what a recorder observes."""
 
@@ -106,6 +106,6 @@ class TickOutput:
     battery: np.ndarray  # float32
     buffer: np.ndarray  # uint16 units held
     state: np.ndarray  # uint8 State
-    transitions: list[Transition] = field(default_factory=list)
-    messages: list[MessageRecord] = field(default_factory=list)
-    events: list[Event] = field(default_factory=list)
+    transitions: tuple[Transition, ...] = ()
+    messages: tuple[MessageRecord, ...] = ()
+    events: tuple[Event, ...] = ()

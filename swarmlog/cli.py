@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sys
 import traceback
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated
 
@@ -15,22 +16,6 @@ from swarmlog import SwarmlogError, __version__
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Record, replay and measure robot-swarm experiments.")
 _state = {"debug": False}
-
-
-class _Pacer:
-    """--realtime without --live: sleep so simulated time runs at FACTOR x wall time."""
-
-    def __init__(self, dt: float, factor: float):
-        import time
-        self.dt, self.factor, self.t0, self.first = dt, factor, time.perf_counter(), None
-
-    def __call__(self, out, encoded=None) -> None:
-        import time
-        if self.first is None:
-            self.first = out.tick
-        ahead = (out.tick - self.first + 1) * self.dt / self.factor - (time.perf_counter() - self.t0)
-        if ahead > 0:
-            time.sleep(ahead)
 
 
 def _fail(err: BaseException) -> None:
@@ -69,38 +54,22 @@ def record(
     realtime: Annotated[float | None, typer.Option("--realtime", min=0.001, help="Pace the simulation to FACTOR x real time (1 = real time).")] = None,
 ) -> None:
     """Run one simulation and write it to one MCAP file."""
-    from swarmlog.recorder.writer import record as do_record
+    from swarmlog.session import record as do_record
     from swarmlog.sim.config import config_hash, load_config
     try:
         cfg = load_config(scenario, set_ or [], seed)
         out = output or Path(f"{cfg.name}-s{cfg.run.seed}.mcap")
-        make = None
         if (connect or serve) and not live:
             raise SwarmlogError("--connect and --serve go with --live")
-        if live or realtime:
+        attach = []
+        if live:
             from swarmlog.replay.live import LiveObserver, live_stream
-            stream = None
-            if live:
-                stream = live_stream(f"{config_hash(cfg)}-s{cfg.run.seed}", serve=serve, connect=connect,
-                                     on_serving=lambda url: typer.echo(f"serving: open http://localhost:9090/?url={url}"))
-
-            def make(world: dict):
-                if stream is None:  # pacing only
-                    return _Pacer(cfg.run.dt, realtime)
-                return LiveObserver(stream, world, world["vocabulary"], cfg.run.dt, cfg.robots.count,
-                                    realtime=realtime)
-        if quiet or not sys.stderr.isatty():
-            res = do_record(cfg, out, force=force, make_observer=make)
-        else:
-            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-            with Progress(TextColumn("[bold]recording"), BarColumn(),
-                          TextColumn("{task.fields[sim]:>8.1f} s simulated"), TimeElapsedColumn(),
-                          transient=True) as bar:
-                task = bar.add_task("rec", total=None, sim=0.0)
-
-                def progress(tick: int, max_ticks: int) -> None:
-                    bar.update(task, completed=tick, total=max_ticks, sim=tick * cfg.run.dt)
-                res = do_record(cfg, out, force=force, progress=progress, make_observer=make)
+            stream = live_stream(f"{config_hash(cfg)}-s{cfg.run.seed}", serve=serve, connect=connect,
+                                 on_serving=lambda url: typer.echo(f"serving: open http://localhost:9090/?url={url}"))
+            attach.append(lambda writer: LiveObserver(stream, writer))
+        with _progress("recording", sim_time=cfg.run.dt, quiet=quiet) as progress:
+            res = do_record(cfg, out, force=force, progress=progress, realtime=realtime,
+                            attach=attach)
     except SwarmlogError as e:
         _fail(e)
     typer.echo(f"{res.outcome}: {res.sim_seconds:.1f} s simulated in {res.wall_seconds:.2f} s "
@@ -124,16 +93,31 @@ def info(
         typer.echo(f"warning: {recording} is incomplete ({s['problem']})", err=True)
 
 
-def _progress_bar(label: str):
+@contextmanager
+def _progress(label: str, sim_time: float | None = None, quiet: bool = False):
+    """A progress bar on a terminal (stderr), as a callback `progress(done, total)`; None when
+    quiet or not a terminal. With `sim_time` (seconds per step) it shows simulated seconds."""
+    if quiet or not sys.stderr.isatty():
+        yield None
+        return
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
         Progress,
         TextColumn,
+        TimeElapsedColumn,
         TimeRemainingColumn,
     )
-    return Progress(TextColumn(f"[bold]{label}"), BarColumn(), MofNCompleteColumn(),
-                    TimeRemainingColumn(), transient=True)
+    if sim_time is None:
+        columns = (MofNCompleteColumn(), TimeRemainingColumn())
+    else:
+        columns = (TextColumn("{task.fields[sim]:>8.1f} s simulated"), TimeElapsedColumn())
+    with Progress(TextColumn(f"[bold]{label}"), BarColumn(), *columns, transient=True) as bar:
+        task = bar.add_task(label, total=None, sim=0.0)
+
+        def update(done: int, total: int, *_) -> None:
+            bar.update(task, completed=done, total=total, sim=done * (sim_time or 0.0))
+        yield update
 
 
 def _write_frame(df, path: Path) -> None:
@@ -163,13 +147,8 @@ def metrics(
     if per not in ("run", "robot"):
         _fail(SwarmlogError("--per takes run or robot"))
     try:
-        if sys.stderr.isatty():
-            with _progress_bar("measuring") as bar:
-                task = bar.add_task("m", total=None)
-                m = measure(recordings, jobs=jobs,
-                            progress=lambda k, n: bar.update(task, completed=k, total=n))
-        else:
-            m = measure(recordings, jobs=jobs)
+        with _progress("measuring") as progress:
+            m = measure(recordings, jobs=jobs, progress=progress)
         for _path, err in m.errors:
             typer.echo(f"error: {err}", err=True)
         if compare_:
@@ -261,13 +240,8 @@ def sweep(
     from swarmlog.sweep import sweep as do_sweep
     try:
         exp = load_experiment(experiment)
-        if sys.stderr.isatty():
-            with _progress_bar(f"sweep {exp.name}") as bar:
-                task = bar.add_task("s", total=None)
-                res = do_sweep(exp, output, jobs=jobs, dask=dask,
-                               progress=lambda k, n, row: bar.update(task, completed=k, total=n))
-        else:
-            res = do_sweep(exp, output, jobs=jobs, dask=dask)
+        with _progress(f"sweep {exp.name}") as progress:
+            res = do_sweep(exp, output, jobs=jobs, dask=dask, progress=progress)
     except SwarmlogError as e:
         _fail(e)
     typer.echo(f"{exp.name}: {res.total} runs, {res.skipped} already done, {res.done} run now "
@@ -288,13 +262,8 @@ def report(
     """Regenerate the thesis's figures and tables from a folder of recordings."""
     from swarmlog.metrics.report import report as do_report
     try:
-        if sys.stderr.isatty():
-            with _progress_bar("measuring") as bar:
-                task = bar.add_task("m", total=None)
-                path = do_report(runs, output, jobs=jobs,
-                                 progress=lambda k, n: bar.update(task, completed=k, total=n))
-        else:
-            path = do_report(runs, output, jobs=jobs)
+        with _progress("measuring") as progress:
+            path = do_report(runs, output, jobs=jobs, progress=progress)
     except SwarmlogError as e:
         _fail(e)
     typer.echo(f"report -> {path}")

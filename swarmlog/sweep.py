@@ -104,7 +104,7 @@ def _ignore_sigint() -> None:
 
 def run_job(job: Job, out_dir: str) -> dict:
     """Record one run. Never raises: failures come back as rows with the error."""
-    from swarmlog.recorder.writer import record
+    from swarmlog.session import record
     final = Path(out_dir) / f"{job.key}.mcap"
     part = final.with_suffix(".mcap.part")
     row = {"key": job.key, "path": str(final), "seed": job.seed, "outcome": "", "wall_s": 0.0,

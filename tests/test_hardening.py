@@ -22,8 +22,8 @@ from swarmlog import SwarmlogError
 from swarmlog.metrics import compute
 from swarmlog.recorder import writer as writer_mod
 from swarmlog.recorder.reader import RecordingError, open_recording
-from swarmlog.recorder.writer import record
 from swarmlog.replay import replay
+from swarmlog.session import record
 from swarmlog.sim import load_config
 from swarmlog.sim.config import ConfigError, from_dict
 
@@ -272,7 +272,7 @@ def test_no_data_lost_under_loss_and_a_mute_robot(loss, n, seed, mute, start):
     faults = [e for o in outs for e in o.events if e.kind == "fault"]
     assert [(e.robot, e.get("kind")) for e in faults] == [(mute, "mute")]  # the log shows it
     assert sim.outcome == "completed" and sim.counters.units_lost == 0 and sim.counters.dead == 0
-    assert sorted(c for c, *_ in sim.server) == sorted(int(c) for c in sim.world.blob_cells)
+    assert sorted(c for c, *_ in sim.deposited) == sorted(int(c) for c in sim.world.blob_cells)
 
 
 def test_a_fast_draining_robot_dies_and_its_data_is_reported_lost(tmp_path):

@@ -8,9 +8,9 @@ import rerun.blueprint.components as rrbc
 import rerun.chunk as rrc
 from test_replay import read_rrd
 
-from swarmlog.recorder.writer import record
 from swarmlog.replay import replay
 from swarmlog.replay.live import LiveObserver, live_stream
+from swarmlog.session import record
 from swarmlog.sim import load_config
 
 OVERRIDES = ["robots.count=6"]
@@ -28,12 +28,12 @@ def test_live_stream_equals_replay_and_leaves_the_recording_unchanged(tmp_path):
     stream = live_stream("live-test", save=live_rrd)
     observers = []
 
-    def make(world):
-        ob = LiveObserver(stream, world, world["vocabulary"], cfg.run.dt, cfg.robots.count, every=7)
+    def make(writer):
+        ob = LiveObserver(stream, writer, every=7)
         observers.append(ob)
         return ob
     with_live = tmp_path / "live.mcap"
-    record(cfg, with_live, make_observer=make)
+    record(cfg, with_live, attach=[make])
     stream.flush()
     stream.disconnect()
     assert _sha(with_live) == _sha(plain)  # the viewer is an observer, never a participant

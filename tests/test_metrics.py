@@ -14,7 +14,7 @@ from swarmlog.metrics import compare, compute, measure
 from swarmlog.metrics.compare import resolve_keys
 from swarmlog.metrics.compute import TASKS
 from swarmlog.recorder.reader import open_recording
-from swarmlog.recorder.writer import record
+from swarmlog.session import record
 from swarmlog.sim import load_config
 from swarmlog.sim.types import STATE_NAMES
 

@@ -23,7 +23,7 @@ from mcap_protobuf.decoder import DecoderFactory
 from swarmlog.recorder import codec, mcapio
 from swarmlog.recorder.reader import RecordingError, open_recording
 from swarmlog.recorder.schema import CHANNELS, RobotStates
-from swarmlog.recorder.writer import record
+from swarmlog.session import record
 from swarmlog.sim import Simulation, load_config
 from swarmlog.sim.types import STATE_NAMES, STATUS_NAMES, TickOutput
 

@@ -10,10 +10,10 @@ import pytest
 import rerun.chunk as rrc
 
 from swarmlog.recorder.reader import open_recording
-from swarmlog.recorder.writer import record
 from swarmlog.replay import replay
 from swarmlog.replay.entities import ReplayOptions
 from swarmlog.replay.style import pack_rgba, state_palette
+from swarmlog.session import record
 from swarmlog.sim import load_config
 
 

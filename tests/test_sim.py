@@ -60,7 +60,7 @@ def check_invariants(sim, outs):
     assert max(int(o.buffer.max()) for o in outs) <= cap, "buffer overflow"
     assert outs[-1].events[-1].kind == "run_end"
     assert sim.outcome in ("completed", "timeout", "all_dead")
-    deposited = [cell for cell, *_ in sim.server]
+    deposited = [cell for cell, *_ in sim.deposited]
     assert len(deposited) == len(set(deposited)), "a unit was deposited twice"
     sensed = sorted(e.get("cell") for o in outs for e in o.events if e.kind == "blob_sensed")
     lost = sorted(e.get("cell") for o in outs for e in o.events if e.kind == "data_lost")

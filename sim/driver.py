@@ -1,0 +1,89 @@
+"""The run loop: a simulation driven tick by tick to its end, with observers.
+
+`drive(sim, observers)` is the one place a run is stepped: every tick's output goes to each
+observer in order (the MCAP writer, a live view, a progress bar, a pacer), Ctrl-C stops the run
+between two ticks (never inside an observer), and at the end each observer that has `close` is
+told the outcome. Observers never change the simulation.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+from swarmlog.sim.engine import Simulation
+from swarmlog.sim.types import TickOutput
+
+
+class Observer(Protocol):
+    def __call__(self, out: TickOutput) -> None: ...
+
+
+@dataclass
+class Driven:
+    outcome: str  # the simulation's outcome, or "interrupted"
+    ticks: int  # ticks stepped
+    wall_seconds: float
+
+    @property
+    def last_tick(self) -> int:
+        return max(self.ticks - 1, 0)
+
+
+class Pacer:
+    """Sleeps so that simulated time runs at `factor` x wall time (1 = real time)."""
+
+    def __init__(self, dt: float, factor: float):
+        self.dt, self.factor = dt, factor
+        self.t0: float | None = None
+        self.first = 0
+
+    def __call__(self, out: TickOutput) -> None:
+        if self.t0 is None:
+            self.t0, self.first = time.perf_counter(), out.tick
+        ahead = (out.tick - self.first + 1) * self.dt / self.factor - (time.perf_counter() - self.t0)
+        if ahead > 0:
+            time.sleep(ahead)
+
+
+class Progress:
+    """Calls `report(tick, max_ticks)` every `every` ticks (a progress bar's update)."""
+
+    def __init__(self, report: Callable[[int, int], None], max_ticks: int, every: int = 50):
+        self.report, self.max_ticks, self.every = report, max_ticks, every
+
+    def __call__(self, out: TickOutput) -> None:
+        if out.tick % self.every == 0:
+            self.report(out.tick, self.max_ticks)
+
+
+def drive(sim: Simulation, observers: Sequence[Observer] = ()) -> Driven:
+    """Step `sim` to its end (or to Ctrl-C), handing every tick to the observers in order.
+    Observers with `close(outcome, last_tick)` are closed at the end, unless one raised."""
+    t0 = time.perf_counter()
+    stop = threading.Event()
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGINT, lambda *_: stop.set())
+    ticks = 0
+    try:
+        for out in sim.run():
+            for ob in observers:
+                ob(out)
+            ticks += 1
+            if stop.is_set():
+                break
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+    done = Driven(sim.outcome if sim.done else "interrupted", ticks, 0.0)
+    for ob in observers:
+        close = getattr(ob, "close", None)
+        if close is not None:
+            close(done.outcome, done.last_tick)
+    done.wall_seconds = time.perf_counter() - t0
+    return done

@@ -1,0 +1,116 @@
+"""Guaranteed progress: the stuck detector, its escape manoeuvre and the terminate fallbacks.
+
+A moving robot that has not come `nav.stuck_progress` closer to its goal within
+`nav.stuck_window` is stuck: it logs a `stuck` event and escapes for `nav.escape_time` along the
+heading away from its obstacles (plus seeded jitter). Where a crowd makes a goal unreachable the
+detector resolves it (docs/decisions.md, "Obstacle avoidance and guaranteed progress").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from swarmlog.sim import kernels
+from swarmlog.sim.config import Config
+from swarmlog.sim.robots import RobotArrays
+from swarmlog.sim.sensing import Proximity
+from swarmlog.sim.types import Event, State
+
+_TERMINATE, _EXPLORE = int(State.TERMINATE), int(State.EXPLORE)
+
+
+def ticks_of(seconds: float, dt: float) -> int:
+    return int(round(seconds / dt))
+
+
+@dataclass
+class Verdicts:
+    """What the detector found this tick, for the robots' next decisions."""
+
+    arrived: list[int]  # counts as having reached its goal (parked, crowded area, near a cell)
+    giveup: list[int]  # gives up the cell it was exploring
+    events: list[Event]
+
+
+class ProgressMonitor:
+    """Per-robot progress trackers, reset whenever a robot's goal or state changes."""
+
+    def __init__(self, cfg: Config, n: int, stations: np.ndarray, rng: np.random.Generator):
+        nav, dt = cfg.nav, cfg.run.dt
+        self.rng = rng
+        self.stations = stations  # sinks and docks: nobody parks in their approach
+        self.keepout = cfg.robots.slot_keepout
+        self.area = cfg.world.area_radius
+        self.progress = nav.stuck_progress
+        self.give_up = nav.stuck_give_up
+        self.window = ticks_of(nav.stuck_window, dt)
+        self.escape_ticks = ticks_of(nav.escape_time, dt)
+        self.fallback_ticks = ticks_of(cfg.terminate.fallback_after, dt)
+        self.park_anywhere_ticks = ticks_of(cfg.terminate.give_up_after, dt)
+        self.fallback_radius = cfg.terminate.fallback_radius
+        self.best_d = np.full(n, np.inf)
+        self.best_tick = np.zeros(n, np.int64)
+        self.stuck_count = np.zeros(n, np.int64)
+        self.escape_until = np.full(n, -1, np.int64)
+        self.escape_heading = np.zeros(n)
+        self.term_since = np.zeros(n, np.int64)  # tick of the last real progress home
+        self.home_best = np.full(n, np.inf)  # not reset by escapes, unlike best_d
+
+    def reset(self, i: int, tick: int) -> None:
+        self.best_d[i] = np.inf
+        self.best_tick[i] = tick
+        self.term_since[i] = tick
+        self.home_best[i] = np.inf
+        self.stuck_count[i] = 0
+        self.escape_until[i] = -1
+
+    def _clear_of_stations(self, pos: np.ndarray) -> np.ndarray:
+        """For the given positions (k, 2): farther than the keepout from every sink and dock."""
+        st = self.stations
+        d = np.hypot(pos[:, None, 0] - st[None, :, 0], pos[:, None, 1] - st[None, :, 1])
+        return d.min(axis=1) >= self.keepout
+
+    def check(self, t: int, pos: np.ndarray, dgoal: np.ndarray, prox: Proximity,
+              r: RobotArrays, alive: np.ndarray) -> Verdicts:
+        """Detect, escape, report. Updates the trackers in place."""
+        term, stuck = kernels.progress(
+            r.has_goal, alive, self.escape_until, r.state, _TERMINATE, dgoal, self.best_d,
+            self.best_tick, self.home_best, self.term_since, t, self.progress, self.window,
+            self.fallback_ticks, self.park_anywhere_ticks, self.fallback_radius)
+        out = Verdicts([], [], [])
+        if term.any():  # never park where others must get through: sinks and docks
+            cand = np.flatnonzero(term)
+            term[cand] = self._clear_of_stations(pos[cand])
+            out.arrived.extend(np.flatnonzero(term).tolist())
+            stuck &= ~term  # parking, not stuck; but one that may not park here is stuck
+        for i in np.flatnonzero(stuck).tolist():
+            self._escape(i, t, dgoal[i], prox, r, out)
+        return out
+
+    def _escape(self, i: int, t: int, d: float, prox: Proximity, r: RobotArrays,
+                out: Verdicts) -> None:
+        self.stuck_count[i] += 1
+        jitter = float(self.rng.uniform(-math.pi / 2, math.pi / 2))
+        base = float(prox.away[i]) if prox.in_collision[i] else float(self.rng.uniform(-math.pi, math.pi))
+        self.escape_heading[i] = base + jitter
+        self.escape_until[i] = t + self.escape_ticks
+        self.best_tick[i] = t + self.escape_ticks
+        self.best_d[i] = np.inf
+        giveup = self.stuck_count[i] >= self.give_up
+        resolution = "escape"
+        crowd = 2 * self.area if self.stuck_count[i] < self.give_up else 3 * self.area
+        if r.reach[i] >= self.area and d <= crowd:
+            resolution = "arrived_crowded"  # a crowd at a sink, dock or exchange point
+        elif giveup and r.state[i] == _EXPLORE:
+            resolution = "arrived_near" if d <= self.area else "gave_up_cell"
+        out.events.append(Event("stuck", i, (("state", State(r.state[i]).name.lower()),
+                                             ("count", int(self.stuck_count[i])),
+                                             ("goal_dist", float(d)),
+                                             ("resolution", resolution))))
+        if resolution.startswith("arrived"):
+            out.arrived.append(i)
+        elif resolution == "gave_up_cell":
+            out.giveup.append(i)

@@ -1,0 +1,79 @@
+"""The engine's per-robot arrays (what the compiled kernels read), derived from each robot's Mem.
+
+A robot's memory (`Mem`, owned by the FSM) is the one owner of its task state. These arrays are
+a projection of it, written by `derive` and nowhere else, plus one refinement that needs the
+swarm's positions: a relayer that has come within a metre of its gatherer steers at the gatherer
+itself rather than at the exchange point (`steer_followers`, at the start of every tick; a
+decision re-derives the robot's arrays, and with them its steering target, from its Mem).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from swarmlog.sim.memory import Mem
+from swarmlog.sim.types import State
+
+FOLLOW_RADIUS = 1.0  # m: a follower this close to its partner steers at the partner
+FOLLOW_GAP = 0.12  # m between the two bodies' edges when a follower has closed in
+
+
+@dataclass
+class RobotArrays:
+    state: np.ndarray  # int64 State
+    goal: np.ndarray  # (n, 2) steering target
+    has_goal: np.ndarray
+    reach: np.ndarray  # m: the target counts as reached this close
+    tail: np.ndarray  # m from the goal on to a dock (battery check)
+    wake_at: np.ndarray  # tick of the robot's next timer, -1 none
+    partner: np.ndarray
+    follow: np.ndarray  # partner to close in on, -1 none
+    want_partner: np.ndarray  # a gatherer waiting for its relayer to come within transfer range
+    parked: np.ndarray
+    buffer_n: np.ndarray  # units held
+    followers: int = 0  # robots with follow >= 0, to skip the follow pass when none
+
+    @classmethod
+    def create(cls, n: int, reach: float) -> RobotArrays:
+        return cls(state=np.zeros(n, np.int64), goal=np.zeros((n, 2)),
+                   has_goal=np.zeros(n, bool), reach=np.full(n, reach), tail=np.zeros(n),
+                   wake_at=np.full(n, -1, np.int64), partner=np.full(n, -1, np.int64),
+                   follow=np.full(n, -1, np.int64), want_partner=np.zeros(n, bool),
+                   parked=np.zeros(n, bool), buffer_n=np.zeros(n, np.int64))
+
+    def derive(self, i: int, m: Mem) -> None:
+        """Robot i's arrays from its memory: the only writer of these arrays but the follow pass."""
+        self.state[i] = int(m.state)
+        self.buffer_n[i] = len(m.buffer)
+        self.wake_at[i] = m.wake
+        self.partner[i] = m.partner
+        if (m.follow >= 0) != (self.follow[i] >= 0):
+            self.followers += 1 if m.follow >= 0 else -1
+        self.follow[i] = m.follow
+        self.want_partner[i] = m.state == State.EXCHANGE and m.phase == "" and m.partner >= 0
+        self.parked[i] = m.state == State.TERMINATE and m.phase == "parked"
+        if m.goal is None:
+            self.has_goal[i] = False
+        else:
+            self.has_goal[i] = True
+            self.goal[i] = m.goal
+            self.reach[i] = m.reach
+            self.tail[i] = m.tail
+
+    def steer_followers(self, pos: np.ndarray, mems: list[Mem], radius: float) -> None:
+        """A relayer near its gatherer closes in on it rather than on the exchange point."""
+        if self.followers == 0:
+            return
+        f = np.flatnonzero((self.follow >= 0) & self.has_goal)
+        q = self.follow[f]
+        near = np.hypot(pos[q, 0] - pos[f, 0], pos[q, 1] - pos[f, 1]) < FOLLOW_RADIUS
+        for i, j, close in zip(f.tolist(), q.tolist(), near.tolist(), strict=True):
+            m = mems[i]
+            if close:
+                self.goal[i] = pos[j]
+                self.reach[i] = 2 * radius + FOLLOW_GAP
+            elif m.goal is not None:
+                self.goal[i] = m.goal
+                self.reach[i] = m.reach
