@@ -1,7 +1,7 @@
 """Encoding and decoding of the per-tick channels through the protobuf library.
 
 The robot-state message is the hot path (once per tick, every robot): it is encoded and
-decoded in bulk by the kernels in recorder/mcapio.py, straight into and out of protobuf's
+decoded in bulk by the kernels in recorder/wire.py, straight into and out of protobuf's
 standard wire format (proto3, packed repeated fields); tests check those bytes against this
 module's protobuf-library path.
 """
@@ -51,7 +51,7 @@ def encode_event_list(tick: int, ev) -> bytes:
 
 def decode_robot_states_lib(data: bytes):
     """Decode one RobotStates message through the protobuf library: the reference, and the
-    fallback for any layout the bulk decoder in mcapio does not expect."""
+    fallback for any layout the bulk decoder in recorder/wire.py does not expect."""
     m = RobotStates.FromString(data)
     return (m.tick, np.array(m.x, np.float32), np.array(m.y, np.float32),
             np.array(m.theta, np.float32), np.array(m.battery, np.float32),

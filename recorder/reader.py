@@ -1,7 +1,7 @@
 """Reading recordings: the only way replay/ and metrics/ see a run.
 
 `open_recording(path)` reads the file once, in file order (chunk CRCs checked; see
-recorder/mcapio.py), so a file cut short (killed recording) yields everything up to its last
+recorder/container.py), so a file cut short (killed recording) yields everything up to its last
 complete chunk and is flagged incomplete. Channels are decoded lazily, on first use, into
 numpy arrays and polars DataFrames.
 """
@@ -17,8 +17,9 @@ import numpy as np
 import polars as pl
 
 from swarmlog import SwarmlogError
-from swarmlog.recorder import codec, mcapio
+from swarmlog.recorder import codec, container, wire
 from swarmlog.recorder.schema import (
+    CLASSES,
     CONFIG,
     EVENTS,
     FSM,
@@ -28,9 +29,8 @@ from swarmlog.recorder.schema import (
     ROBOTS,
     SCHEMA_VERSION,
     WORLD,
-    Events,
-    FsmTransitions,
-    Messages,
+    ChannelSpec,
+    columns,
 )
 
 MAX_CHANNELS = 10_000
@@ -64,8 +64,8 @@ class Recording:
     world_json: bytes = field(repr=False)
     channels: dict[str, ChannelInfo]
     metadata: dict[str, dict[str, str]]
-    _raw: dict[str, mcapio.Messages] = field(repr=False, default_factory=dict)
-    _robot_rows: mcapio.RobotRows | None = field(repr=False, default=None)
+    _raw: dict[str, container.MessageSegments] = field(repr=False, default_factory=dict)
+    _robot_rows: wire.RobotRows | None = field(repr=False, default=None)
     _decoded: dict = field(repr=False, default_factory=dict)  # channel topic -> decoded
 
     # -- what the run was --
@@ -162,61 +162,50 @@ class Recording:
             "state": a["state"].ravel(),
         })
 
+    def _table(self, channel: ChannelSpec) -> pl.DataFrame:
+        return self._channel(channel.topic, lambda: decode_table(
+            channel, self._payloads(channel.topic), self.vocabulary))
+
     def fsm(self) -> pl.DataFrame:
-        return self._channel(FSM.topic, lambda: decode_fsm(self._payloads(FSM.topic),
-                                                           self.state_names))
+        """One row per transition: tick, robot, src, dst (state names), cause."""
+        return self._table(FSM)
 
     def messages(self) -> pl.DataFrame:
-        return self._channel(MESSAGES.topic, lambda: decode_messages(
-            self._payloads(MESSAGES.topic), self.vocabulary))
+        """One row per send / delivery / drop: tick, id, type, sender, addressee, receiver,
+        hop, status, sent_tick, payload (JSON)."""
+        return self._table(MESSAGES)
 
     def events(self) -> pl.DataFrame:
-        return self._channel(EVENTS.topic, lambda: decode_events(self._payloads(EVENTS.topic)))
+        """One row per event: tick, kind, robot, data (JSON)."""
+        return self._table(EVENTS)
 
 
-# -- channel decoders: raw message bytes -> arrays / frames (also used by live streaming) --
-def decode_fsm(raw: list[bytes], names: list[str]) -> pl.DataFrame:
-    cols: dict[str, list] = {"tick": [], "robot": [], "src": [], "dst": [], "cause": []}
+# -- channel decoders: raw message bytes -> frames (also used by live streaming) --
+_DTYPES = {"i32": pl.Int32, "i64": pl.Int64, "str": pl.String}
+
+
+def decode_table(channel: ChannelSpec, raw: list[bytes], vocabulary: dict) -> pl.DataFrame:
+    """The messages of a table channel (fsm, messages, events) as one frame: a `tick` column
+    and one column per repeated field of its schema, decoded as the schema's field list says
+    (integer codes named through the recording's vocabulary)."""
+    fields = columns(channel.message)
+    cls = CLASSES[channel.message]
+    ticks: list[int] = []
+    cols: dict[str, list] = {f.name: [] for f in fields}
+    first = fields[0].name
     for data in raw:
-        m = FsmTransitions.FromString(data)
-        cols["tick"] += [m.tick] * len(m.robot)
-        cols["robot"] += list(m.robot)
-        cols["src"] += list(m.src)
-        cols["dst"] += list(m.dst)
-        cols["cause"] += list(m.cause)
-    return pl.DataFrame({
-        "tick": pl.Series(cols["tick"], dtype=pl.Int64),
-        "robot": pl.Series(cols["robot"], dtype=pl.Int32),
-        "src": pl.Series([names[s] for s in cols["src"]], dtype=pl.String),
-        "dst": pl.Series([names[s] for s in cols["dst"]], dtype=pl.String),
-        "cause": pl.Series(cols["cause"], dtype=pl.String),
-    })
-
-
-_MSG_KEYS = ("tick", "id", "type", "sender", "addressee", "receiver", "hop", "status", "sent_tick",
-             "payload")
-
-
-def decode_messages(raw: list[bytes], vocabulary: dict) -> pl.DataFrame:
-    cols: dict[str, list] = {k: [] for k in _MSG_KEYS}
-    for data in raw:
-        m = Messages.FromString(data)
-        cols["tick"] += [m.tick] * len(m.id)
-        for k in _MSG_KEYS[1:]:
-            cols[k] += list(getattr(m, k))
-    types, status = vocabulary["message_types"], vocabulary["message_status"]
-    return pl.DataFrame({
-        "tick": pl.Series(cols["tick"], dtype=pl.Int64),
-        "id": pl.Series(cols["id"], dtype=pl.Int64),
-        "type": pl.Series([types[t] for t in cols["type"]], dtype=pl.String),
-        "sender": pl.Series(cols["sender"], dtype=pl.Int32),
-        "addressee": pl.Series(cols["addressee"], dtype=pl.Int32),
-        "receiver": pl.Series(cols["receiver"], dtype=pl.Int32),
-        "hop": pl.Series(cols["hop"], dtype=pl.Int32),
-        "status": pl.Series([status[s] for s in cols["status"]], dtype=pl.String),
-        "sent_tick": pl.Series(cols["sent_tick"], dtype=pl.Int64),
-        "payload": pl.Series(cols["payload"], dtype=pl.String),
-    })
+        m = cls.FromString(data)
+        ticks += [m.tick] * len(getattr(m, first))
+        for name, values in cols.items():
+            values += getattr(m, name)
+    out = {"tick": pl.Series(ticks, dtype=pl.Int64)}
+    for f in fields:
+        if f.column in _DTYPES:
+            out[f.name] = pl.Series(cols[f.name], dtype=_DTYPES[f.column])
+        else:
+            names = vocabulary[f.column]
+            out[f.name] = pl.Series([names[v] for v in cols[f.name]], dtype=pl.String)
+    return pl.DataFrame(out)
 
 
 def event_rows(events: pl.DataFrame, kind: str) -> list[tuple[int, int, dict]]:
@@ -226,22 +215,6 @@ def event_rows(events: pl.DataFrame, kind: str) -> list[tuple[int, int, dict]]:
     return [(t, r, json.loads(d)) for t, r, d in
             zip(events["tick"].filter(m).to_list(), events["robot"].filter(m).to_list(),
                 events["data"].filter(m).to_list(), strict=True)]
-
-
-def decode_events(raw: list[bytes]) -> pl.DataFrame:
-    cols: dict[str, list] = {"tick": [], "kind": [], "robot": [], "data": []}
-    for data in raw:
-        m = Events.FromString(data)
-        cols["tick"] += [m.tick] * len(m.kind)
-        cols["kind"] += list(m.kind)
-        cols["robot"] += list(m.robot)
-        cols["data"] += list(m.data)
-    return pl.DataFrame({
-        "tick": pl.Series(cols["tick"], dtype=pl.Int64),
-        "kind": pl.Series(cols["kind"], dtype=pl.String),
-        "robot": pl.Series(cols["robot"], dtype=pl.Int32),
-        "data": pl.Series(cols["data"], dtype=pl.String),
-    })
 
 
 def _fail(path: Path, why: str) -> RecordingError:
@@ -270,21 +243,21 @@ def _check_chunk(chunk) -> None:
     """Refuse a chunk that claims an absurd size before anything is allocated for it."""
     claim = chunk.uncompressed_size
     if claim > MAX_CHUNK_BYTES or claim > MAX_CHUNK_RATIO * max(len(chunk.data), 1):
-        raise mcapio.Refused(f"a chunk claims {claim:,} bytes from {len(chunk.data):,}: refused")
+        raise container.Refused(f"a chunk claims {claim:,} bytes from {len(chunk.data):,}: refused")
 
 
 def _check_header(header) -> None:
     """Refuse another tool's file at its header, before any chunk is decompressed."""
     if header.profile != PROFILE:
-        raise mcapio.Refused(f"not a swarmlog recording (MCAP profile {header.profile!r}, "
+        raise container.Refused(f"not a swarmlog recording (MCAP profile {header.profile!r}, "
                              f"written by {header.library!r})")
 
 
 def _scan(path: Path, data: bytes) -> Recording:
     try:
-        robots = mcapio.RobotRows(codec.decode_robot_states_lib)
-        found = mcapio.scan(data, _check_chunk, {ROBOTS.topic: robots}, _check_header)
-    except (mcapio.McapDamage, mcapio.Refused) as e:
+        robots = wire.RobotRows(codec.decode_robot_states_lib)
+        found = container.scan(data, _check_chunk, {ROBOTS.topic: robots}, _check_header)
+    except (container.McapDamage, container.Refused) as e:
         raise _fail(path, str(e)) from None
     header = found.header
     if header is None:
@@ -295,12 +268,12 @@ def _scan(path: Path, data: bytes) -> Recording:
         if len(sch.data) > MAX_SCHEMA_BYTES:
             raise _fail(path, f"schema {sch.name!r} is {len(sch.data)} bytes: refused")
     info: dict[str, ChannelInfo] = {}
-    raw: dict[str, mcapio.Messages] = {}
+    raw: dict[str, container.MessageSegments] = {}
     for cid, ch in found.channels.items():
         if ch.topic in info:  # a second channel on a topic: the first one is read
             continue
         sch = found.schemas.get(ch.schema_id)
-        msgs = raw[ch.topic] = found.messages.get(cid, mcapio.Messages())
+        msgs = raw[ch.topic] = found.messages.get(cid, container.MessageSegments())
         times = msgs.log_times()
         info[ch.topic] = ChannelInfo(ch.topic, sch.name if sch else "", ch.message_encoding,
                                      len(times), int(times[0]) if len(times) else None,

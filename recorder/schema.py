@@ -23,51 +23,71 @@ _T = descriptor_pb2.FieldDescriptorProto
 _REP = _T.LABEL_REPEATED
 _OPT = _T.LABEL_OPTIONAL
 
-# message name -> [(field name, type, repeated, comment)]
-_MESSAGES: dict[str, list[tuple[str, int, bool]]] = {
-    "RobotStates": [  # every tick, all robots; arrays indexed by robot id
-        ("tick", _T.TYPE_UINT32, False),
-        ("x", _T.TYPE_FLOAT, True),
-        ("y", _T.TYPE_FLOAT, True),
-        ("theta", _T.TYPE_FLOAT, True),
-        ("battery", _T.TYPE_FLOAT, True),
-        ("buffer", _T.TYPE_UINT32, True),
-        ("state", _T.TYPE_BYTES, False),  # one byte per robot: index into the state names
-    ],
-    "FsmTransitions": [  # on change: the transitions of one tick
-        ("tick", _T.TYPE_UINT32, False),
-        ("robot", _T.TYPE_UINT32, True),
-        ("src", _T.TYPE_UINT32, True),
-        ("dst", _T.TYPE_UINT32, True),
-        ("cause", _T.TYPE_STRING, True),
-    ],
-    "Messages": [  # sends and deliveries of one tick
-        ("tick", _T.TYPE_UINT32, False),
-        ("id", _T.TYPE_UINT64, True),
-        ("type", _T.TYPE_UINT32, True),
-        ("sender", _T.TYPE_INT32, True),
-        ("addressee", _T.TYPE_INT32, True),  # -1: broadcast
-        ("receiver", _T.TYPE_INT32, True),  # -1: the send itself
-        ("hop", _T.TYPE_UINT32, True),
-        ("status", _T.TYPE_UINT32, True),  # index into the status names
-        ("sent_tick", _T.TYPE_UINT32, True),
-        ("payload", _T.TYPE_STRING, True),  # JSON object
-    ],
-    "Events": [  # the events of one tick
-        ("tick", _T.TYPE_UINT32, False),
-        ("kind", _T.TYPE_STRING, True),
-        ("robot", _T.TYPE_INT32, True),  # -1: not about one robot
-        ("data", _T.TYPE_STRING, True),  # JSON object
-    ],
+
+@dataclass(frozen=True)
+class Field:
+    name: str
+    type: int  # protobuf field type
+    repeated: bool
+    column: str = ""  # how readers decode it: a dtype (i32, i64, str) or a vocabulary key
+
+
+# message name -> its fields, numbered from 1 in this order. Every per-tick message has a scalar
+# `tick`; the table channels (fsm, messages, events) hold one row per element of their
+# repeated fields, which readers decode by `column` (recorder/reader.py `decode_table`).
+_MESSAGES: dict[str, tuple[Field, ...]] = {
+    "RobotStates": (  # every tick, all robots; arrays indexed by robot id (recorder/wire.py)
+        Field("tick", _T.TYPE_UINT32, False),
+        Field("x", _T.TYPE_FLOAT, True),
+        Field("y", _T.TYPE_FLOAT, True),
+        Field("theta", _T.TYPE_FLOAT, True),
+        Field("battery", _T.TYPE_FLOAT, True),
+        Field("buffer", _T.TYPE_UINT32, True),
+        Field("state", _T.TYPE_BYTES, False),  # one byte per robot: index into the state names
+    ),
+    "FsmTransitions": (  # on change: the transitions of one tick
+        Field("tick", _T.TYPE_UINT32, False),
+        Field("robot", _T.TYPE_UINT32, True, "i32"),
+        Field("src", _T.TYPE_UINT32, True, "states"),
+        Field("dst", _T.TYPE_UINT32, True, "states"),
+        Field("cause", _T.TYPE_STRING, True, "str"),
+    ),
+    "Messages": (  # sends and deliveries of one tick
+        Field("tick", _T.TYPE_UINT32, False),
+        Field("id", _T.TYPE_UINT64, True, "i64"),
+        Field("type", _T.TYPE_UINT32, True, "message_types"),
+        Field("sender", _T.TYPE_INT32, True, "i32"),
+        Field("addressee", _T.TYPE_INT32, True, "i32"),  # -1: broadcast
+        Field("receiver", _T.TYPE_INT32, True, "i32"),  # -1: the send itself
+        Field("hop", _T.TYPE_UINT32, True, "i32"),
+        Field("status", _T.TYPE_UINT32, True, "message_status"),
+        Field("sent_tick", _T.TYPE_UINT32, True, "i64"),
+        Field("payload", _T.TYPE_STRING, True, "str"),  # JSON object
+    ),
+    "Events": (  # the events of one tick
+        Field("tick", _T.TYPE_UINT32, False),
+        Field("kind", _T.TYPE_STRING, True, "str"),
+        Field("robot", _T.TYPE_INT32, True, "i32"),  # -1: not about one robot
+        Field("data", _T.TYPE_STRING, True, "str"),  # JSON object
+    ),
 }
+
+
+def field_number(message: str, name: str) -> int:
+    return next(k for k, f in enumerate(_MESSAGES[message], start=1) if f.name == name)
+
+
+def columns(message: str) -> tuple[Field, ...]:
+    """The repeated fields of a table message, in order: one column each (plus `tick`)."""
+    return tuple(f for f in _MESSAGES[message] if f.repeated)
 
 
 def _file_descriptor() -> descriptor_pb2.FileDescriptorProto:
     fd = descriptor_pb2.FileDescriptorProto(name="swarmlog.proto", package=PACKAGE, syntax="proto3")
     for name, fields in _MESSAGES.items():
         m = fd.message_type.add(name=name)
-        for num, (fname, ftype, rep) in enumerate(fields, start=1):
-            m.field.add(name=fname, number=num, type=ftype, label=_REP if rep else _OPT)
+        for num, f in enumerate(fields, start=1):
+            m.field.add(name=f.name, number=num, type=f.type, label=_REP if f.repeated else _OPT)
     return fd
 
 
@@ -121,11 +141,18 @@ CONFIG_JSONSCHEMA = {
 
 
 @dataclass(frozen=True)
-class Channel:
+class ChannelSpec:
+    """One channel of the recording: topic, schema and encodings."""
+
     topic: str
     schema_name: str
     schema_encoding: str  # "protobuf" or "jsonschema"
     message_encoding: str  # "protobuf" or "json"
+
+    @property
+    def message(self) -> str:
+        """The protobuf message name (RobotStates, ...) of a protobuf channel."""
+        return self.schema_name.removeprefix(f"{PACKAGE}.")
 
     def schema_data(self) -> bytes:
         if self.schema_encoding == "protobuf":
@@ -134,15 +161,14 @@ class Channel:
         return json.dumps(js, sort_keys=True).encode()
 
 
-CONFIG = Channel("/config", "swarmlog.Config", "jsonschema", "json")
-WORLD = Channel("/world", "swarmlog.World", "jsonschema", "json")
-ROBOTS = Channel("/robots/state", "swarmlog.RobotStates", "protobuf", "protobuf")
+CONFIG = ChannelSpec("/config", "swarmlog.Config", "jsonschema", "json")
+WORLD = ChannelSpec("/world", "swarmlog.World", "jsonschema", "json")
+ROBOTS = ChannelSpec("/robots/state", "swarmlog.RobotStates", "protobuf", "protobuf")
 ROBOT_ARRAYS = ("x", "y", "theta", "battery", "buffer", "state")  # per robot, every tick
-FSM = Channel("/fsm", "swarmlog.FsmTransitions", "protobuf", "protobuf")
-MESSAGES = Channel("/messages", "swarmlog.Messages", "protobuf", "protobuf")
-EVENTS = Channel("/events", "swarmlog.Events", "protobuf", "protobuf")
+FSM = ChannelSpec("/fsm", "swarmlog.FsmTransitions", "protobuf", "protobuf")
+MESSAGES = ChannelSpec("/messages", "swarmlog.Messages", "protobuf", "protobuf")
+EVENTS = ChannelSpec("/events", "swarmlog.Events", "protobuf", "protobuf")
 CHANNELS = (CONFIG, WORLD, ROBOTS, FSM, MESSAGES, EVENTS)
 
 META_RUN = "swarmlog"  # metadata record written at the start: config, seed, versions
 META_END = "swarmlog.end"  # metadata record written when the run is finished: outcome
-TICK_NS = 100_000_000  # default dt; the actual dt is in the config (log_time = tick * dt)

@@ -9,7 +9,7 @@ import numpy as np
 
 from swarmlog import __version__
 from swarmlog.recorder import codec
-from swarmlog.recorder.mcapio import McapWriter
+from swarmlog.recorder.container import McapWriter
 from swarmlog.recorder.schema import (
     CHANNELS,
     CONFIG,

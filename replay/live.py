@@ -13,7 +13,7 @@ import time
 import numpy as np
 import rerun as rr
 
-from swarmlog.recorder.reader import decode_events, decode_messages
+from swarmlog.recorder.reader import decode_table
 from swarmlog.recorder.schema import EVENTS, MESSAGES, ROBOT_ARRAYS
 from swarmlog.recorder.writer import RecordingWriter
 from swarmlog.replay.entities import Batch, Drawer, ReplayOptions, blueprint
@@ -67,8 +67,8 @@ class LiveObserver:
         n = len(self._robots)  # one concatenate per array: np.stack costs ~1 us per tick
         arrays = {k: np.concatenate([getattr(o, k) for o in self._robots]).reshape(n, -1)
                   for k in ROBOT_ARRAYS}
-        self.drawer.send(Batch(ticks, arrays, decode_events(self._events),
-                               decode_messages(self._messages, self.vocab)))
+        self.drawer.send(Batch(ticks, arrays, decode_table(EVENTS, self._events, self.vocab),
+                               decode_table(MESSAGES, self._messages, self.vocab)))
         self._robots, self._events, self._messages = [], [], []
         self._last_flush = time.perf_counter()
         self._gap = max(self.interval, 4 * (self._last_flush - t0))

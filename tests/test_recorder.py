@@ -20,7 +20,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 from mcap_protobuf.decoder import DecoderFactory
 
-from swarmlog.recorder import codec, mcapio
+from swarmlog.recorder import codec, container, wire
 from swarmlog.recorder.reader import RecordingError, open_recording
 from swarmlog.recorder.schema import CHANNELS, RobotStates
 from swarmlog.session import record
@@ -77,9 +77,9 @@ def test_robot_state_kernel_matches_protobuf_library():
         st = rng.integers(0, 12, n).astype(np.uint8)
         lib = RobotStates(tick=tick, x=x, y=y, theta=th, battery=b, buffer=buf,
                           state=st.tobytes()).SerializeToString()
-        assert mcapio.encode_robot_states(tick, x, y, th, b, buf, st) == lib
-        rows = mcapio.RobotRows(codec.decode_robot_states_lib)
-        rows.reserve(len(lib) * 4)
+        assert wire.encode_robot_states(tick, x, y, th, b, buf, st) == lib
+        rows = wire.RobotRows(codec.decode_robot_states_lib)
+        rows.reserve(len(lib) * 4, 0)
         chunk = np.frombuffer(lib, np.uint8)
         rows.add(chunk, np.array([[0, len(lib), 0]], np.int64))
         got = rows.arrays(n)
@@ -394,7 +394,7 @@ def test_messages_larger_than_a_chunk(tmp_path):
     p = tmp_path / "big.mcap"
     rows = []
     with open(p, "wb") as f:
-        w = mcapio.McapWriter(f, "swarmlog", "test", chunk_size=4096, level=-1)
+        w = container.McapWriter(f, "swarmlog", "test", chunk_size=4096, level=-1)
         sid = w.register_schema("swarmlog.RobotStates", "protobuf", b"")
         ids = np.array([w.register_channel(t, "protobuf", sid, {}) for t in ("/r", "/f", "/m", "/e")])
         for t in range(ticks):
@@ -408,11 +408,17 @@ def test_messages_larger_than_a_chunk(tmp_path):
         summary = make_reader(f, validate_crcs=True).get_summary()
     assert summary.statistics.chunk_count == ticks
     assert summary.statistics.channel_message_counts == {1: ticks, 3: 1}
-    decoder = mcapio.RobotRows(codec.decode_robot_states_lib)
-    found = mcapio.scan(p.read_bytes(), None, {"/r": decoder})
+    decoder = wire.RobotRows(codec.decode_robot_states_lib)
+    found = container.scan(p.read_bytes(), None, {"/r": decoder})
     assert found.footer and not found.problem
     got = decoder.arrays(n)
     for t, (x, buf, st) in enumerate(rows):
         assert np.array_equal(got["x"][t], x) and np.array_equal(got["buffer"][t], buf)
         assert np.array_equal(got["state"][t], st) and got["tick"][t] == t
     assert list(found.messages[3].payloads()) == [b"\x08\x01"]
+
+
+def test_wire_field_numbers_are_the_schemas():
+    from swarmlog.recorder.schema import field_number
+    for name in ("tick", "x", "y", "theta", "battery", "buffer", "state"):
+        assert getattr(wire, f"F_{name.upper()}") == field_number("RobotStates", name), name

@@ -1,13 +1,14 @@
-"""MCAP I/O in bulk, on top of the mcap library's record classes.
+"""The MCAP container in bulk, on top of the mcap library's record classes.
 
 The mcap library writes and reads a file one Python call per record. For swarmlog's per-tick
 channels that is the bottleneck: in the recording loop at N=20 the library's add_message took
 about 11 us a tick, a fifth of a simulation step, and on reading, its per-record parsing was
-two thirds of the decode time (measured, see docs/decisions.md). So the two per-message
-records are handled here in bulk: message records are appended to the open chunk by numba
-kernels and chunks are split back into messages by one kernel pass; message indexes are
-built from arrays. Every other record (header, schema, channel, metadata, chunk, chunk index,
-statistics, summary offsets, data end, footer) is serialised and parsed by `mcap.records`.
+two thirds of the decode time (measured, see docs/decisions.md). So the per-message records
+are handled here in bulk: message records are appended to the open chunk by numba kernels and
+chunks are split back into messages by one kernel pass; message indexes are built from arrays.
+Every other record (header, schema, channel, metadata, chunk, chunk index, statistics, summary
+offsets, data end, footer) is serialised and parsed by `mcap.records`. The robot-state
+payload itself is recorder/wire.py's.
 
 Files written here are checked by the mcap library's own reader (with CRCs) and by Foxglove's
 TypeScript indexed reader in the test suite; the reader here reads files written by the mcap
@@ -42,8 +43,16 @@ from mcap.records import (
 )
 from numba import njit
 
+from swarmlog.recorder.wire import max_payload, put_robot_states
+
 MAGIC = b"\x89MCAP0\r\n"
-MESSAGE_HEADER = 31  # opcode 1 + length 8 + channel 2 + sequence 4 + log time 8 + publish time 8
+OP_MESSAGE = int(Opcode.MESSAGE)  # plain ints: the kernels see them as constants
+OP_MESSAGE_INDEX = int(Opcode.MESSAGE_INDEX)
+RECORD_PREFIX = 9  # every record: opcode (1) + content length (8)
+MESSAGE_FIXED = 22  # a message's content before its data: channel 2, sequence 4, log and publish time 8 + 8
+MESSAGE_HEADER = RECORD_PREFIX + MESSAGE_FIXED
+INDEX_ENTRY = 16  # a message-index entry: log time 8 + offset 8
+TICK_MESSAGES = 4  # records a tick may write: robot states, fsm, messages, events
 crc32 = isal_zlib.crc32  # the zlib CRC-32 MCAP uses, about 15x faster than zlib's here
 
 
@@ -55,13 +64,11 @@ def _u64(buf, pos, v):
 
 
 @njit(cache=True, inline="always")
-def _varint(buf, pos, v):
-    while v >= 0x80:
-        buf[pos] = (v & 0x7F) | 0x80
-        v >>= 7
-        pos += 1
-    buf[pos] = v
-    return pos + 1
+def _read_u64(buf, pos):
+    v = np.int64(0)
+    for b in range(8):
+        v |= np.int64(buf[pos + b]) << (8 * b)
+    return v
 
 
 @njit(cache=True)
@@ -70,53 +77,14 @@ def _message_header(buf, pos, idx, n, channel, log_time, length):
     idx[n, 0] = channel
     idx[n, 1] = log_time
     idx[n, 2] = pos
-    buf[pos] = 0x05
-    _u64(buf, pos + 1, length + 22)
+    buf[pos] = OP_MESSAGE
+    _u64(buf, pos + 1, length + MESSAGE_FIXED)
     buf[pos + 9] = channel & 0xFF
     buf[pos + 10] = channel >> 8
     for b in range(4):
         buf[pos + 11 + b] = 0
     _u64(buf, pos + 15, log_time)
     _u64(buf, pos + 23, log_time)
-
-
-@njit(cache=True)
-def _packed_bytes(buf, pos, number, data):
-    """A length-delimited protobuf field holding `data` (omitted when empty, as proto3 does)."""
-    if data.size == 0:
-        return pos
-    buf[pos] = (number << 3) | 2
-    pos = _varint(buf, pos + 1, data.size)
-    buf[pos:pos + data.size] = data
-    return pos + data.size
-
-
-@njit(cache=True)
-def _put_robot_states(buf, pos, idx, n, channel, log_time, tick, x, y, theta, battery,
-                      buffer, state):
-    """The RobotStates message (proto3 wire format, packed fields) as one message record:
-    the same bytes as the protobuf library's deterministic serialisation (a test checks it).
-    x, y, theta, battery are float32, buffer uint16, state uint8."""
-    start = pos
-    p = pos + MESSAGE_HEADER
-    if tick:
-        buf[p] = 0x08
-        p = _varint(buf, p + 1, tick)
-    p = _packed_bytes(buf, p, 2, x.view(np.uint8))
-    p = _packed_bytes(buf, p, 3, y.view(np.uint8))
-    p = _packed_bytes(buf, p, 4, theta.view(np.uint8))
-    p = _packed_bytes(buf, p, 5, battery.view(np.uint8))
-    if buffer.size:
-        length = 0
-        for v in buffer:
-            length += 1 if v < 0x80 else (2 if v < 0x4000 else 3)
-        buf[p] = 0x32
-        p = _varint(buf, p + 1, length)
-        for v in buffer:
-            p = _varint(buf, p, v)
-    p = _packed_bytes(buf, p, 7, state)
-    _message_header(buf, start, idx, n, channel, log_time, p - start - MESSAGE_HEADER)
-    return p
 
 
 @njit(cache=True)
@@ -136,9 +104,9 @@ def _put_tick(buf, pos, idx, n, channels, log_time, tick, x, y, theta, battery, 
               state, fsm, messages, events):
     """One tick's message records in channel order: robot states, then the fsm, messages
     and events payloads (already encoded; empty ones are not written). Returns (pos, n)."""
-    pos = _put_robot_states(buf, pos, idx, n, channels[0], log_time, tick, x, y, theta,
-                            battery, buffer, state)
-    n += 1
+    end = put_robot_states(buf, pos + MESSAGE_HEADER, tick, x, y, theta, battery, buffer, state)
+    _message_header(buf, pos, idx, n, channels[0], log_time, end - pos - MESSAGE_HEADER)
+    pos, n = end, n + 1
     pos, n = _put_extra(buf, pos, idx, n, channels[1], log_time, fsm)
     pos, n = _put_extra(buf, pos, idx, n, channels[2], log_time, messages)
     pos, n = _put_extra(buf, pos, idx, n, channels[3], log_time, events)
@@ -153,29 +121,24 @@ def _split_chunk(buf, out):
     overruns the chunk."""
     i, k, end = 0, 0, buf.size
     while i < end:
-        if i + 9 > end:
+        if i + RECORD_PREFIX > end:
             return -1 - k
-        length = np.int64(0)
-        for b in range(8):
-            length |= np.int64(buf[i + 1 + b]) << (8 * b)
-        if length < 0 or length > end - i - 9:
+        length = _read_u64(buf, i + 1)
+        if length < 0 or length > end - i - RECORD_PREFIX:
             return -1 - k
         op = buf[i]
         out[k, 0] = op
-        out[k, 1] = i + 9
+        out[k, 1] = i + RECORD_PREFIX
         out[k, 2] = length
-        if op == 0x05:
-            if length < 22:
+        if op == OP_MESSAGE:
+            if length < MESSAGE_FIXED:
                 return -1 - k
             out[k, 3] = np.int64(buf[i + 9]) | (np.int64(buf[i + 10]) << 8)
-            t = np.int64(0)
-            for b in range(8):
-                t |= np.int64(buf[i + 15 + b]) << (8 * b)
-            out[k, 4] = t
+            out[k, 4] = _read_u64(buf, i + 15)
             out[k, 1] = i + MESSAGE_HEADER
-            out[k, 2] = length - 22
+            out[k, 2] = length - MESSAGE_FIXED
         k += 1
-        i += 9 + length
+        i += RECORD_PREFIX + length
     return k
 
 
@@ -185,12 +148,12 @@ def _group_messages(rows):
     (rows of content start, length, log time; channel ids ascending; group bounds)."""
     top = 0
     for j in range(len(rows)):
-        if rows[j, 0] == 0x05 and rows[j, 3] > top:
+        if rows[j, 0] == OP_MESSAGE and rows[j, 3] > top:
             top = rows[j, 3]
     count = np.zeros(top + 1, np.int64)
     k = 0
     for j in range(len(rows)):
-        if rows[j, 0] == 0x05:
+        if rows[j, 0] == OP_MESSAGE:
             count[rows[j, 3]] += 1
             k += 1
     chans = np.flatnonzero(count)
@@ -201,100 +164,13 @@ def _group_messages(rows):
         bounds[g + 1] = bounds[g] + count[chans[g]]
     out = np.empty((k, 3), np.int64)
     for j in range(len(rows)):
-        if rows[j, 0] == 0x05:
+        if rows[j, 0] == OP_MESSAGE:
             q = at[rows[j, 3]]
             out[q, 0] = rows[j, 1]
             out[q, 1] = rows[j, 2]
             out[q, 2] = rows[j, 4]
             at[rows[j, 3]] = q + 1
     return out, chans, bounds, len(rows) - k
-
-
-@njit(cache=True, inline="always")
-def _read_varint(buf, i, end):
-    v = np.int64(0)
-    shift = 0
-    while i < end and shift < 64:
-        b = buf[i]
-        i += 1
-        v |= np.int64(b & 0x7F) << shift
-        if b < 0x80:
-            return v, i
-        shift += 7
-    return -1, -1
-
-
-@njit(cache=True, nogil=True)
-def _decode_robot_rows(buf, rows, n, floats, buffer, state, ticks, row0):
-    """Decode RobotStates messages (rows of content start, length) straight into rows
-    row0.. of the output arrays.
-
-    `floats` is (4, T, N) float32 (x, y, theta, battery). Returns -1 when all decoded, else
-    the index of the first message not in the expected shape (the caller decodes that one
-    the slow way)."""
-    for m in range(len(rows)):
-        i = rows[m, 0]
-        end = i + rows[m, 1]
-        r = row0 + m
-        tick = 0
-        seen = 0
-        while i < end:
-            key, i = _read_varint(buf, i, end)
-            if key < 0:
-                return m
-            number, wire = key >> 3, key & 7
-            if number == 1 and wire == 0:
-                tick, i = _read_varint(buf, i, end)
-                if tick < 0:
-                    return m
-                continue
-            if wire != 2 or number < 2 or number > 7:
-                return m
-            size, i = _read_varint(buf, i, end)
-            if size < 0 or size > end - i:
-                return m
-            if number <= 5:
-                if size != 4 * n:
-                    return m
-                floats[number - 2, r, :] = buf[i:i + size].view(np.float32)
-            elif number == 6:
-                if size == n:  # every count below 128: one byte each
-                    for q in range(n):
-                        if buf[i + q] >= 0x80:
-                            return m
-                        buffer[r, q] = buf[i + q]
-                else:
-                    j, stop = i, i + size
-                    for q in range(n):
-                        v, j = _read_varint(buf, j, stop)
-                        if v < 0:
-                            return m
-                        buffer[r, q] = v
-                    if j != stop:
-                        return m
-            else:
-                if size != n:
-                    return m
-                for q in range(n):
-                    state[r, q] = buf[i + q]
-            seen |= 1 << number
-            i += size
-        if seen != 0b11111100:
-            return m
-        ticks[r] = tick
-    return -1
-
-
-def encode_robot_states(tick: int, x, y, theta, battery, buffer, state) -> bytes:
-    """One RobotStates message on its own, by the writer's kernel (for tests and tools)."""
-    n = len(state)
-    buf = np.empty(MESSAGE_HEADER + 64 + 20 * n, np.uint8)
-    idx = np.empty((1, 3), np.int64)
-    end = _put_robot_states(buf, 0, idx, 0, 1, 0, tick, *(np.ascontiguousarray(a, np.float32)
-                            for a in (x, y, theta, battery)),
-                            np.ascontiguousarray(buffer, np.uint16),
-                            np.ascontiguousarray(state, np.uint8))
-    return buf[MESSAGE_HEADER:end].tobytes()
 
 
 # -- writing --------------------------------------------------------------------------------
@@ -371,8 +247,8 @@ class McapWriter:
         """A tick in one kernel call: its RobotStates message (from contiguous float32 x, y,
         theta, battery, uint16 buffer, uint8 state) and the fsm / messages / events
         payloads on channels[1:] (empty ones skipped). A chunk ends between ticks."""
-        self._room(4, 4 * MESSAGE_HEADER + 64 + 20 * len(state) + len(fsm) + len(messages)
-                   + len(events))
+        self._room(TICK_MESSAGES, TICK_MESSAGES * MESSAGE_HEADER + max_payload(len(state))
+                   + len(fsm) + len(messages) + len(events))
         self._pos, self._n = _put_tick(self._buf, self._pos, self._idx, self._n, channels,
                                        log_time, tick, x, y, theta, battery, buffer, state,
                                        fsm, messages, events)
@@ -400,8 +276,8 @@ class McapWriter:
         for ch in channels[np.argsort(first)]:
             rows = idx[idx[:, 0] == ch][:, 1:]
             index_offsets[int(ch)] = self._out.tell()
-            self._out.write(struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + 16 * len(rows),
-                                        int(ch), 16 * len(rows)))
+            entries = INDEX_ENTRY * len(rows)  # after channel id (2) and array length (4)
+            self._out.write(struct.pack("<BQHI", OP_MESSAGE_INDEX, 6 + entries, int(ch), entries))
             self._out.write(rows.astype("<u8").tobytes())
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=t0, message_end_time=t1, chunk_start_offset=start,
@@ -482,7 +358,7 @@ def _gather(buf, rows):
 
 
 @dataclass
-class Messages:
+class MessageSegments:
     """The messages of one channel: log times, and (unless a bulk decoder took them) their
     payloads, per chunk as a compact buffer and rows of (start, length)."""
 
@@ -516,7 +392,7 @@ class Scan:
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
-    messages: dict[int, Messages] = field(default_factory=dict)  # by channel id
+    messages: dict[int, MessageSegments] = field(default_factory=dict)  # by channel id
     footer: bool = False
     problem: str = ""
 
@@ -543,7 +419,7 @@ class _Opener:
     def __init__(self, chunks: list[Chunk]):
         size = max((c.uncompressed_size for c in chunks), default=0)
         self.buf = np.empty(size, np.uint8)
-        self.rows = np.empty((size // 9 + 1, 5), np.int64)
+        self.rows = np.empty((size // RECORD_PREFIX + 1, 5), np.int64)
         self.zstd = zstandard.ZstdDecompressor()
 
     def _decompress(self, chunk: Chunk) -> np.ndarray:
@@ -613,7 +489,7 @@ def scan(data: bytes, check_chunk=None, bulk: dict | None = None, check_header=N
     """Read every record of an MCAP file held in memory, in order, until the footer or the
     first damage. `check_header(header)` and `check_chunk(chunk)` may raise Refused: the
     header is checked as soon as it is read, a chunk before it is decompressed.
-    `bulk` maps topics to decoders (`reserve(total_bytes)`, `add(chunk, rows)`) that take
+    `bulk` maps topics to decoders (`reserve(total_bytes, record_overhead)`, `add(chunk, rows)`) that take
     that channel's messages chunk by chunk while the chunk is in cache; other channels'
     payloads are kept in `Scan.messages`. Raises McapDamage only for the magic; later damage
     is reported in `Scan.problem`."""
@@ -625,13 +501,13 @@ def scan(data: bytes, check_chunk=None, bulk: dict | None = None, check_header=N
     chunks: list[Chunk] = []
     try:
         while pos < size:
-            if pos + 9 > size:
+            if pos + RECORD_PREFIX > size:
                 raise EOFError("inside a record (killed while recording?)")
             op, length = struct.unpack_from("<BQ", data, pos)
-            if length > size - pos - 9:
+            if length > size - pos - RECORD_PREFIX:
                 raise EOFError("inside a record (killed while recording?)")
-            content = view[pos + 9:pos + 9 + length]
-            pos += 9 + length
+            content = view[pos + RECORD_PREFIX:pos + RECORD_PREFIX + length]
+            pos += RECORD_PREFIX + length
             if op == Opcode.HEADER:
                 out.header = _parse(Header, content)
                 if check_header is not None:
@@ -647,9 +523,9 @@ def scan(data: bytes, check_chunk=None, bulk: dict | None = None, check_header=N
                     check_chunk(c)
                 chunks.append(c)
             elif op == Opcode.MESSAGE:  # a message outside any chunk: a chunk of its own
-                chunks.append(Chunk(compression="", data=bytes(view[pos - 9 - length:pos]),
+                chunks.append(Chunk(compression="", data=bytes(view[pos - RECORD_PREFIX - length:pos]),
                                     message_start_time=0, message_end_time=0,
-                                    uncompressed_crc=0, uncompressed_size=9 + length))
+                                    uncompressed_crc=0, uncompressed_size=RECORD_PREFIX + length))
             elif op == Opcode.FOOTER:
                 _parse(Footer, content)
                 if data[pos:pos + len(MAGIC)] != MAGIC:
@@ -668,7 +544,7 @@ def scan(data: bytes, check_chunk=None, bulk: dict | None = None, check_header=N
         out.problem = f"damaged ({type(e).__name__}: {e}): read up to the damage"
     bulk = bulk or {}
     for decoder in bulk.values():
-        decoder.reserve(sum(c.uncompressed_size for c in chunks))
+        decoder.reserve(sum(c.uncompressed_size for c in chunks), MESSAGE_HEADER)
     for buf, rows, problem in map(_Opener(chunks).open, chunks):
         try:
             _take(buf, rows, out, bulk)
@@ -684,7 +560,7 @@ def _take(buf: np.ndarray, rows: np.ndarray, out: Scan, bulk: dict) -> None:
     """File the records of one opened chunk: schemas and channels, then messages."""
     msgs, chans, bounds, others = _group_messages(rows)
     if others:
-        for op, start, length in rows[rows[:, 0] != _MESSAGE][:, :3].tolist():
+        for op, start, length in rows[rows[:, 0] != OP_MESSAGE][:, :3].tolist():
             if op in (Opcode.SCHEMA, Opcode.CHANNEL):
                 _definition(out, op, memoryview(buf)[start:start + length])
     for ch, lo, hi in zip(chans.tolist(), bounds[:-1].tolist(), bounds[1:].tolist(),
@@ -692,78 +568,6 @@ def _take(buf: np.ndarray, rows: np.ndarray, out: Scan, bulk: dict) -> None:
         part = msgs[lo:hi]
         c = out.channels.get(ch)
         decoder = bulk.get(c.topic) if c is not None else None
-        out.messages.setdefault(ch, Messages()).add(buf, part, keep=decoder is None)
+        out.messages.setdefault(ch, MessageSegments()).add(buf, part, keep=decoder is None)
         if decoder is not None:
             decoder.add(buf, part)
-
-
-_MESSAGE = int(Opcode.MESSAGE)
-
-
-class RobotRows:
-    """Bulk decoder of the RobotStates channel into (ticks, robots) arrays: x, y, theta,
-    battery (float32), buffer (uint16), state (uint8), and the ticks. Messages not in
-    swarmlog's own layout go through `slow(bytes)` (the protobuf library), so any valid
-    encoding decodes; a message that cannot be decoded stops it and is kept as `error`."""
-
-    def __init__(self, slow):
-        self.slow = slow
-        self.n: int | None = None
-        self.t = 0
-        self.error = ""
-        self._bytes = 0
-
-    def reserve(self, total_bytes: int) -> None:
-        self._bytes = total_bytes
-
-    def _allocate(self, n: int) -> None:
-        # an upper bound on the messages the chunks can hold; pages never touched cost nothing
-        cap = self._bytes // (MESSAGE_HEADER + 16 * n + 6) + 1
-        self.n = n
-        self.floats = np.empty((4, cap, n), np.float32)
-        self.buffer = np.empty((cap, n), np.uint16)
-        self.state = np.empty((cap, n), np.uint8)
-        self.ticks = np.empty(cap, np.int64)
-
-    def add(self, buf: np.ndarray, rows: np.ndarray) -> None:
-        """Decode one chunk's messages (rows of start, length, log time) into the arrays."""
-        if self.error:
-            return
-        try:
-            if self.n is None:
-                s, length = int(rows[0, 0]), int(rows[0, 1])
-                self._allocate(len(self.slow(buf[s:s + length].tobytes())[1]))
-            if self.t + len(rows) > len(self.ticks):
-                raise ValueError("more robot-state messages than the chunks can hold")
-            self._decode(buf, rows, self.t)
-            self.t += len(rows)
-        except Exception as e:  # noqa: BLE001 - reported when the arrays are asked for
-            self.error = f"{type(e).__name__}: {e}"
-
-    def _decode(self, buf, rows, row0) -> None:
-        done = 0
-        while done < len(rows):
-            bad = _decode_robot_rows(buf, rows[done:], self.n, self.floats, self.buffer,
-                                     self.state, self.ticks, row0 + done)
-            if bad < 0:
-                return
-            m = done + bad
-            r = row0 + m
-            s, length = int(rows[m, 0]), int(rows[m, 1])
-            tick, x, y, th, b, bu, st = self.slow(buf[s:s + length].tobytes())
-            self.ticks[r] = tick
-            self.floats[0, r], self.floats[1, r], self.floats[2, r], self.floats[3, r] = x, y, th, b
-            self.buffer[r], self.state[r] = bu, st
-            done = m + 1
-
-    def arrays(self, n: int) -> dict[str, np.ndarray]:
-        if self.error:
-            raise ValueError(self.error)
-        if self.n is None:
-            self._allocate(n)
-        if self.n != n:
-            raise ValueError(f"the messages hold {self.n} robots, the config says {n}")
-        t = self.t
-        return {"x": self.floats[0, :t], "y": self.floats[1, :t], "theta": self.floats[2, :t],
-                "battery": self.floats[3, :t], "buffer": self.buffer[:t],
-                "state": self.state[:t], "tick": self.ticks[:t]}
