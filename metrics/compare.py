@@ -37,16 +37,35 @@ def _group_label(df: pl.DataFrame, keys: list[str]) -> pl.Expr:
     return pl.concat_str(parts[:-1]).alias("group")
 
 
-def _sort_key(label: str):
-    vals = []
-    for part in label.split(" "):
-        v = part.split("=", 1)[-1]
-        try:
-            vals.append((0, float(v), ""))
-        except ValueError:
-            order = {"emin": 0, "2emin": 1, "emax": 2, "tmin": 0, "2tmin": 1, "tmax": 2}
-            vals.append((1, order.get(v, 99), v))
-    return vals
+LEVEL_ORDER = {"emin": 0, "2emin": 1, "emax": 2, "tmin": 0, "2tmin": 1, "tmax": 2}
+
+
+def level_key(value: str) -> tuple:
+    """Sort key of one config value: numbers by value, named levels in the thesis's order."""
+    try:
+        return (0, float(value), "")
+    except ValueError:
+        return (1, LEVEL_ORDER.get(value, 99), value)
+
+
+def _sort_key(label: str) -> list[tuple]:
+    return [level_key(part.split("=", 1)[-1]) for part in label.split(" ")]
+
+
+def _samples(m: Measured, keys: list[str], metrics: tuple[str, ...] | None = None):
+    """(scope, metric, groups, samples) for every metric present: one finite float array per
+    group, groups in level order."""
+    for scope, df, names in (("robot", m.robots, ROBOT_METRICS), ("run", m.runs, RUN_METRICS)):
+        df = df.with_columns(_group_label(df, keys))
+        groups = sorted(df["group"].unique().to_list(), key=_sort_key)
+        for metric in names:
+            if metric not in df.columns or (metrics is not None and metric not in metrics):
+                continue
+            samples = []
+            for g in groups:
+                v = df.filter(pl.col("group") == g)[metric].drop_nulls().cast(pl.Float64).to_numpy()
+                samples.append(v[np.isfinite(v)])
+            yield scope, metric, groups, samples
 
 
 def rank_test(samples: list[np.ndarray]) -> tuple[str, float | None]:
@@ -65,31 +84,22 @@ def rank_test(samples: list[np.ndarray]) -> tuple[str, float | None]:
 def compare(m: Measured, keys: list[str]) -> tuple[pl.DataFrame, pl.DataFrame]:
     """Per metric and group: n, median, q1, q3, iqr, mean; and per metric the test and p-value."""
     rows, tests = [], []
-    for scope, df, metrics in (("robot", m.robots, ROBOT_METRICS), ("run", m.runs, RUN_METRICS)):
-        df = df.with_columns(_group_label(df, keys))
-        groups = sorted(df["group"].unique().to_list(), key=_sort_key)
-        for metric in metrics:
-            if metric not in df.columns:
-                continue
-            samples = []
-            for g in groups:
-                v = df.filter(pl.col("group") == g)[metric].drop_nulls().cast(pl.Float64).to_numpy()
-                v = v[np.isfinite(v)]
-                samples.append(v)
-                q1, med, q3 = (np.percentile(v, [25, 50, 75]) if len(v) else (np.nan,) * 3)
-                rows.append({"scope": scope, "metric": metric, "group": g, "n": len(v),
-                             "median": float(med), "q1": float(q1), "q3": float(q3),
-                             "iqr": float(q3 - q1), "mean": float(v.mean()) if len(v) else np.nan})
-            test, p = rank_test(samples)
-            meds = [float(np.median(s)) if len(s) else np.nan for s in samples]
-            if len(groups) >= 2 and not np.all(np.isnan(meds)):
-                hi, lo = groups[int(np.nanargmax(meds))], groups[int(np.nanargmin(meds))]
-                direction = "equal medians" if np.nanmax(meds) == np.nanmin(meds) else f"highest: {hi}; lowest: {lo}"
-            else:
-                direction = ""
-            tests.append({"scope": scope, "metric": metric, "groups": len(groups), "test": test,
-                          "p_value": p, "direction": direction,
-                          "significant": bool(p is not None and p < 0.05)})
+    for scope, metric, groups, samples in _samples(m, keys):
+        for g, v in zip(groups, samples, strict=True):
+            q1, med, q3 = (np.percentile(v, [25, 50, 75]) if len(v) else (np.nan,) * 3)
+            rows.append({"scope": scope, "metric": metric, "group": g, "n": len(v),
+                         "median": float(med), "q1": float(q1), "q3": float(q3),
+                         "iqr": float(q3 - q1), "mean": float(v.mean()) if len(v) else np.nan})
+        test, p = rank_test(samples)
+        meds = [float(np.median(s)) if len(s) else np.nan for s in samples]
+        if len(groups) >= 2 and not np.all(np.isnan(meds)):
+            hi, lo = groups[int(np.nanargmax(meds))], groups[int(np.nanargmin(meds))]
+            direction = "equal medians" if np.nanmax(meds) == np.nanmin(meds) else f"highest: {hi}; lowest: {lo}"
+        else:
+            direction = ""
+        tests.append({"scope": scope, "metric": metric, "groups": len(groups), "test": test,
+                      "p_value": p, "direction": direction,
+                      "significant": bool(p is not None and p < 0.05)})
     return pl.DataFrame(rows), pl.DataFrame(tests)
 
 
@@ -101,23 +111,16 @@ def box_plots(m: Measured, keys: list[str], out: Path,
     import matplotlib.pyplot as plt
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for scope, df, names in (("robot", m.robots, ROBOT_METRICS), ("run", m.runs, RUN_METRICS)):
-        df = df.with_columns(_group_label(df, keys))
-        groups = sorted(df["group"].unique().to_list(), key=_sort_key)
-        for metric in names:
-            if metrics is not None and metric not in metrics or metric not in df.columns:
-                continue
-            data = [df.filter(pl.col("group") == g)[metric].drop_nulls().cast(pl.Float64).to_numpy()
-                    for g in groups]
-            fig, ax = plt.subplots(figsize=(max(4, 1.4 * len(groups) + 2), 4))
-            ax.boxplot(data, tick_labels=groups, showmeans=True)
-            ax.set_title(f"{metric} per {scope}" + (" (robots x seeds)" if scope == "robot" else " (seeds)"))
-            ax.set_ylabel(metric)
-            ax.tick_params(axis="x", labelrotation=20)
-            fig.tight_layout()
-            for ext in ("png", "svg"):
-                p = out / f"{scope}_{metric}.{ext}"
-                fig.savefig(p, dpi=110, metadata={"Date": None} if ext == "svg" else None)
-                written.append(p)
-            plt.close(fig)
+    for scope, metric, groups, data in _samples(m, keys, metrics):
+        fig, ax = plt.subplots(figsize=(max(4, 1.4 * len(groups) + 2), 4))
+        ax.boxplot(data, tick_labels=groups, showmeans=True)
+        ax.set_title(f"{metric} per {scope}" + (" (robots x seeds)" if scope == "robot" else " (seeds)"))
+        ax.set_ylabel(metric)
+        ax.tick_params(axis="x", labelrotation=20)
+        fig.tight_layout()
+        for ext in ("png", "svg"):
+            p = out / f"{scope}_{metric}.{ext}"
+            fig.savefig(p, dpi=110, metadata={"Date": None} if ext == "svg" else None)
+            written.append(p)
+        plt.close(fig)
     return written

@@ -8,12 +8,10 @@ from pathlib import Path
 import polars as pl
 
 from swarmlog.metrics.api import Measured, measure
-from swarmlog.metrics.compare import box_plots, compare
+from swarmlog.metrics.compare import box_plots, compare, level_key
 
 PARAMS = {"T": "task.timeout", "E": "energy.level", "N": "robots.count", "S": "task.strategy"}
 NAMES = {"T": "timeout", "E": "energy", "N": "robots", "S": "strategy"}
-LEVELS = {"T": ["tmin", "2tmin", "tmax"], "E": ["emin", "2emin", "emax"], "N": ["10", "14", "20"],
-          "S": ["0", "1"]}
 
 FIGURES = {  # metric group -> (columns, thesis figures, {varied: held})
     "distance": (("distance",), "4.4-4.7", {
@@ -59,7 +57,7 @@ def slices(m: Measured, out: Path) -> list[Slice]:
             robots = _filter(m.robots, held)
             runs = _filter(m.runs, held)
             levels = sorted(set(robots[f"cfg:{key}"].to_list()) if robots.height else set(),
-                            key=lambda v: LEVELS[varied].index(v) if v in LEVELS[varied] else 99)
+                            key=level_key)
             if len(levels) < 2:
                 have = ", ".join(levels) or "no runs"
                 why = (f"needs >= 2 levels of {NAMES[varied]} with "

@@ -1,6 +1,6 @@
 """What a replay shows, as Rerun entities, built column-wise (`send_columns`) from the recording.
 
-Entity paths (one code path for replay and, later, live streaming):
+Entity paths (one code path for replay and live streaming, replay/live.py):
   /world/walls, /world/grid, /world/sinks, /world/docks, /world/exchange_points   static
   /world/cells/visited   boxes of the visited cells, growing over time
   /world/blobs           data blobs in their colours, gone once sensed
@@ -37,6 +37,7 @@ from swarmlog.replay.style import (
 )
 
 TRAIL_SECONDS = 30.0
+VISITED_RGBA = 0xB4DCF03C  # packed RGBA of a visited cell's box
 
 
 @dataclass(frozen=True)
@@ -205,32 +206,31 @@ class Drawer:
                 info = json.loads(d)
                 self.deposits[info["role"]] += int(info["units"])
         if self.visited:
-            ids = np.array(self.visited)
-            g, c = self.grid, self.cell
-            centres = np.stack([(ids % g + 0.5) * c, (ids // g + 0.5) * c], 1).astype(np.float32)
-            self.stream.send_columns("/world/cells/visited", indexes=_times(np.array([lo]), self.dt),
-                                     columns=rr.Boxes2D.columns(
-                                         centers=centres, half_sizes=np.full_like(centres, c / 2 * 0.96),
-                                         colors=np.full(len(centres), 0xB4DCF03C, np.uint32)).partition([len(ids)]))
+            self._send_visited([lo], [np.array(self.visited)])
+
+    def _send_visited(self, ticks: list[int], snapshots: list[np.ndarray]) -> None:
+        """The visited cells as boxes, one snapshot (array of cell ids) per tick."""
+        g, c = self.grid, self.cell
+        ids = np.concatenate(snapshots)
+        centres = np.stack([(ids % g + 0.5) * c, (ids // g + 0.5) * c], 1).astype(np.float32)
+        self.stream.send_columns("/world/cells/visited", indexes=_times(np.array(ticks), self.dt),
+                                 columns=rr.Boxes2D.columns(
+                                     centers=centres, half_sizes=np.full_like(centres, c / 2 * 0.96),
+                                     colors=np.full(len(centres), VISITED_RGBA, np.uint32)).partition(
+                                         [len(x) for x in snapshots]))
 
     def _world_changes(self, ev: pl.DataFrame, first_tick: int) -> None:
-        st, dt, g, c = self.stream, self.dt, self.grid, self.cell
-        snap_t, centres = [], []
+        st, dt = self.stream, self.dt
+        snap_t, snaps = [], []
         for t, _, d in event_rows(ev, "cell_visited"):
             self.visited.append(d["cell"])
-            ids = np.array(self.visited)
             if snap_t and snap_t[-1] == t:
                 snap_t.pop()
-                centres.pop()
+                snaps.pop()
             snap_t.append(t)
-            centres.append(np.stack([(ids % g + 0.5) * c, (ids // g + 0.5) * c], 1))
+            snaps.append(np.array(self.visited))
         if snap_t:
-            allc = np.concatenate(centres).astype(np.float32)
-            st.send_columns("/world/cells/visited", indexes=_times(np.array(snap_t), dt),
-                            columns=rr.Boxes2D.columns(
-                                centers=allc, half_sizes=np.full_like(allc, c / 2 * 0.96),
-                                colors=np.full(len(allc), 0xB4DCF03C, np.uint32)).partition(
-                                    [len(x) for x in centres]))
+            self._send_visited(snap_t, snaps)
         snap_t, idx = [], []
         if not self.blobs_sent:
             snap_t.append(first_tick)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -35,63 +36,63 @@ class _Section(BaseModel):
 
 
 class RunCfg(_Section):
-    seed: Annotated[int, Field(ge=0)] = 0
-    time_limit: Pos = 3600.0
-    dt: Pos = 0.1
-    physics_substeps: Annotated[int, Field(ge=1, le=100)] = 1
+    seed: Annotated[int, Field(ge=0)]
+    time_limit: Pos
+    dt: Pos
+    physics_substeps: Annotated[int, Field(ge=1, le=100)]
 
 
 class ArenaCfg(_Section):
     side: Pos | None = None  # None: 15 m, or 15*sqrt(N/20) when scale_with_robots
-    cell: Pos = 1.0
-    scale_with_robots: bool = False
+    cell: Pos
+    scale_with_robots: bool
 
 
 class WorldCfg(_Section):
     sinks: list[Point] | None = None
     docks: list[Point] | None = None
     exchange_points: list[Point] | None = None
-    area_radius: Pos = 0.5
+    area_radius: Pos
     blobs: Annotated[int, Field(ge=0)] | None = None
-    colours: tuple[str, ...] = ("red", "green", "blue")
+    colours: tuple[str, ...]
 
 
 class RobotsCfg(_Section):
-    count: Annotated[int, Field(ge=1, le=100_000)] = 20
-    radius: Pos = 0.085
-    wheel_base: Pos = 0.14
-    max_speed: Pos = 0.30
-    buffer_capacity: Annotated[int, Field(ge=1)] = 1
-    slot_spacing: Pos = 0.5
-    slots_per_row: Annotated[int, Field(ge=1)] | None = 10  # None: as many as fit
-    slot_keepout: NonNeg = 0.8
-    slot_first_row_y: Pos = 0.5
+    count: Annotated[int, Field(ge=1, le=100_000)]
+    radius: Pos
+    wheel_base: Pos
+    max_speed: Pos
+    buffer_capacity: Annotated[int, Field(ge=1)]
+    slot_spacing: Pos
+    slots_per_row: Annotated[int, Field(ge=1)] | None  # None: as many as fit
+    slot_keepout: NonNeg
+    slot_first_row_y: Pos
 
 
 class SensorsCfg(_Section):
-    proximity_count: Annotated[int, Field(ge=1, le=360)] = 24
-    proximity_range: Pos = 0.10
+    proximity_count: Annotated[int, Field(ge=1, le=360)]
+    proximity_range: Pos
 
 
 class NavCfg(_Section):
-    reach: Pos = 0.2
-    turn_threshold: Pos = 0.6
-    k_heading: Pos = 2.0
-    turn_speed: Annotated[float, Field(gt=0, le=1)] = 0.5
-    stuck_window: Pos = 5.0
-    stuck_progress: Pos = 0.05
-    escape_time: Pos = 1.5
-    stuck_give_up: Annotated[int, Field(ge=1)] = 3
-    front_half_angle: Annotated[float, Field(gt=0, le=3.1416)] = 1.0472  # rad: obstacles here block
+    reach: Pos
+    turn_threshold: Pos
+    k_heading: Pos
+    turn_speed: Annotated[float, Field(gt=0, le=1)]
+    stuck_window: Pos
+    stuck_progress: Pos
+    escape_time: Pos
+    stuck_give_up: Annotated[int, Field(ge=1)]
+    front_half_angle: Annotated[float, Field(gt=0, le=3.1416)]  # rad: obstacles here block
 
 
 class EnergyCfg(_Section):
-    level: str | float = "2emin"
-    lambda_: Annotated[float, Field(gt=0, alias="lambda")] = 1.0
-    emin_diagonals: Pos = 2.0
-    margin: NonNeg = 0.2
-    reserve: NonNeg = 1.0
-    charge_time: NonNeg = 0.0
+    level: str | float
+    lambda_: Annotated[float, Field(gt=0, alias="lambda")]
+    emin_diagonals: Pos
+    margin: NonNeg
+    reserve: NonNeg
+    charge_time: NonNeg
 
     @field_validator("level")
     @classmethod
@@ -105,22 +106,22 @@ class EnergyCfg(_Section):
 
 
 class CommCfg(_Section):
-    range: Pos = 3.0
-    hop_limit: Annotated[int, Field(ge=1, le=1000)] = 8
-    loss: Annotated[float, Field(ge=0, lt=1)] = 0.0
+    range: Pos
+    hop_limit: Annotated[int, Field(ge=1, le=1000)]
+    loss: Annotated[float, Field(ge=0, lt=1)]
 
 
 class TaskCfg(_Section):
-    strategy: int | str = 1
-    timeout: str | float = "2tmin"
-    tmin: NonNeg = 5.0
-    tmax: NonNeg = 30.0
-    sense_time: NonNeg = 2.0
-    transfer_time: NonNeg = 1.0
-    transfer_range: Pos = 0.5
-    rendezvous_timeout: Pos = 120.0
+    strategy: int | str
+    timeout: str | float
+    tmin: NonNeg
+    tmax: NonNeg
+    sense_time: NonNeg
+    transfer_time: NonNeg
+    transfer_range: Pos
+    rendezvous_timeout: Pos
     far_threshold: Pos | None = None  # None: half the arena side
-    request_slack: NonNeg = 2.0
+    request_slack: NonNeg
 
     @field_validator("strategy")
     @classmethod
@@ -142,10 +143,10 @@ class TaskCfg(_Section):
 
 
 class TerminateCfg(_Section):
-    reach: Pos = 0.2
-    fallback_radius: Pos = 1.5
-    fallback_after: Pos = 5.0
-    give_up_after: Pos = 60.0  # s without progress anywhere: park where it stands
+    reach: Pos
+    fallback_radius: Pos
+    fallback_after: Pos
+    give_up_after: Pos  # s without progress anywhere: park where it stands
 
 
 class FaultCfg(_Section):
@@ -156,20 +157,22 @@ class FaultCfg(_Section):
 
 
 class Config(_Section):
-    """A whole scenario. Everything the simulation reads is here."""
+    """A whole scenario. Everything the simulation reads is here. No field has a default of its
+    own: every scenario is read over data/scenarios/thesis.toml, the one source of the thesis's
+    numbers (`from_dict`)."""
 
-    name: str = "thesis"
-    run: RunCfg = RunCfg()
-    arena: ArenaCfg = ArenaCfg()
-    world: WorldCfg = WorldCfg()
-    robots: RobotsCfg = RobotsCfg()
-    sensors: SensorsCfg = SensorsCfg()
-    nav: NavCfg = NavCfg()
-    energy: EnergyCfg = EnergyCfg()
-    comm: CommCfg = CommCfg()
-    task: TaskCfg = TaskCfg()
-    terminate: TerminateCfg = TerminateCfg()
-    faults: list[FaultCfg] = []
+    name: str
+    run: RunCfg
+    arena: ArenaCfg
+    world: WorldCfg
+    robots: RobotsCfg
+    sensors: SensorsCfg
+    nav: NavCfg
+    energy: EnergyCfg
+    comm: CommCfg
+    task: TaskCfg
+    terminate: TerminateCfg
+    faults: list[FaultCfg]
 
     @model_validator(mode="after")
     def _consistent(self) -> Config:
@@ -188,7 +191,7 @@ def _default_side(cfg: Config) -> float:
         return cfg.arena.side
     if cfg.arena.scale_with_robots:
         return round(15.0 * math.sqrt(cfg.robots.count / 20.0), 3)
-    return 15.0
+    raise ConfigError("arena.side: needed unless arena.scale_with_robots is true")
 
 
 def resolve(cfg: Config) -> Config:
@@ -209,12 +212,11 @@ def resolve(cfg: Config) -> Config:
         world = w.model_copy(update=dict(sinks=sinks, docks=docks, exchange_points=xps, blobs=blobs))
         robots = cfg.robots.model_copy(update=dict(slots_per_row=None))
     else:
-        world = w.model_copy(update=dict(
-            sinks=w.sinks if w.sinks is not None else [(6.5, 0.5)],
-            docks=w.docks if w.docks is not None else [(8.5, 0.5)],
-            exchange_points=w.exchange_points if w.exchange_points is not None
-            else [(2.5, 7.5), (7.5, 7.5), (12.5, 7.5)],
-            blobs=w.blobs if w.blobs is not None else 50))
+        missing = [k for k in ("sinks", "docks", "exchange_points", "blobs")
+                   if getattr(w, k) is None]
+        if missing:
+            raise ConfigError(f"world.{missing[0]}: needed unless arena.scale_with_robots is true")
+        world = w
         robots = cfg.robots
     task = cfg.task
     if task.far_threshold is None:
@@ -227,7 +229,6 @@ def resolve(cfg: Config) -> Config:
 
 def _check_world(cfg: Config) -> None:
     side = cfg.arena.side
-    assert side is not None
     n = int(side // cfg.arena.cell)
     if n < 1:
         raise ConfigError(f"arena.cell: {cfg.arena.cell} is larger than the arena side {side}")
@@ -309,10 +310,42 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
     return data
 
 
+# what a scaled world derives from N: not inherited from the thesis defaults when scaling
+SCALED_DERIVES = (("arena", "side"), ("world", "sinks"), ("world", "docks"),
+                  ("world", "exchange_points"), ("world", "blobs"))
+
+
+@functools.cache
+def _thesis_text() -> str:
+    return THESIS_SCENARIO.read_text(encoding="utf-8")
+
+
+def defaults(scaled: bool = False) -> dict:
+    """The thesis scenario's values (data/scenarios/thesis.toml), the base every scenario is
+    read over; without what a scaled world derives when `scaled`."""
+    base = tomllib.loads(_thesis_text())
+    if scaled:
+        for section, key in SCALED_DERIVES:
+            base[section].pop(key, None)
+    return base
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(base[k], v) if isinstance(v, dict) and isinstance(base.get(k), dict) else v
+    return out
+
+
 def from_dict(data: dict, overrides: list[str] | None = None, seed: int | None = None) -> Config:
+    """A scenario (plain data, as read from TOML) over the thesis defaults, with `--set`
+    overrides and the seed, validated and resolved."""
     data = apply_overrides(data, overrides or [])
     if seed is not None:
         data.setdefault("run", {})["seed"] = seed
+    arena = data.get("arena")
+    scaled = isinstance(arena, dict) and arena.get("scale_with_robots") is True
+    data = _merge(defaults(scaled), data)
     try:
         cfg = Config.model_validate(data)
     except ValidationError as e:

@@ -1,9 +1,11 @@
-"""Compiled per-tick kernels (numba): proximity sensing through a cell list, in O(N).
+"""Compiled per-tick kernels (numba): the loops over robots that run every tick.
 
-At swarm sizes of tens of robots a tick is a few dozen microseconds of real work, and numpy's
-per-call overhead (about a microsecond a call, dozens of calls) dominates it; one compiled pass
-over the robots removes that overhead at every size. The results are the same arrays the numpy
-version produced (tests compare them).
+Proximity sensing and radio neighbourhoods through a uniform cell list (O(N)), the wake scan
+(arrival, battery check, timers), wheel control, odometry and battery drain, state counts and
+the stuck detector. At swarm sizes of tens of robots a tick is a few dozen microseconds of real
+work, and numpy's per-call overhead (about a microsecond a call, dozens of calls) dominated it;
+one compiled pass over the robots removes that overhead at every size. Tests compare them with
+plain-Python references (tests/test_kernels.py).
 """
 
 from __future__ import annotations
