@@ -22,6 +22,8 @@ TIMEOUT_LEVELS = ("tmin", "2tmin", "tmax")
 STRATEGIES = {"max_energy": 0, "nearest": 1, "0": 0, "1": 1}
 STRATEGY_NAMES = {0: "max_energy", 1: "nearest"}
 
+MAX_CELLS = 1 << 24  # about 4,100 m x 4,100 m at 1 m cells (the 100,000-robot scaled world: 1,060 m)
+MAX_TICKS = 1 << 32
 Point = tuple[float, float]
 Pos = Annotated[float, Field(gt=0)]
 NonNeg = Annotated[float, Field(ge=0)]
@@ -32,7 +34,10 @@ class ConfigError(SwarmlogError):
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+    # strict (validated from JSON, so TOML arrays still make tuples): "0" is not a bool nor "14"
+    # an int, and every number is finite
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True, strict=True,
+                              allow_inf_nan=False)
 
 
 class RunCfg(_Section):
@@ -239,6 +244,12 @@ def _check_world(cfg: Config) -> None:
         for p in pts:
             if not (0 < p[0] < side and 0 < p[1] < side):
                 raise ConfigError(f"world.{key}: point {tuple(p)} is outside the {side} m arena")
+    if n * n > MAX_CELLS:
+        raise ConfigError(f"arena.side: {side} m in {cfg.arena.cell} m cells is {n * n:,} cells; "
+                          f"at most {MAX_CELLS:,} are supported")
+    if cfg.run.time_limit / cfg.run.dt >= MAX_TICKS:
+        raise ConfigError(f"run.time_limit: {cfg.run.time_limit} s is more than {MAX_TICKS:,} "
+                          "ticks (the log's tick counter is 32 bits)")
     if cfg.world.blobs > n * n:
         raise ConfigError(f"world.blobs: {cfg.world.blobs} blobs do not fit in {n * n} cells")
     if not cfg.world.colours:
@@ -347,7 +358,11 @@ def from_dict(data: dict, overrides: list[str] | None = None, seed: int | None =
     scaled = isinstance(arena, dict) and arena.get("scale_with_robots") is True
     data = _merge(defaults(scaled), data)
     try:
-        cfg = Config.model_validate(data)
+        text = json.dumps(data, allow_nan=True)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"config: a value TOML allows but a scenario cannot hold ({e})") from None
+    try:
+        cfg = Config.model_validate_json(text)
     except ValidationError as e:
         raise ConfigError(_describe(e)) from None
     return resolve(cfg)

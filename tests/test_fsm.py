@@ -84,7 +84,12 @@ def test_dispatch_priorities(case, m, o, expect):
     fx = Fx()
     out = dispatch(m, o, P, fx, "test")
     assert out.state == expect, case
-    assert fx.transitions[0][:2] == (m.state, State.DISPATCH) or m.state == State.DISPATCH
+    assert [t[:2] for t in fx.transitions] == [(State.DISPATCH, expect)], case  # no detour
+    # from another state, dispatch is entered first (and logged), then left for the same task
+    fx2 = Fx()
+    out2 = dispatch(replace(m, state=State.SENSE), o, P, fx2, "test")
+    assert out2.state == expect, case
+    assert [t[:2] for t in fx2.transitions] == [(State.SENSE, State.DISPATCH), (State.DISPATCH, expect)]
 
 
 def test_explore_claims_the_nearest_cell_and_drives_to_its_centre():

@@ -1,6 +1,7 @@
 """Damaged, foreign and hostile files; a fuzzer; configs that must fail cleanly; faults."""
 
 import json
+import math
 import resource
 import struct
 import subprocess
@@ -25,7 +26,7 @@ from swarmlog.recorder.reader import RecordingError, open_recording
 from swarmlog.replay import replay
 from swarmlog.session import record
 from swarmlog.sim import load_config
-from swarmlog.sim.config import ConfigError, from_dict
+from swarmlog.sim.config import STRATEGIES, ConfigError, config_dict, from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -218,18 +219,26 @@ KEYS = sorted(_paths(THESIS))
 @given(key=st.sampled_from(KEYS), value=st.one_of(
     st.text(max_size=5), st.integers(-10**6, -1), st.just(0), st.floats(allow_nan=True),
     st.lists(st.integers(), max_size=3), st.booleans(), st.dictionaries(st.text(max_size=3), st.integers(), max_size=2)))
-def test_invalid_config_values_name_the_key(key, value):
+def test_config_values_are_refused_by_name_or_kept_as_given(key, value):
     data = json.loads(json.dumps(THESIS))
     node = data
     for k in key[:-1]:
         node = node[k]
     node[key[-1]] = value
     try:
-        from_dict(data)
+        cfg = from_dict(data)
     except ConfigError as e:
         msg = str(e)
         assert "\n" not in msg
-        assert key[-1].replace("lambda", "lambda") in msg or key[0] in msg, (key, msg)
+        assert key[-1] in msg or key[0] in msg, (key, msg)
+        return
+    # accepted: then the resolved config holds exactly that value (nothing silently replaced)
+    got = config_dict(cfg)
+    for k in key:
+        got = got[k]
+    want = STRATEGIES[str(value)] if key == ("task", "strategy") else value
+    assert got == want and isinstance(got, (list, tuple)) == isinstance(want, list), (key, value, got)
+    assert math.isfinite(got) if isinstance(got, float) else True
 
 
 @settings(max_examples=50, deadline=None)

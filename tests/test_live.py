@@ -41,8 +41,10 @@ def test_live_stream_equals_replay_and_leaves_the_recording_unchanged(tmp_path):
     live, rep = read_rrd(live_rrd), read_rrd(tmp_path / "replay.rrd")
     assert set(live) == set(rep)
     for ent in rep:
-        for comp, (ticks, _) in rep[ent].items():
-            assert sorted(live[ent][comp][0]) == sorted(ticks), (ent, comp)
+        for comp, (ticks, values) in rep[ent].items():
+            # the same values at the same ticks (batches may split a tick's rows differently)
+            mine = sorted(zip(live[ent][comp][0], map(repr, live[ent][comp][1]), strict=True))
+            assert mine == sorted(zip(ticks, map(repr, values), strict=True)), (ent, comp)
     assert len(rep["/world/robots/0"]["Points2D:positions"][0]) == observers[0].drawer.ticks_sent
 
 

@@ -1,7 +1,6 @@
 """Metrics from the file alone equal what the simulator counted; compare and CLI behave."""
 
 import ast
-import json
 import subprocess
 import sys
 from pathlib import Path
@@ -184,4 +183,3 @@ def test_metrics_and_replay_never_import_sim():
             "print(any(m.startswith('swarmlog.sim') for m in sys.modules))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "False"
-    assert json.loads("1") == 1
