@@ -314,7 +314,8 @@ class Simulation:
             self._commit(r, taker)
             tk.events.append(Event("data_transferred", g, (("to", r), ("units", len(units)))))
             self._note(g).handoff = "ok"
-            self._note(r).handoff = "in"
+            note = self._note(r)
+            note.handoff, note.handoff_units = "in", units
         else:
             tk.events.append(Event("handoff_failed", g, (("to", r),)))
             self._note(g).handoff = "failed"

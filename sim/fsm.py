@@ -334,10 +334,10 @@ def _exchange(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
 
 
 def _to_exchange(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
-    if o.handoff == "in":
+    if o.handoff == "in":  # the world has moved the data into our buffer (fsm.hand_over)
         fx.send.append((Msg.TRANSFER_ACK, m.partner, (("request", m.request),
                                                       ("units", len(o.handoff_units)))))
-        m = replace(m, buffer=m.buffer + o.handoff_units, relayed=True, partner=-1)
+        m = replace(m, relayed=True, partner=-1)
         return _go_sink(m, o, p, fx, "data_received")
     if o.arrived and m.phase == "":
         m = replace(m, goal=None, follow=-1)

@@ -100,7 +100,7 @@ class Obs:
     inbox: tuple[Message, ...] = ()
     partner_dist: float = math.inf
     handoff: str = ""  # "ok" / "failed" (gatherer), "in" (relayer)
-    handoff_units: tuple[tuple[int, int], ...] = ()
+    handoff_units: tuple[tuple[int, int], ...] = ()  # with "in": what the world moved to us
     stuck_giveup: bool = False
 
 

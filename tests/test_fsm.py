@@ -226,9 +226,11 @@ def test_transfer_starts_in_range_and_hands_off_after_transfer_time():
 
 def test_relayer_takes_the_data_to_the_sink_as_relayer():
     r = mem(State.TO_EXCHANGE, partner=1, xp=1, request=1, deadline=1200, wake=1200, buffer=FULL)
-    out, fx = decide(r, obs(tick=30, x=7.5, y=7.5, handoff="in"), P)
+    # the world has moved the unit into r's buffer already and says what it moved
+    out, fx = decide(r, obs(tick=30, x=7.5, y=7.5, handoff="in", handoff_units=FULL), P)
     assert out.state == State.RELAY and out.relayed and out.goal == (6.5, 0.5)
-    assert fx.send[0][0] == Msg.TRANSFER_ACK
+    assert out.buffer == FULL  # not added twice
+    assert fx.send[0] == (Msg.TRANSFER_ACK, 1, (("request", 1), ("units", 1)))
     out2, fx2 = decide(out, obs(tick=300, x=6.5, y=0.6, arrived=True), P)
     assert fx2.deposit == FULL and fx2.deposit_role == "relayer" and out2.buffer == ()
 
