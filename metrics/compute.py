@@ -84,30 +84,27 @@ def distance(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.hypot(np.diff(x64, axis=0), np.diff(y64, axis=0)).sum(axis=0)
 
 
-def compute(rec: Recording) -> RunMetrics:
-    a = rec.robot_arrays()
-    dt = rec.dt
-    n = rec.n_robots
-    names = rec.state_names
-    ticks = len(a["tick"])
-    counts = state_ticks(a["state"], len(names)) if ticks else np.zeros((n, len(names)), np.int64)
-    col = {s: i for i, s in enumerate(names)}
-    half = rec.world["side"] / 2.0
-    near = (a["y"] < half).sum(axis=0) if ticks else np.zeros(n, np.int64)
-    ev = rec.events()
+def _deposits(ev: pl.DataFrame, n: int) -> tuple[np.ndarray, list[tuple[int, str, int]], np.ndarray]:
+    """Units deposited per robot and role (n, 2), the deposits in tick order (tick, role,
+    units), and recharges per robot, from the events."""
     dep = np.zeros((n, 2), np.int64)
-    deposit_rows = []
+    rows = []
     for t, r, d in event_rows(ev, "deposit"):
-        k = ROLES.index(d["role"])
-        dep[r, k] += int(d["units"])
-        deposit_rows.append((t, d["role"], int(d["units"])))
+        dep[r, ROLES.index(d["role"])] += int(d["units"])
+        rows.append((t, d["role"], int(d["units"])))
     rech = np.zeros(n, np.int64)
     for _, r, _ in event_rows(ev, "recharge"):
         rech[r] += 1
-    robot = {
-        "robot": np.arange(n, dtype=np.int32),
-        "distance": distance(a["x"], a["y"]),
-    }
+    return dep, rows, rech
+
+
+def _per_robot(rec: Recording, a: dict, dep: np.ndarray, rech: np.ndarray) -> pl.DataFrame:
+    dt, n, names = rec.dt, rec.n_robots, rec.state_names
+    ticks = len(a["tick"])
+    counts = state_ticks(a["state"], len(names)) if ticks else np.zeros((n, len(names)), np.int64)
+    col = {s: i for i, s in enumerate(names)}
+    near = (a["y"] < rec.world["side"] / 2.0).sum(axis=0) if ticks else np.zeros(n, np.int64)
+    robot = {"robot": np.arange(n, dtype=np.int32), "distance": distance(a["x"], a["y"])}
     for task, states in TASKS.items():
         tk = sum(counts[:, col[s]] for s in states)
         robot[f"time_{task}_s"] = tk * dt
@@ -119,23 +116,34 @@ def compute(rec: Recording) -> RunMetrics:
     robot["deposits_total"] = dep.sum(axis=1)
     robot["recharges"] = rech
     robot["min_battery"] = a["battery"].min(axis=0).astype(np.float64) if ticks else np.full(n, np.nan)
-    per_robot = pl.DataFrame(robot)
+    return pl.DataFrame(robot)
 
-    kinds = ev["kind"]
-    n_cells = rec.world["grid"] ** 2
-    vticks, per_tick = np.unique(ev["tick"].filter(kinds == "cell_visited").to_numpy(),
+
+def _coverage(ev: pl.DataFrame, n_cells: int, dt: float) -> pl.DataFrame:
+    vticks, per_tick = np.unique(ev["tick"].filter(ev["kind"] == "cell_visited").to_numpy(),
                                  return_counts=True)
     cum = np.cumsum(per_tick)
-    coverage = pl.DataFrame({"tick": pl.Series(vticks, dtype=pl.Int64), "time_s": vticks * dt,
-                             "cells_visited": pl.Series(cum, dtype=pl.UInt32),
-                             "coverage": cum / n_cells})
-    throughput = _throughput(deposit_rows, dt)
+    return pl.DataFrame({"tick": pl.Series(vticks, dtype=pl.Int64), "time_s": vticks * dt,
+                         "cells_visited": pl.Series(cum, dtype=pl.UInt32),
+                         "coverage": cum / n_cells})
+
+
+def compute(rec: Recording) -> RunMetrics:
+    a = rec.robot_arrays()
+    dt, n = rec.dt, rec.n_robots
+    ticks = len(a["tick"])
+    ev = rec.events()
+    dep, deposit_rows, rech = _deposits(ev, n)
+    per_robot = _per_robot(rec, a, dep, rech)
+    n_cells = rec.world["grid"] ** 2
+    coverage = _coverage(ev, n_cells, dt)
     msgs = rec.messages()
     mcount = _message_counts(msgs)
     status = msgs["status"]
     status_total = {s: int((status == s).sum()) for s in ("sent", "delivered", "dropped")}
+    kinds = ev["kind"]
     outcome = rec.outcome
-    end_tick = ticks - 1
+    visited = coverage["cells_visited"]
     per_run = {
         "path": str(rec.path),
         "seed": rec.seed,
@@ -144,7 +152,7 @@ def compute(rec: Recording) -> RunMetrics:
         "complete": rec.complete,
         "ticks": ticks,
         "duration_s": ticks * dt,
-        "completion_time_s": end_tick * dt if outcome == "completed" else None,
+        "completion_time_s": (ticks - 1) * dt if outcome == "completed" else None,
         "units_sensed": int((kinds == "blob_sensed").sum()),
         "units_deposited": int(dep.sum()),
         "deposits_gatherer": int(dep[:, 0].sum()),
@@ -154,11 +162,11 @@ def compute(rec: Recording) -> RunMetrics:
         "stuck_events": int((kinds == "stuck").sum()),
         "recharges": int(rech.sum()),
         "min_battery": float(a["battery"].min()) if ticks else None,
-        "coverage": float(cum[-1] / n_cells) if len(cum) else 0.0,
+        "coverage": float(visited[-1] / n_cells) if len(visited) else 0.0,
         "messages_sent": status_total["sent"],
         "messages_delivered": status_total["delivered"],
         "messages_dropped": status_total["dropped"],
     }
     for t, s, c in mcount.iter_rows():
         per_run[f"msg_{t}_{s}"] = int(c)
-    return RunMetrics(per_robot, per_run, coverage, throughput, mcount)
+    return RunMetrics(per_robot, per_run, coverage, _throughput(deposit_rows, dt), mcount)

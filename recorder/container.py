@@ -1,32 +1,30 @@
-"""The MCAP container in bulk, on top of the mcap library's record classes.
+"""The MCAP container in bulk, on top of the mcap library's record classes: the layout shared by
+writer and reader (opcodes, record sizes) and the chunked writer.
 
 The mcap library writes and reads a file one Python call per record. For swarmlog's per-tick
 channels that is the bottleneck: in the recording loop at N=20 the library's add_message took
 about 11 us a tick, a fifth of a simulation step, and on reading, its per-record parsing was
 two thirds of the decode time (measured, see docs/decisions.md). So the per-message records
-are handled here in bulk: message records are appended to the open chunk by numba kernels and
-chunks are split back into messages by one kernel pass; message indexes are built from arrays.
-Every other record (header, schema, channel, metadata, chunk, chunk index, statistics, summary
-offsets, data end, footer) is serialised and parsed by `mcap.records`. The robot-state
-payload itself is recorder/wire.py's.
+are handled in bulk: message records are appended to the open chunk by numba kernels (here)
+and chunks are split back into messages by one kernel pass (recorder/walk.py); message indexes
+are built from arrays. Every other record (header, schema, channel, metadata, chunk, chunk
+index, statistics, summary offsets, data end, footer) is serialised and parsed by
+`mcap.records`. The robot-state payload itself is recorder/wire.py's.
 
 Files written here are checked by the mcap library's own reader (with CRCs) and by Foxglove's
-TypeScript indexed reader in the test suite; the reader here reads files written by the mcap
+TypeScript indexed reader in the test suite; the reader reads files written by the mcap
 library too (older swarmlog recordings, other tools' files for the error path).
 """
 
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterator
-from dataclasses import dataclass, field
-from io import BytesIO
 from typing import BinaryIO
 
 import numpy as np
 import zstandard
 from isal import isal_zlib
-from mcap.data_stream import ReadDataStream, RecordBuilder
+from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
     Channel,
@@ -61,14 +59,6 @@ crc32 = isal_zlib.crc32  # the zlib CRC-32 MCAP uses, about 15x faster than zlib
 def _u64(buf, pos, v):
     for b in range(8):
         buf[pos + b] = (v >> (8 * b)) & 0xFF
-
-
-@njit(cache=True, inline="always")
-def _read_u64(buf, pos):
-    v = np.int64(0)
-    for b in range(8):
-        v |= np.int64(buf[pos + b]) << (8 * b)
-    return v
 
 
 @njit(cache=True)
@@ -111,66 +101,6 @@ def _put_tick(buf, pos, idx, n, channels, log_time, tick, x, y, theta, battery, 
     pos, n = _put_extra(buf, pos, idx, n, channels[2], log_time, messages)
     pos, n = _put_extra(buf, pos, idx, n, channels[3], log_time, events)
     return pos, n
-
-
-@njit(cache=True, nogil=True)
-def _split_chunk(buf, out):
-    """Walk the records of an uncompressed chunk. Rows of `out`: opcode, start of the
-    record's content, its length; for messages also channel and log time, and the content
-    start moved past the message header. Returns the row count, or -1 - rows if a record
-    overruns the chunk."""
-    i, k, end = 0, 0, buf.size
-    while i < end:
-        if i + RECORD_PREFIX > end:
-            return -1 - k
-        length = _read_u64(buf, i + 1)
-        if length < 0 or length > end - i - RECORD_PREFIX:
-            return -1 - k
-        op = buf[i]
-        out[k, 0] = op
-        out[k, 1] = i + RECORD_PREFIX
-        out[k, 2] = length
-        if op == OP_MESSAGE:
-            if length < MESSAGE_FIXED:
-                return -1 - k
-            out[k, 3] = np.int64(buf[i + 9]) | (np.int64(buf[i + 10]) << 8)
-            out[k, 4] = _read_u64(buf, i + 15)
-            out[k, 1] = i + MESSAGE_HEADER
-            out[k, 2] = length - MESSAGE_FIXED
-        k += 1
-        i += RECORD_PREFIX + length
-    return k
-
-
-@njit(cache=True, nogil=True)
-def _group_messages(rows):
-    """The message rows of a split chunk grouped by channel, file order kept within each:
-    (rows of content start, length, log time; channel ids ascending; group bounds)."""
-    top = 0
-    for j in range(len(rows)):
-        if rows[j, 0] == OP_MESSAGE and rows[j, 3] > top:
-            top = rows[j, 3]
-    count = np.zeros(top + 1, np.int64)
-    k = 0
-    for j in range(len(rows)):
-        if rows[j, 0] == OP_MESSAGE:
-            count[rows[j, 3]] += 1
-            k += 1
-    chans = np.flatnonzero(count)
-    bounds = np.zeros(len(chans) + 1, np.int64)
-    at = np.zeros(top + 1, np.int64)
-    for g in range(len(chans)):
-        at[chans[g]] = bounds[g]
-        bounds[g + 1] = bounds[g] + count[chans[g]]
-    out = np.empty((k, 3), np.int64)
-    for j in range(len(rows)):
-        if rows[j, 0] == OP_MESSAGE:
-            q = at[rows[j, 3]]
-            out[q, 0] = rows[j, 1]
-            out[q, 1] = rows[j, 2]
-            out[q, 2] = rows[j, 4]
-            at[rows[j, 3]] = q + 1
-    return out, chans, bounds, len(rows) - k
 
 
 # -- writing --------------------------------------------------------------------------------
@@ -330,244 +260,3 @@ class McapWriter:
                             summary_crc=crc))
         self._out.write(MAGIC)
         self._out.flush()
-
-
-# -- reading --------------------------------------------------------------------------------
-class McapDamage(Exception):
-    """The file stops being readable here; everything before it is kept."""
-
-
-class Refused(Exception):
-    """Raised by a scan's `check_chunk` to refuse the whole file."""
-
-
-@njit(cache=True, nogil=True)
-def _gather(buf, rows):
-    """Copy the payloads (rows of start, length) out of a chunk into one compact buffer;
-    returns it and the rows in it."""
-    out = np.empty(rows[:, 1].sum(), np.uint8)
-    moved = np.empty((len(rows), 2), np.int64)
-    p = 0
-    for k in range(len(rows)):
-        s, n = rows[k, 0], rows[k, 1]
-        out[p:p + n] = buf[s:s + n]
-        moved[k, 0] = p
-        moved[k, 1] = n
-        p += n
-    return out, moved
-
-
-@dataclass
-class MessageSegments:
-    """The messages of one channel: log times, and (unless a bulk decoder took them) their
-    payloads, per chunk as a compact buffer and rows of (start, length)."""
-
-    times: list[np.ndarray] = field(default_factory=list)
-    segments: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
-
-    def add(self, buf: np.ndarray, rows: np.ndarray, keep: bool = True) -> None:
-        """rows: (content start, content length, log time) in `buf`, a chunk."""
-        self.times.append(rows[:, 2])
-        if keep:
-            self.segments.append(_gather(buf, rows))
-
-    @property
-    def count(self) -> int:
-        return sum(len(t) for t in self.times)
-
-    def log_times(self) -> np.ndarray:
-        return np.concatenate(self.times) if self.times else np.zeros(0, np.int64)
-
-    def payloads(self) -> Iterator[bytes]:
-        for buf, rows in self.segments:
-            for s, n in rows.tolist():
-                yield buf[s:s + n].tobytes()
-
-
-@dataclass
-class Scan:
-    """What one pass over a file found."""
-
-    header: Header | None = None
-    schemas: dict[int, Schema] = field(default_factory=dict)
-    channels: dict[int, Channel] = field(default_factory=dict)
-    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
-    messages: dict[int, MessageSegments] = field(default_factory=dict)  # by channel id
-    footer: bool = False
-    problem: str = ""
-
-
-def _parse(cls, content: memoryview, *extra):
-    return cls.read(ReadDataStream(BytesIO(content)), *extra)
-
-
-def _definition(out: Scan, op: int, content: memoryview) -> None:
-    """File a schema or channel record (in the data section or inside a chunk); the first
-    one with an id wins."""
-    if op == Opcode.SCHEMA:
-        sch = _parse(Schema, content)
-        out.schemas.setdefault(sch.id, sch)
-    else:
-        c = _parse(Channel, content)
-        out.channels.setdefault(c.id, c)
-
-
-class _Opener:
-    """Decompresses, checks and splits chunks into one reused buffer: it stays in cache and
-    costs no fresh pages. What a chunk yields must be used before the next one is opened."""
-
-    def __init__(self, chunks: list[Chunk]):
-        size = max((c.uncompressed_size for c in chunks), default=0)
-        self.buf = np.empty(size, np.uint8)
-        self.rows = np.empty((size // RECORD_PREFIX + 1, 5), np.int64)
-        self.zstd = zstandard.ZstdDecompressor()
-
-    def _decompress(self, chunk: Chunk) -> np.ndarray:
-        size = chunk.uncompressed_size
-        out = self.buf[:size]
-        if chunk.compression == "zstd":
-            got = 0
-            with self.zstd.stream_reader(chunk.data) as r:
-                view = memoryview(out)
-                while got < size:
-                    k = r.readinto(view[got:])
-                    if not k:
-                        break
-                    got += k
-        elif chunk.compression in ("", "lz4"):
-            if chunk.compression == "lz4":
-                try:
-                    import lz4.frame  # the mcap library's optional dependency
-                except ImportError:
-                    raise McapDamage("lz4-compressed chunks need the lz4 package") from None
-                data = lz4.frame.decompress(chunk.data)
-            else:
-                data = chunk.data
-            got = len(data)
-            if got == size:
-                out[:] = np.frombuffer(data, np.uint8)
-        else:
-            raise McapDamage(f"unknown chunk compression {chunk.compression!r}")
-        if got != size:
-            raise McapDamage(f"a chunk holds {got} bytes, its record says {size}")
-        if chunk.uncompressed_crc and crc32(out) != chunk.uncompressed_crc:
-            raise McapDamage("a chunk fails its CRC check")
-        return out
-
-    def open(self, chunk: Chunk) -> tuple[np.ndarray, np.ndarray, str]:
-        """(the chunk's bytes, its record rows, problem or "")."""
-        try:
-            buf = self._decompress(chunk)
-        except McapDamage as e:
-            return self.buf[:0], self.rows[:0], str(e)
-        except Exception as e:  # noqa: BLE001 - zstd / lz4 errors on damaged data
-            return self.buf[:0], self.rows[:0], f"{type(e).__name__}: {e}"
-        k = _split_chunk(buf, self.rows)
-        if k < 0:
-            return buf, self.rows[:-1 - k], "a record inside a chunk overruns it"
-        return buf, self.rows[:k], ""
-
-
-_CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression length
-
-
-def _chunk(content: memoryview) -> Chunk:
-    """A Chunk record whose data is a view into the file (mcap.records.Chunk.read copies it
-    twice; the layout is the same)."""
-    t0, t1, size, crc, n = _CHUNK_HEAD.unpack_from(content)
-    at = _CHUNK_HEAD.size
-    compression = bytes(content[at:at + n]).decode()
-    (length,) = struct.unpack_from("<Q", content, at + n)
-    data = content[at + n + 8:at + n + 8 + length]
-    if len(data) != length:
-        raise McapDamage("a chunk record is shorter than its data length says")
-    return Chunk(compression=compression, data=data, message_start_time=t0,
-                 message_end_time=t1, uncompressed_crc=crc, uncompressed_size=size)
-
-
-def scan(data: bytes, check_chunk=None, bulk: dict | None = None, check_header=None) -> Scan:
-    """Read every record of an MCAP file held in memory, in order, until the footer or the
-    first damage. `check_header(header)` and `check_chunk(chunk)` may raise Refused: the
-    header is checked as soon as it is read, a chunk before it is decompressed.
-    `bulk` maps topics to decoders (`reserve(total_bytes, record_overhead)`, `add(chunk, rows)`) that take
-    that channel's messages chunk by chunk while the chunk is in cache; other channels'
-    payloads are kept in `Scan.messages`. Raises McapDamage only for the magic; later damage
-    is reported in `Scan.problem`."""
-    if data[:len(MAGIC)] != MAGIC:
-        raise McapDamage("not an MCAP file (bad magic bytes)")
-    out = Scan()
-    view = memoryview(data)
-    size, pos = len(data), len(MAGIC)
-    chunks: list[Chunk] = []
-    try:
-        while pos < size:
-            if pos + RECORD_PREFIX > size:
-                raise EOFError("inside a record (killed while recording?)")
-            op, length = struct.unpack_from("<BQ", data, pos)
-            if length > size - pos - RECORD_PREFIX:
-                raise EOFError("inside a record (killed while recording?)")
-            content = view[pos + RECORD_PREFIX:pos + RECORD_PREFIX + length]
-            pos += RECORD_PREFIX + length
-            if op == Opcode.HEADER:
-                out.header = _parse(Header, content)
-                if check_header is not None:
-                    check_header(out.header)
-            elif op in (Opcode.SCHEMA, Opcode.CHANNEL):
-                _definition(out, op, content)
-            elif op == Opcode.METADATA:
-                m = _parse(Metadata, content)
-                out.metadata[m.name] = dict(m.metadata)
-            elif op == Opcode.CHUNK:
-                c = _chunk(content)
-                if check_chunk is not None:
-                    check_chunk(c)
-                chunks.append(c)
-            elif op == Opcode.MESSAGE:  # a message outside any chunk: a chunk of its own
-                chunks.append(Chunk(compression="", data=bytes(view[pos - RECORD_PREFIX - length:pos]),
-                                    message_start_time=0, message_end_time=0,
-                                    uncompressed_crc=0, uncompressed_size=RECORD_PREFIX + length))
-            elif op == Opcode.FOOTER:
-                _parse(Footer, content)
-                if data[pos:pos + len(MAGIC)] != MAGIC:
-                    raise EOFError("after the footer, before the closing magic")
-                out.footer = True
-                break
-            # message indexes, chunk indexes, statistics, summary offsets, attachments: the
-            # reader needs none of them (it reads every chunk in file order)
-    except Refused:
-        raise
-    except EOFError as e:
-        out.problem = f"cut short {e}: read up to the last whole chunk"
-    except McapDamage as e:
-        out.problem = f"damaged ({e}): read up to the damage"
-    except Exception as e:  # noqa: BLE001 - a damaged record must never become a traceback
-        out.problem = f"damaged ({type(e).__name__}: {e}): read up to the damage"
-    bulk = bulk or {}
-    for decoder in bulk.values():
-        decoder.reserve(sum(c.uncompressed_size for c in chunks), MESSAGE_HEADER)
-    for buf, rows, problem in map(_Opener(chunks).open, chunks):
-        try:
-            _take(buf, rows, out, bulk)
-        except Exception as e:  # noqa: BLE001 - a damaged record must never become a traceback
-            problem = problem or f"a record in a chunk: {type(e).__name__}: {e}"
-        if problem:  # the first damage in file order: nothing after it is used
-            out.problem, out.footer = f"damaged ({problem}): read up to the damage", False
-            break
-    return out
-
-
-def _take(buf: np.ndarray, rows: np.ndarray, out: Scan, bulk: dict) -> None:
-    """File the records of one opened chunk: schemas and channels, then messages."""
-    msgs, chans, bounds, others = _group_messages(rows)
-    if others:
-        for op, start, length in rows[rows[:, 0] != OP_MESSAGE][:, :3].tolist():
-            if op in (Opcode.SCHEMA, Opcode.CHANNEL):
-                _definition(out, op, memoryview(buf)[start:start + length])
-    for ch, lo, hi in zip(chans.tolist(), bounds[:-1].tolist(), bounds[1:].tolist(),
-                          strict=True):
-        part = msgs[lo:hi]
-        c = out.channels.get(ch)
-        decoder = bulk.get(c.topic) if c is not None else None
-        out.messages.setdefault(ch, MessageSegments()).add(buf, part, keep=decoder is None)
-        if decoder is not None:
-            decoder.add(buf, part)

@@ -1,7 +1,7 @@
 """Reading recordings: the only way replay/ and metrics/ see a run.
 
 `open_recording(path)` reads the file once, in file order (chunk CRCs checked; see
-recorder/container.py), so a file cut short (killed recording) yields everything up to its last
+recorder/walk.py), so a file cut short (killed recording) yields everything up to its last
 complete chunk and is flagged incomplete. Channels are decoded lazily, on first use, into
 numpy arrays and polars DataFrames.
 """
@@ -17,7 +17,7 @@ import numpy as np
 import polars as pl
 
 from swarmlog import SwarmlogError
-from swarmlog.recorder import codec, container, wire
+from swarmlog.recorder import codec, walk, wire
 from swarmlog.recorder.schema import (
     CLASSES,
     CONFIG,
@@ -64,7 +64,7 @@ class Recording:
     world_json: bytes = field(repr=False)
     channels: dict[str, ChannelInfo]
     metadata: dict[str, dict[str, str]]
-    _raw: dict[str, container.MessageSegments] = field(repr=False, default_factory=dict)
+    _raw: dict[str, walk.MessageSegments] = field(repr=False, default_factory=dict)
     _robot_rows: wire.RobotRows | None = field(repr=False, default=None)
     _decoded: dict = field(repr=False, default_factory=dict)  # channel topic -> decoded
 
@@ -243,21 +243,21 @@ def _check_chunk(chunk) -> None:
     """Refuse a chunk that claims an absurd size before anything is allocated for it."""
     claim = chunk.uncompressed_size
     if claim > MAX_CHUNK_BYTES or claim > MAX_CHUNK_RATIO * max(len(chunk.data), 1):
-        raise container.Refused(f"a chunk claims {claim:,} bytes from {len(chunk.data):,}: refused")
+        raise walk.Refused(f"a chunk claims {claim:,} bytes from {len(chunk.data):,}: refused")
 
 
 def _check_header(header) -> None:
     """Refuse another tool's file at its header, before any chunk is decompressed."""
     if header.profile != PROFILE:
-        raise container.Refused(f"not a swarmlog recording (MCAP profile {header.profile!r}, "
+        raise walk.Refused(f"not a swarmlog recording (MCAP profile {header.profile!r}, "
                              f"written by {header.library!r})")
 
 
 def _scan(path: Path, data: bytes) -> Recording:
     try:
         robots = wire.RobotRows(codec.decode_robot_states_lib)
-        found = container.scan(data, _check_chunk, {ROBOTS.topic: robots}, _check_header)
-    except (container.McapDamage, container.Refused) as e:
+        found = walk.scan(data, _check_chunk, {ROBOTS.topic: robots}, _check_header)
+    except (walk.McapDamage, walk.Refused) as e:
         raise _fail(path, str(e)) from None
     header = found.header
     if header is None:
@@ -268,12 +268,12 @@ def _scan(path: Path, data: bytes) -> Recording:
         if len(sch.data) > MAX_SCHEMA_BYTES:
             raise _fail(path, f"schema {sch.name!r} is {len(sch.data)} bytes: refused")
     info: dict[str, ChannelInfo] = {}
-    raw: dict[str, container.MessageSegments] = {}
+    raw: dict[str, walk.MessageSegments] = {}
     for cid, ch in found.channels.items():
         if ch.topic in info:  # a second channel on a topic: the first one is read
             continue
         sch = found.schemas.get(ch.schema_id)
-        msgs = raw[ch.topic] = found.messages.get(cid, container.MessageSegments())
+        msgs = raw[ch.topic] = found.messages.get(cid, walk.MessageSegments())
         times = msgs.log_times()
         info[ch.topic] = ChannelInfo(ch.topic, sch.name if sch else "", ch.message_encoding,
                                      len(times), int(times[0]) if len(times) else None,

@@ -120,6 +120,15 @@ def send_static(stream: rr.RecordingStream, world: dict) -> None:
                    static=True)
 
 
+def _snapshot(ticks: list[int], snaps: list, t: int, snap) -> None:
+    """Add a snapshot at tick t; a later one at the same tick replaces it (one per tick)."""
+    if ticks and ticks[-1] == t:
+        snaps[-1] = snap
+    else:
+        ticks.append(t)
+        snaps.append(snap)
+
+
 @dataclass
 class Batch:
     """Consecutive ticks of a run at full resolution: the unit the drawer draws."""
@@ -224,11 +233,7 @@ class Drawer:
         snap_t, snaps = [], []
         for t, _, d in event_rows(ev, "cell_visited"):
             self.visited.append(d["cell"])
-            if snap_t and snap_t[-1] == t:
-                snap_t.pop()
-                snaps.pop()
-            snap_t.append(t)
-            snaps.append(np.array(self.visited))
+            _snapshot(snap_t, snaps, t, np.array(self.visited))
         if snap_t:
             self._send_visited(snap_t, snaps)
         snap_t, idx = [], []
@@ -238,11 +243,7 @@ class Drawer:
             self.blobs_sent = True
         for t, _, d in event_rows(ev, "blob_sensed"):
             self.blob_alive[self.blob_index[d["cell"]]] = False
-            if snap_t and snap_t[-1] == t:
-                snap_t.pop()
-                idx.pop()
-            snap_t.append(t)
-            idx.append(np.flatnonzero(self.blob_alive))
+            _snapshot(snap_t, idx, t, np.flatnonzero(self.blob_alive))
         if snap_t:
             sel = np.concatenate(idx).astype(np.int64)
             st.send_columns("/world/blobs", indexes=_times(np.array(snap_t), dt),

@@ -33,6 +33,13 @@ class ConfigError(SwarmlogError):
     """A scenario that cannot be run: unknown key, wrong type or impossible value."""
 
 
+def _named_or_number(v: str | float, names, number: str, ok) -> str | float:
+    """A named level (emin, tmax, ...) or a number that passes `ok`."""
+    if isinstance(v, str) and v in names or not isinstance(v, str) and ok(v):
+        return v
+    raise ValueError(f"must be one of {', '.join(names)} or {number}")
+
+
 class _Section(BaseModel):
     # strict (validated from JSON, so TOML arrays still make tuples): "0" is not a bool nor "14"
     # an int, and every number is finite
@@ -102,12 +109,7 @@ class EnergyCfg(_Section):
     @field_validator("level")
     @classmethod
     def _level(cls, v: str | float) -> str | float:
-        if isinstance(v, str):
-            if v not in ENERGY_LEVELS:
-                raise ValueError(f"must be one of {', '.join(ENERGY_LEVELS)} or a positive number")
-        elif not v > 0:
-            raise ValueError("energy must be > 0")
-        return v
+        return _named_or_number(v, ENERGY_LEVELS, "a positive number", lambda x: x > 0)
 
 
 class CommCfg(_Section):
@@ -139,12 +141,7 @@ class TaskCfg(_Section):
     @field_validator("timeout")
     @classmethod
     def _timeout(cls, v: str | float) -> str | float:
-        if isinstance(v, str):
-            if v not in TIMEOUT_LEVELS:
-                raise ValueError(f"must be one of {', '.join(TIMEOUT_LEVELS)} or seconds >= 0")
-        elif v < 0:
-            raise ValueError("timeout must be >= 0 seconds")
-        return v
+        return _named_or_number(v, TIMEOUT_LEVELS, "seconds >= 0", lambda x: x >= 0)
 
 
 class TerminateCfg(_Section):

@@ -48,6 +48,14 @@ SENT, DELIVERED, DROPPED = 0, 1, 2
 STATUS_NAMES = ("sent", "delivered", "dropped")
 
 
+def lookup(pairs: tuple[tuple[str, object], ...], key: str, default):
+    """The value of `key` in a tuple of (key, value) pairs (payloads stay hashable tuples)."""
+    for k, v in pairs:
+        if k == key:
+            return v
+    return default
+
+
 @dataclass(frozen=True)
 class Message:
     """A protocol message as a robot sends and receives it."""
@@ -60,10 +68,7 @@ class Message:
     payload: tuple[tuple[str, float | int], ...] = ()
 
     def get(self, key: str, default: float | int = -1) -> float | int:
-        for k, v in self.payload:
-            if k == key:
-                return v
-        return default
+        return lookup(self.payload, key, default)
 
 
 @dataclass(frozen=True)
@@ -89,10 +94,7 @@ class Event:
     data: tuple[tuple[str, float | int | str], ...] = ()
 
     def get(self, key: str, default=None):
-        for k, v in self.data:
-            if k == key:
-                return v
-        return default
+        return lookup(self.data, key, default)
 
 
 @dataclass(frozen=True)

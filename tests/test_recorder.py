@@ -20,7 +20,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 from mcap_protobuf.decoder import DecoderFactory
 
-from swarmlog.recorder import codec, container, wire
+from swarmlog.recorder import codec, container, walk, wire
 from swarmlog.recorder.reader import RecordingError, open_recording
 from swarmlog.recorder.schema import CHANNELS, RobotStates
 from swarmlog.session import record
@@ -409,7 +409,7 @@ def test_messages_larger_than_a_chunk(tmp_path):
     assert summary.statistics.chunk_count == ticks
     assert summary.statistics.channel_message_counts == {1: ticks, 3: 1}
     decoder = wire.RobotRows(codec.decode_robot_states_lib)
-    found = container.scan(p.read_bytes(), None, {"/r": decoder})
+    found = walk.scan(p.read_bytes(), None, {"/r": decoder})
     assert found.footer and not found.problem
     got = decoder.arrays(n)
     for t, (x, buf, st) in enumerate(rows):
