@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import polars as pl
 
+from swarmlog.metrics.funnel import FUNNEL_ROBOT, FUNNEL_RUN, funnel
 from swarmlog.recorder.reader import Recording, event_rows
 
 TASKS: dict[str, tuple[str, ...]] = {
@@ -33,11 +34,11 @@ ROLES = ("gatherer", "relayer")
 # metrics compared per robot (pooled over robots x seeds) and per run (over seeds)
 ROBOT_METRICS = ("distance", *(f"time_{t}_s" for t in TASKS), *(f"frac_{t}" for t in TASKS),
                  "near_s", "far_s", "deposits_gatherer", "deposits_relayer", "deposits_total",
-                 "recharges", "min_battery")
+                 "recharges", "min_battery", *FUNNEL_ROBOT)
 RUN_METRICS = ("completion_time_s", "duration_s", "units_sensed", "units_deposited",
                "deposits_gatherer", "deposits_relayer", "units_lost", "dead_robots", "stuck_events",
                "recharges", "min_battery", "coverage", "messages_sent", "messages_delivered",
-               "messages_dropped")
+               "messages_dropped", *FUNNEL_RUN)
 
 
 @dataclass
@@ -134,10 +135,12 @@ def compute(rec: Recording) -> RunMetrics:
     ticks = len(a["tick"])
     ev = rec.events()
     dep, deposit_rows, rech = _deposits(ev, n)
-    per_robot = _per_robot(rec, a, dep, rech)
+    msgs = rec.messages()
+    relay_run, relay_robot = funnel(msgs, ev, n, (int(dep[:, 0].sum()), int(dep[:, 1].sum())))
+    per_robot = _per_robot(rec, a, dep, rech).with_columns(
+        **{k: pl.Series(v) for k, v in relay_robot.items()})
     n_cells = rec.world["grid"] ** 2
     coverage = _coverage(ev, n_cells, dt)
-    msgs = rec.messages()
     mcount = _message_counts(msgs)
     status = msgs["status"]
     status_total = {s: int((status == s).sum()) for s in ("sent", "delivered", "dropped")}
@@ -167,6 +170,7 @@ def compute(rec: Recording) -> RunMetrics:
         "messages_delivered": status_total["delivered"],
         "messages_dropped": status_total["dropped"],
     }
+    per_run.update(relay_run)
     for t, s, c in mcount.iter_rows():
         per_run[f"msg_{t}_{s}"] = int(c)
     return RunMetrics(per_robot, per_run, coverage, _throughput(deposit_rows, dt), mcount)
