@@ -31,6 +31,8 @@ MESSAGE_COLOURS = {
     "relay_decline": (120, 40, 40),
     "data_transfer": (95, 39, 205),
     "transfer_ack": (150, 110, 230),
+    "relay_confirm": (10, 120, 90),
+    "relay_withdraw": (180, 120, 60),
 }
 BLOB_COLOURS = {"red": (230, 57, 70), "green": (42, 157, 143), "blue": (69, 123, 157)}
 FALLBACK = (255, 0, 255)

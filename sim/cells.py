@@ -60,6 +60,9 @@ class CellTable:
     def all_visited(self) -> bool:
         return self.nvisited == self.n
 
+    def unvisited(self) -> int:
+        return self.n - self.nvisited
+
     def nearest(self, x: float, y: float, exclude: int = -1) -> int:
         """The free cell nearest (x, y) other than `exclude`, or -1. Read-only."""
         if self.nfree == 0 or (self.nfree == 1 and exclude >= 0 and self.free[exclude]):
@@ -121,3 +124,40 @@ class CellTable:
         colour = int(self.blob[cell])
         self.blob[cell] = -1
         return colour
+
+
+class HomeSlots:
+    """The start slots beside the sinks, shared as the thesis's loop functions share the cell
+    table: where robots park when they terminate.
+
+    A terminating robot takes the first free slot, in the start order (rows from the wall
+    outward, each from the centre outward), whose column has no taken slot farther from the
+    wall: it never has to pass between parked robots to reach its slot, so the parked block
+    fills from the wall out and never boxes anybody in.
+    """
+
+    def __init__(self, slots: np.ndarray, spacing: float):
+        self.xy = slots
+        self.taken = np.zeros(len(slots), dtype=bool)
+        self.spacing = spacing
+
+    def position(self, slot: int) -> tuple[float, float]:
+        return (float(self.xy[slot, 0]), float(self.xy[slot, 1]))
+
+    def choose(self) -> int:
+        """The slot a robot that terminates now should take (-1: none left)."""
+        free = np.flatnonzero(~self.taken)
+        if not len(free):
+            return -1
+        taken = self.xy[self.taken]
+        for s in free.tolist():
+            x, y = self.xy[s]
+            if not np.any((np.abs(taken[:, 0] - x) < 0.75 * self.spacing) & (taken[:, 1] > y)):
+                return s
+        return int(free[0])
+
+    def claim(self, slot: int) -> None:
+        self.taken[slot] = True
+
+    def release(self, slot: int) -> None:
+        self.taken[slot] = False

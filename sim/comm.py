@@ -1,4 +1,5 @@
-"""Range-limited broadcast with multi-hop gossip: one hop per tick, dedup by id, hop limit, loss."""
+"""Range-limited broadcast with multi-hop gossip: one hop per tick, dedup by id, hop limit, loss;
+and persistent broadcasts that stay in the swarm, as Buzz's virtual stigmergy keeps them."""
 
 from __future__ import annotations
 
@@ -13,9 +14,11 @@ from swarmlog.sim.types import DELIVERED, DROPPED, SENT, Message, MessageRecord,
 @dataclass
 class _InFlight:
     msg: Message
-    frontier: np.ndarray  # robots that rebroadcast it this tick
+    frontier: np.ndarray  # robots that broadcast it this tick
     seen: np.ndarray  # bool (N,): robots that already hold it
     hop: int
+    until: int = -1  # persistent until this tick (-1: an ordinary message)
+    hops: np.ndarray | None = None  # persistent: the hop at which each holder got it
 
 
 def _gather(indptr: np.ndarray, indices: np.ndarray, nodes: np.ndarray):
@@ -34,8 +37,12 @@ class Radio:
 
     Every robot that hears a message for the first time forwards it once (Buzz-style gossip)
     until the hop limit. An addressed message is consumed by its addressee: once it arrives
-    nobody forwards it further (copies would reach nobody who uses them). Each delivery over
-    one link is dropped with probability `loss`, drawn from the radio's own random stream.
+    nobody forwards it further (copies would reach nobody who uses them). A persistent
+    message (`send(..., until=tick)`) is re-sent every tick by every robot holding it (below
+    the hop limit) to the neighbours that do not hold it yet, so robots that come into range
+    later still get it, until that tick or until its sender retires it; an addressed one is
+    carried so until its addressee has it (store and forward through the moving swarm). Each delivery over one
+    link is dropped with probability `loss`, drawn from the radio's own random stream.
     """
 
     def __init__(self, n: int, comm_range: float, hop_limit: int, loss: float,
@@ -50,17 +57,34 @@ class Radio:
         self.next_id = 0
 
     def send(self, type_: Msg, sender: int, addressee: int, tick: int, payload: tuple,
-             transmit: bool = True) -> MessageRecord:
+             transmit: bool = True, until: int = -1) -> MessageRecord:
         msg = Message(self.next_id, type_, sender, addressee, tick, payload)
         self.next_id += 1
         if not transmit:
             return MessageRecord(msg, -1, 0, DROPPED)
         seen = np.zeros(self.n, dtype=bool)
         seen[sender] = True
-        self.active.append(_InFlight(msg, np.array([sender], dtype=np.int64), seen, 0))
+        hops = None
+        if until >= 0:
+            hops = np.zeros(self.n, np.int64)
+        self.active.append(_InFlight(msg, np.array([sender], dtype=np.int64), seen, 0, until, hops))
         return MessageRecord(msg, -1, 0, SENT)
 
-    def step(self, pos: np.ndarray, can_hear: np.ndarray):
+    def retire(self, sender: int, type_: Msg) -> None:
+        """Stop spreading the persistent broadcasts of this type from this sender."""
+        self.active = [f for f in self.active
+                       if not (f.until >= 0 and f.msg.sender == sender and f.msg.type == type_)]
+
+    def _links(self, src: np.ndarray, dst: np.ndarray):
+        """Which receivers got it over at least one surviving link, and which lost every link."""
+        if self.loss > 0 and len(dst):
+            survived = self.rng.random(len(dst)) >= self.loss
+            got = np.unique(dst[survived])
+            missed = np.setdiff1d(np.unique(dst[~survived]), got, assume_unique=True)
+            return got, missed, src[survived], dst[survived]
+        return np.unique(dst), dst[:0], src, dst
+
+    def step(self, pos: np.ndarray, can_hear: np.ndarray, tick: int = 0):
         """Advance every message one hop. Returns (inbox deliveries, log records)."""
         deliveries: list[tuple[int, Message]] = []
         records: list[MessageRecord] = []
@@ -69,35 +93,65 @@ class Radio:
         indptr, indices = radio_neighbours(pos, self.range, self.side)
         still: list[_InFlight] = []
         for f in self.active:
-            src, dst = _gather(indptr, indices, f.frontier)
-            ok = can_hear[dst] & ~f.seen[dst]
-            src, dst = src[ok], dst[ok]
-            hop = f.hop + 1
-            if self.loss > 0 and len(dst):
-                survived = self.rng.random(len(dst)) >= self.loss
-                got = np.unique(dst[survived])
-                missed = np.setdiff1d(np.unique(dst[~survived]), got, assume_unique=True)
+            if f.until >= 0:
+                if tick > f.until:
+                    continue
+                keep = self._persist(f, indptr, indices, can_hear, deliveries, records)
             else:
-                got = np.unique(dst)
-                missed = dst[:0]
-            f.seen[got] = True
-            m = f.msg
-            if m.addressee < 0:
-                for r in got.tolist():
-                    deliveries.append((r, m))
-                    records.append(MessageRecord(m, r, hop, DELIVERED))
-                records.extend(MessageRecord(m, r, hop, DROPPED) for r in missed.tolist())
-                frontier = got
-            else:
-                if f.seen[m.addressee] and m.addressee in got:
-                    deliveries.append((m.addressee, m))
-                    records.append(MessageRecord(m, m.addressee, hop, DELIVERED))
-                    continue  # consumed
-                if m.addressee in missed:
-                    records.append(MessageRecord(m, m.addressee, hop, DROPPED))
-                frontier = got
-            if hop < self.hop_limit and len(frontier):
-                f.frontier, f.hop = frontier, hop
+                keep = self._hop(f, indptr, indices, can_hear, deliveries, records)
+            if keep:
                 still.append(f)
         self.active = still
         return deliveries, records
+
+    def _hop(self, f: _InFlight, indptr, indices, can_hear, deliveries, records) -> bool:
+        src, dst = _gather(indptr, indices, f.frontier)
+        ok = can_hear[dst] & ~f.seen[dst]
+        hop = f.hop + 1
+        got, missed, _, _ = self._links(src[ok], dst[ok])
+        f.seen[got] = True
+        m = f.msg
+        if m.addressee < 0:
+            for r in got.tolist():
+                deliveries.append((r, m))
+                records.append(MessageRecord(m, r, hop, DELIVERED))
+            records.extend(MessageRecord(m, r, hop, DROPPED) for r in missed.tolist())
+        else:
+            if m.addressee in got:
+                deliveries.append((m.addressee, m))
+                records.append(MessageRecord(m, m.addressee, hop, DELIVERED))
+                return False  # consumed
+            if m.addressee in missed:
+                records.append(MessageRecord(m, m.addressee, hop, DROPPED))
+        if hop < self.hop_limit and len(got):
+            f.frontier, f.hop = got, hop
+            return True
+        return False
+
+    def _persist(self, f: _InFlight, indptr, indices, can_hear, deliveries, records) -> bool:
+        """Every holder below the hop limit offers it to the neighbours that lack it."""
+        holders = np.flatnonzero(f.seen & can_hear)
+        holders = holders[f.hops[holders] < self.hop_limit]
+        src, dst = _gather(indptr, indices, holders)
+        ok = can_hear[dst] & ~f.seen[dst]
+        got, missed, s_ok, d_ok = self._links(src[ok], dst[ok])
+        if len(got):
+            best = np.full(self.n, np.iinfo(np.int64).max)
+            np.minimum.at(best, d_ok, f.hops[s_ok] + 1)
+            f.hops[got] = best[got]
+            f.seen[got] = True
+        m = f.msg
+        if m.addressee >= 0:  # carried by whoever holds it until its addressee has it
+            if f.seen[m.addressee]:
+                deliveries.append((m.addressee, m))
+                records.append(MessageRecord(m, m.addressee, int(f.hops[m.addressee]), DELIVERED))
+                return False  # consumed
+            if m.addressee in missed:
+                records.append(MessageRecord(m, m.addressee, 0, DROPPED))
+            return True
+        for r in got.tolist():
+            deliveries.append((r, m))
+            records.append(MessageRecord(m, r, int(f.hops[r]), DELIVERED))
+        # a newcomer that missed it is offered it again next tick
+        records.extend(MessageRecord(m, r, 0, DROPPED) for r in missed.tolist())
+        return True

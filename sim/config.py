@@ -87,6 +87,10 @@ class SensorsCfg(_Section):
 
 
 class NavCfg(_Section):
+    mode: Literal["alg2", "field"]
+    field_range: Pos
+    field_repulsion: Pos
+    field_tangent: NonNeg
     reach: Pos
     turn_threshold: Pos
     k_heading: Pos
@@ -105,6 +109,8 @@ class EnergyCfg(_Section):
     margin: NonNeg
     reserve: NonNeg
     charge_time: NonNeg
+    per_radian: NonNeg
+    sensing: NonNeg
 
     @field_validator("level")
     @classmethod
@@ -113,9 +119,10 @@ class EnergyCfg(_Section):
 
 
 class CommCfg(_Section):
-    range: Pos
+    range: Pos | Literal["global"]  # "global": every robot hears every other one, in one hop
     hop_limit: Annotated[int, Field(ge=1, le=1000)]
     loss: Annotated[float, Field(ge=0, lt=1)]
+    persist: bool
 
 
 class TaskCfg(_Section):
@@ -128,7 +135,9 @@ class TaskCfg(_Section):
     transfer_range: Pos
     rendezvous_timeout: Pos
     far_threshold: Pos | None = None  # None: half the arena side
-    request_slack: NonNeg
+    confirm_timeout: Pos
+    standby: NonNeg
+    idle_recheck: Pos
 
     @field_validator("strategy")
     @classmethod
@@ -267,6 +276,12 @@ def energy_capacity(cfg: Config) -> float:
     """Full battery E for the config's energy level."""
     lvl = cfg.energy.level
     return emin(cfg) * ENERGY_LEVELS[lvl] if isinstance(lvl, str) else float(lvl)
+
+
+def comm_range(cfg: Config) -> float:
+    """The radio range in metres ("global": beyond the arena's diagonal)."""
+    r = cfg.comm.range
+    return math.sqrt(2.0) * cfg.arena.side + 1.0 if r == "global" else float(r)
 
 
 def timeout_seconds(cfg: Config) -> float:

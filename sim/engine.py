@@ -15,18 +15,29 @@ from typing import NamedTuple
 import numpy as np
 
 from swarmlog.sim import fsm, kernels
-from swarmlog.sim.cells import CellTable
+from swarmlog.sim.cells import CellTable, HomeSlots
 from swarmlog.sim.comm import Radio
-from swarmlog.sim.config import Config, energy_capacity, timeout_seconds
+from swarmlog.sim.config import Config, comm_range, energy_capacity, timeout_seconds
 from swarmlog.sim.fsm import Effects, FsmParams, Mem, Obs
 from swarmlog.sim.physics import Physics
 from swarmlog.sim.progress import ProgressMonitor, ticks_of
 from swarmlog.sim.robots import RobotArrays
 from swarmlog.sim.sensing import ProximitySensors
-from swarmlog.sim.types import Event, Message, MessageRecord, State, TickOutput, Transition
+from swarmlog.sim.types import (
+    Event,
+    Message,
+    MessageRecord,
+    Msg,
+    State,
+    TickOutput,
+    Transition,
+    lookup,
+)
 from swarmlog.sim.world import World, build_world
 
 N_STATES = len(State)
+_PERSIST_ADDRESSED = frozenset({Msg.AVAILABLE_RESPONSE, Msg.RELAY_ACCEPT, Msg.RELAY_CONFIRM,
+                                Msg.RELAY_DECLINE, Msg.RELAY_WITHDRAW, Msg.RELAY_RELEASE})
 _DISPATCH, _SENSE = int(State.DISPATCH), int(State.SENSE)
 _CHECKED = np.zeros(N_STATES, dtype=bool)
 _CHECKED[[s.value for s in fsm.MOVING_CHECKED]] = True
@@ -73,9 +84,11 @@ class Notes:
     giveup: bool = False  # give up the cell it is exploring
     handoff: str = ""  # "ok" / "failed" (gatherer), "in" (relayer)
     handoff_units: tuple[tuple[int, int], ...] = ()
+    make_way: tuple[float, float] | None = None  # parked: a stuck robot next to it is here
 
 
 _NO_NOTES = Notes()
+_NO_FIELD = np.zeros(0)
 
 
 @dataclass
@@ -96,11 +109,13 @@ def fsm_params(cfg: Config) -> FsmParams:
         sinks=tuple(tuple(p) for p in cfg.world.sinks), docks=tuple(tuple(p) for p in cfg.world.docks),
         xps=tuple(tuple(p) for p in cfg.world.exchange_points), strategy=int(cfg.task.strategy),
         far_threshold=float(cfg.task.far_threshold), area_radius=cfg.world.area_radius,
-        reach=cfg.nav.reach, term_reach=cfg.terminate.reach,
+        reach=cfg.nav.reach, term_reach=cfg.terminate.reach, side=float(cfg.arena.side),
+        keepout=cfg.robots.slot_keepout,
         timeout_ticks=ticks_of(timeout_seconds(cfg), dt), sense_ticks=ticks_of(cfg.task.sense_time, dt),
         transfer_ticks=ticks_of(cfg.task.transfer_time, dt), transfer_range=cfg.task.transfer_range,
         rendezvous_ticks=ticks_of(cfg.task.rendezvous_timeout, dt),
-        request_slack_ticks=ticks_of(cfg.task.request_slack, dt),
+        confirm_ticks=ticks_of(cfg.task.confirm_timeout, dt),
+        standby_ticks=ticks_of(cfg.task.standby, dt), idle_ticks=max(1, ticks_of(cfg.task.idle_recheck, dt)),
         charge_ticks=ticks_of(cfg.energy.charge_time, dt),
     )
 
@@ -115,6 +130,7 @@ class Simulation:
         self.world: World = build_world(cfg, rng_world)
         self.params = fsm_params(cfg)
         self.cells = CellTable(self.world)
+        self.home = HomeSlots(self.world.slots, cfg.robots.slot_spacing)
         self.n = n = cfg.robots.count
         self.dt = cfg.run.dt
         self.physics = Physics(self.world.slots, self.world.side, cfg.robots.radius, self.dt,
@@ -122,8 +138,9 @@ class Simulation:
         self.sensors = ProximitySensors(cfg.sensors.proximity_count, cfg.sensors.proximity_range,
                                         cfg.robots.radius, self.world.side,
                                         cfg.nav.front_half_angle)
-        self.radio = Radio(n, cfg.comm.range, cfg.comm.hop_limit, cfg.comm.loss, rng_comm,
+        self.radio = Radio(n, comm_range(cfg), cfg.comm.hop_limit, cfg.comm.loss, rng_comm,
                            self.world.side)
+        self.persist = cfg.comm.persist
         self.mems = [Mem(id=i, slot=(float(s[0]), float(s[1])), reach=cfg.nav.reach)
                      for i, s in enumerate(self.world.slots)]
         self.robots = RobotArrays.create(n, cfg.nav.reach)
@@ -143,6 +160,8 @@ class Simulation:
         self.end_tick = -1
         self.max_ticks = ticks_of(cfg.run.time_limit, self.dt)
         self._pos32_prev: np.ndarray | None = None
+        self._theta32_prev: np.ndarray | None = None
+        self.sense_cost = cfg.energy.sensing * self.dt  # per tick spent sensing
         self.counters = Counters(distance=np.zeros(n), state_ticks=np.zeros((n, N_STATES), np.int64),
                                  deposits_by_robot=np.zeros((n, 2), np.int64),
                                  recharges=np.zeros(n, np.int64), min_battery=np.full(n, cap))
@@ -164,7 +183,7 @@ class Simulation:
         pos, theta = self.physics.read()
         pos32 = pos.astype(np.float32)
         self._apply_faults(tk)
-        self._odometry(pos32.astype(np.float64), tk)
+        self._odometry(pos32.astype(np.float64), theta.astype(np.float32).astype(np.float64), tk)
         inbox = self._radio(pos, tk)
         for i, o in self._observations(pos, inbox):
             mem, fx = fsm.decide(self.mems[i], o, self.params)
@@ -185,13 +204,17 @@ class Simulation:
         while not self.done:
             yield self.step()
 
-    def _odometry(self, p64: np.ndarray, tk: Tick) -> None:
-        """Distance moved and battery drained since the last tick; robots whose battery ran out die."""
+    def _odometry(self, p64: np.ndarray, th64: np.ndarray, tk: Tick) -> None:
+        """Distance moved, angle turned and battery drained since the last tick (from the poses
+        the log holds); robots whose battery ran out die."""
         first = self._pos32_prev is None
         c = self.counters
-        empty = kernels.odometry(p64, p64 if first else self._pos32_prev, self.battery, self.alive,
-                                 self.drain, self.params.lam, c.distance, c.min_battery, first)
-        self._pos32_prev = p64
+        empty = kernels.odometry(p64, p64 if first else self._pos32_prev, th64,
+                                 th64 if first else self._theta32_prev, self.robots.state == _SENSE,
+                                 self.battery, self.alive, self.drain, self.params.lam,
+                                 self.cfg.energy.per_radian, self.sense_cost, c.distance,
+                                 c.min_battery, first)
+        self._pos32_prev, self._theta32_prev = p64, th64
         if not empty:
             return
         for i in np.flatnonzero(self.alive & (self.battery <= 0.0)).tolist():
@@ -207,7 +230,7 @@ class Simulation:
         """One hop for every message in flight; returns each robot's deliveries."""
         inbox: dict[int, list[Message]] = {}
         if self.radio.active:
-            deliveries, recs = self.radio.step(pos, self.can_hear & self.alive)
+            deliveries, recs = self.radio.step(pos, self.can_hear & self.alive, tk.t)
             tk.messages.extend(recs)
             for r, m in deliveries:
                 inbox.setdefault(r, []).append(m)
@@ -239,11 +262,11 @@ class Simulation:
                 continue
             note = self.notes.pop(i, _NO_NOTES)
             yield i, Obs(tick=t, x=float(pos[i, 0]), y=float(pos[i, 1]),
-                         battery=float(self.battery[i]), cells=self.cells,
+                         battery=float(self.battery[i]), cells=self.cells, home=self.home,
                          arrived=bool(arrived[i]) or note.arrived, battery_low=bool(low[i]),
                          inbox=tuple(inbox.get(i, ())), partner_dist=pd.get(i, math.inf),
                          handoff=note.handoff, handoff_units=note.handoff_units,
-                         stuck_giveup=note.giveup)
+                         stuck_giveup=note.giveup, make_way=note.make_way)
 
     # ---------------------------------------------------------------- effects
     def _note(self, i: int) -> Notes:
@@ -270,13 +293,28 @@ class Simulation:
             tk.events.append(Event("recharge", i, (("battery_before", float(self.battery[i])),)))
             self.battery[i] = self.params.capacity
             self.counters.recharges[i] += 1
+        if fx.retire:
+            self.radio.retire(i, Msg.RELAY_REQUEST)
         for type_, addressee, payload in fx.send:
             tk.messages.append(self.radio.send(type_, i, addressee, t, payload,
-                                               transmit=bool(self.can_hear[i])))
+                                               transmit=bool(self.can_hear[i]),
+                                               until=self._persist_until(type_, payload, t)))
             self.counters.messages_sent += 1
         self._commit(i, mem)
         if fx.handoff >= 0:
             self._hand_over(i, fx.handoff, pos, tk)
+
+    def _persist_until(self, type_: Msg, payload: tuple, t: int) -> int:
+        """With comm.persist, relay-protocol messages stay in the swarm (virtual stigmergy): an
+        open request until its slot closes, an addressed one until its addressee has it or the
+        confirmation window has passed. -1: an ordinary message."""
+        if not self.persist:
+            return -1
+        if type_ == Msg.RELAY_REQUEST:
+            return int(lookup(payload, "closes", -1))
+        if type_ in _PERSIST_ADDRESSED:
+            return t + self.params.confirm_ticks
+        return -1
 
     def _cell_effects(self, i: int, fx: Effects, tk: Tick) -> None:
         cells = self.cells
@@ -292,6 +330,10 @@ class Simulation:
         if fx.take_blob >= 0:
             cells.take_blob(fx.take_blob)
             self.counters.units_sensed += 1
+        if fx.home_release >= 0:
+            self.home.release(fx.home_release)
+        if fx.home_claim >= 0:
+            self.home.claim(fx.home_claim)
 
     def _commit(self, i: int, mem: Mem) -> None:
         """Store robot i's new memory; its arrays follow from it. A new goal or state restarts
@@ -337,15 +379,22 @@ class Simulation:
         nav, r, m = self.cfg.nav, self.robots, self.monitor
         prox = self.sensors.sense(pos, theta)
         sensing = r.state == _SENSE
+        field = _NO_FIELD
+        if nav.mode == "field":
+            field, _ = kernels.field_headings(pos, r.goal, r.has_goal, self.cfg.robots.radius,
+                                              nav.field_range, self.world.side,
+                                              nav.field_repulsion, nav.field_tangent)
         dgoal = kernels.control(
             pos, theta, r.goal, r.has_goal, self.alive, m.escape_until, m.escape_heading,
-            sensing, prox.front, prox.angle_sum, tk.t, self.dt, self.vmax, self.w_turn,
+            sensing, prox.front, prox.angle_sum, field, m.blocked_turn, tk.t, self.dt, self.vmax, self.w_turn,
             self.cfg.robots.wheel_base, nav.turn_threshold, nav.k_heading, self.physics.velocities)
         v = m.check(tk.t, pos, dgoal, prox, r, self.alive)
         for i in v.arrived:
             self._note(i).arrived = True
         for i in v.giveup:
             self._note(i).giveup = True
+        for j, where in v.make_way:
+            self._note(j).make_way = where
         tk.events.extend(v.events)
         self.counters.stuck += len(v.events)
         self.physics.apply_velocities()

@@ -151,12 +151,77 @@ def wake_scan(pos, goal, has_goal, alive, reach, tail, battery, checked, state, 
 
 
 @njit(cache=True)
-def control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sensing, front,
-            angle_sum, t, dt, vmax, w_turn, wheel_base, turn_threshold, k_heading, vel):
-    """Wheel commands: turn in place on a large heading error, else drive with proportional
-    steering; thesis Alg. 2 overrides when an obstacle is ahead; wheels saturate at vmax.
-    Writes body velocities (vx, vy, w) into `vel` (N(+1), 3); returns the distance to goal."""
+def field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan):
+    """Nav mode `field`: the heading of each robot's potential field. The goal attracts with
+    unit strength; every robot within `field_range` (centre to centre) repels, from 0 at the
+    edge of the range to `k_rep` at contact, with a tangential share `k_tan` that turns it to
+    pass on the right (both robots of a head-on pair veer to their right); walls repel within
+    the same range. Returns (headings, strength of the repulsion), both (N,)."""
     n = pos.shape[0]
+    fx = np.zeros(n)
+    fy = np.zeros(n)
+    rep = np.zeros(n)
+    contact = 2 * radius
+    span = max(field_range - contact, 1e-9)
+    if n > 1:
+        ncell, cx, cy, counts, order = cell_list(pos, side, field_range)
+        cells = np.empty(9, np.int64)
+        for i in range(n):
+            for q in range(_block(cx[i], cy[i], ncell, cells)):
+                c = cells[q]
+                for k in range(counts[c], counts[c + 1]):
+                    j = order[k]
+                    if j <= i:
+                        continue
+                    dx = pos[i, 0] - pos[j, 0]
+                    dy = pos[i, 1] - pos[j, 1]
+                    d = math.hypot(dx, dy)
+                    if d >= field_range or d == 0.0:
+                        continue
+                    s = k_rep * min(1.0, (field_range - d) / span)
+                    ux, uy = dx / d, dy / d  # from j to i
+                    # i is pushed along u and turned to its right (-uy, ux); j the mirror image
+                    fx[i] += s * (ux - k_tan * uy)
+                    fy[i] += s * (uy + k_tan * ux)
+                    fx[j] += s * (-ux + k_tan * uy)
+                    fy[j] += s * (-uy - k_tan * ux)
+                    rep[i] += s
+                    rep[j] += s
+    heading = np.zeros(n)
+    wall = radius + 0.01
+    for i in range(n):
+        x, y = pos[i, 0], pos[i, 1]
+        for dist_w, wx, wy in ((x - wall, 1.0, 0.0), (side - wall - x, -1.0, 0.0),
+                               (y - wall, 0.0, 1.0), (side - wall - y, 0.0, -1.0)):
+            if dist_w < field_range - contact:
+                s = k_rep * (field_range - contact - dist_w) / span
+                fx[i] += s * wx
+                fy[i] += s * wy
+        if has_goal[i]:
+            gx = goal[i, 0] - x
+            gy = goal[i, 1] - y
+            g = math.hypot(gx, gy)
+            if g > 0.0:
+                fx[i] += gx / g
+                fy[i] += gy / g
+        heading[i] = math.atan2(fy[i], fx[i])
+    return heading, rep
+
+
+@njit(cache=True)
+def control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sensing, front,
+            angle_sum, field, blocked_turn, t, dt, vmax, w_turn, wheel_base, turn_threshold,
+            k_heading, vel):
+    """Wheel commands: turn in place on a large heading error, else drive with proportional
+    steering; wheels saturate at vmax. The heading aimed at is the goal's, or (nav mode
+    `field`, `field` holding the headings) the potential field's. Thesis Alg. 2 overrides when
+    an obstacle is ahead: stop and rotate away from it (mode `alg2`: by the sign of the summed
+    sensor angles; mode `field`: towards the field's heading), but by at most one full turn
+    while it stays blocked (`blocked_turn`, radians, kept per robot): a robot boxed in waits
+    for the stuck detector's escape instead of spinning its battery away. Writes body
+    velocities (vx, vy, w) into `vel` (N(+1), 3); returns the distance to goal."""
+    n = pos.shape[0]
+    use_field = field.shape[0] == n
     v = np.zeros(n)
     w = np.zeros(n)
     dgoal = np.zeros(n)
@@ -172,7 +237,12 @@ def control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sen
         d = math.hypot(dx, dy)
         dgoal[i] = d
         escaping = escape_until[i] > t
-        desired = escape_heading[i] if escaping else math.atan2(dy, dx)
+        if escaping:
+            desired = escape_heading[i]
+        elif use_field:
+            desired = field[i]
+        else:
+            desired = math.atan2(dy, dx)
         err = (desired - theta[i] + math.pi) % (2 * math.pi) - math.pi
         if abs(err) > turn_threshold:
             vi = 0.0
@@ -182,7 +252,15 @@ def control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sen
             wi = min(max(k_heading * err, -w_turn), w_turn)
         if front[i]:
             vi = 0.0
-            wi = -w_turn if angle_sum[i] > 0 else w_turn
+            if use_field and not escaping:
+                wi = w_turn if err > 0 else -w_turn
+            else:
+                wi = -w_turn if angle_sum[i] > 0 else w_turn
+            if blocked_turn[i] >= 2 * math.pi:
+                wi = 0.0
+            blocked_turn[i] += abs(wi) * dt
+        else:
+            blocked_turn[i] = 0.0
         v[i] = vi
         w[i] = wi
     for i in range(n):
@@ -198,16 +276,25 @@ def control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sen
 
 
 @njit(cache=True)
-def odometry(p64, prev, battery, alive, drain, lam, distance, min_battery, first):
-    """Distance moved since the last tick (from the logged float32 poses) and battery drain.
-    Updates the arrays in place; returns how many batteries hit 0."""
+def odometry(p64, prev, th, prev_th, sensing, battery, alive, drain, lam, per_radian,
+             sense_cost, distance, min_battery, first):
+    """Distance moved and angle turned since the last tick (from the logged float32 poses) and
+    the battery drain: lam per metre, per_radian per radian turned, sense_cost per tick spent
+    sensing (`sensing` marks the robots that were). Updates the arrays in place; returns how
+    many batteries hit 0."""
     n = p64.shape[0]
     empty = 0
     for i in range(n):
         d = 0.0 if first else math.hypot(p64[i, 0] - prev[i, 0], p64[i, 1] - prev[i, 1])
         distance[i] += d
         if alive[i]:
-            battery[i] -= lam * d * drain[i]
+            used = lam * d
+            if not first and per_radian > 0.0:
+                turn = (th[i] - prev_th[i] + math.pi) % (2 * math.pi) - math.pi
+                used += per_radian * abs(turn)
+            if sensing[i]:
+                used += sense_cost
+            battery[i] -= used * drain[i]
             if battery[i] <= 0.0:
                 empty += 1
         if battery[i] < min_battery[i]:

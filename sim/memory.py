@@ -28,12 +28,16 @@ class FsmParams:
     area_radius: float
     reach: float
     term_reach: float
+    side: float  # arena side (m)
+    keepout: float  # m from a sink or dock inside which nobody parks
     timeout_ticks: int
     sense_ticks: int
     transfer_ticks: int
     transfer_range: float
     rendezvous_ticks: int
-    request_slack_ticks: int
+    confirm_ticks: int  # a chosen relayer's confirmation must arrive within this
+    standby_ticks: int  # after the slot closes, how long applicants wait to be chosen
+    idle_ticks: int  # an idle robot with nothing to do looks again this often
     charge_ticks: int
 
 
@@ -43,15 +47,27 @@ class CellQuery(Protocol):
     def nearest(self, x: float, y: float, exclude: int = -1) -> int: ...
     def centre(self, cell: int) -> Point: ...
     def free_count(self) -> int: ...
+    def all_visited(self) -> bool: ...
+    def unvisited(self) -> int: ...
     def blob_at(self, cell: int) -> int: ...
+
+
+class HomeQuery(Protocol):
+    """Read-only view of the home slots where robots park (sim/cells.py HomeSlots)."""
+
+    def choose(self) -> int: ...
+    def position(self, slot: int) -> Point: ...
 
 
 @dataclass(frozen=True)
 class Request:
+    """A relay request as a robot heard it."""
+
     id: int
     gatherer: int
     xp: int
-    expires: int
+    closes: int  # tick its recruitment slot closes: volunteers apply before it
+    expires: int  # tick after which its applicants stop waiting to be chosen
 
 
 @dataclass(frozen=True)
@@ -66,8 +82,9 @@ class Mem:
     """A robot's own memory. Everything the FSM knows between ticks."""
 
     id: int
-    slot: Point
+    slot: Point  # its home slot (the start slot, then the one it parks at)
     state: State = State.DISPATCH
+    home: int = -1  # the home slot it has taken to park at, -1 none
     goal: Point | None = None
     reach: float = 0.2
     tail: float = 0.0  # distance from the goal on to a dock, for the battery check
@@ -82,10 +99,10 @@ class Mem:
     xp: int = -1
     request: int = -1
     requests_made: int = 0
-    applicants: tuple[Applicant, ...] = ()
+    applicants: tuple[Applicant, ...] = ()  # a recruiting gatherer's applicants not yet tried
     partner: int = -1
-    heard: tuple[Request, ...] = ()
-    answered: tuple[int, ...] = ()
+    heard: tuple[Request, ...] = ()  # relay requests heard and still open
+    answered: tuple[int, ...] = ()  # ids of the requests this robot applied to
 
 
 @dataclass(frozen=True)
@@ -95,6 +112,7 @@ class Obs:
     y: float
     battery: float
     cells: CellQuery
+    home: HomeQuery | None = None
     arrived: bool = False
     battery_low: bool = False
     inbox: tuple[Message, ...] = ()
@@ -102,6 +120,7 @@ class Obs:
     handoff: str = ""  # "ok" / "failed" (gatherer), "in" (relayer)
     handoff_units: tuple[tuple[int, int], ...] = ()  # with "in": what the world moved to us
     stuck_giveup: bool = False
+    make_way: Point | None = None  # parked: step aside for the stuck robot standing here
 
 
 @dataclass
@@ -117,6 +136,9 @@ class Effects:
     deposit_role: str = ""
     recharge: bool = False
     handoff: int = -1
+    retire: bool = False  # the robot's own relay request is served or given up: stop spreading it
+    home_claim: int = -1  # take this home slot to park at
+    home_release: int = -1  # give this home slot back
     events: list[Event] = field(default_factory=list)
     transitions: list[tuple[State, State, str]] = field(default_factory=list)
 

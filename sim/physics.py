@@ -8,6 +8,11 @@ import numpy as np
 import pymunk
 import pymunk.batch as batch
 
+# pymunk's defaults are for pixel-sized worlds: it lets shapes overlap by 0.1 units before it
+# pushes them apart, which here is more than a robot's radius (robots driven into a wall went
+# through it, and through each other). 1 mm of slop, and overlaps removed within a few steps.
+COLLISION_SLOP = 0.001  # m
+COLLISION_BIAS = 1e-9  # fraction of an overlap left after one second
 _GET = batch.BodyFields.POSITION | batch.BodyFields.ANGLE
 _SET = batch.BodyFields.VELOCITY | batch.BodyFields.ANGULAR_VELOCITY
 
@@ -27,6 +32,8 @@ class Physics:
         self.substeps = substeps
         space = pymunk.Space(threaded=False)
         space.gravity = (0.0, 0.0)
+        space.collision_slop = COLLISION_SLOP
+        space.collision_bias = COLLISION_BIAS
         wall_r = 0.01
         corners = [(0, 0), (side, 0), (side, side), (0, side)]
         for a, b in zip(corners, corners[1:] + corners[:1], strict=True):

@@ -20,6 +20,9 @@ from swarmlog.sim.sensing import Proximity
 from swarmlog.sim.types import Event, State
 
 _TERMINATE, _EXPLORE = int(State.TERMINATE), int(State.EXPLORE)
+_AT_STATION = np.zeros(len(State), bool)
+_AT_STATION[[int(State.DEPOSIT), int(State.RELAY), int(State.RECHARGE)]] = True
+MAKE_WAY_RADIUS = 0.45  # m centre to centre: parked robots this close to a stuck one move
 
 
 def ticks_of(seconds: float, dt: float) -> int:
@@ -33,6 +36,7 @@ class Verdicts:
     arrived: list[int]  # counts as having reached its goal (parked, crowded area, near a cell)
     giveup: list[int]  # gives up the cell it was exploring
     events: list[Event]
+    make_way: list[tuple[int, tuple[float, float]]]  # parked robot, where the one it blocks is
 
 
 class ProgressMonitor:
@@ -56,6 +60,7 @@ class ProgressMonitor:
         self.stuck_count = np.zeros(n, np.int64)
         self.escape_until = np.full(n, -1, np.int64)
         self.escape_heading = np.zeros(n)
+        self.blocked_turn = np.zeros(n)  # rad turned while blocked ahead (control kernel)
         self.term_since = np.zeros(n, np.int64)  # tick of the last real progress home
         self.home_best = np.full(n, np.inf)  # not reset by escapes, unlike best_d
 
@@ -66,6 +71,7 @@ class ProgressMonitor:
         self.home_best[i] = np.inf
         self.stuck_count[i] = 0
         self.escape_until[i] = -1
+        self.blocked_turn[i] = 0.0
 
     def _clear_of_stations(self, pos: np.ndarray) -> np.ndarray:
         """For the given positions (k, 2): farther than the keepout from every sink and dock."""
@@ -80,15 +86,29 @@ class ProgressMonitor:
             r.has_goal, alive, self.escape_until, r.state, _TERMINATE, dgoal, self.best_d,
             self.best_tick, self.home_best, self.term_since, t, self.progress, self.window,
             self.fallback_ticks, self.park_anywhere_ticks, self.fallback_radius)
-        out = Verdicts([], [], [])
+        out = Verdicts([], [], [], [])
+        # at a sink or dock whose crowd blocks the way: served from the crowd's edge (queueing)
+        at_station = _AT_STATION[r.state] & r.has_goal & alive & prox.front
+        crowded = at_station & (dgoal <= 2 * self.area) & (r.reach >= self.area)
+        out.arrived.extend(np.flatnonzero(crowded).tolist())
         if term.any():  # never park where others must get through: sinks and docks
             cand = np.flatnonzero(term)
             term[cand] = self._clear_of_stations(pos[cand])
             out.arrived.extend(np.flatnonzero(term).tolist())
             stuck &= ~term  # parking, not stuck; but one that may not park here is stuck
-        for i in np.flatnonzero(stuck).tolist():
+        for i in np.flatnonzero(stuck & ~crowded).tolist():
             self._escape(i, t, dgoal[i], prox, r, out)
+            self._make_way(i, pos, r, out)
         return out
+
+    def _make_way(self, i: int, pos: np.ndarray, r: RobotArrays, out: Verdicts) -> None:
+        """Parked robots next to a stuck one step aside for it (then go back to park)."""
+        parked = np.flatnonzero(r.parked)
+        if not len(parked):
+            return
+        d = np.hypot(pos[parked, 0] - pos[i, 0], pos[parked, 1] - pos[i, 1])
+        for j in parked[d <= MAKE_WAY_RADIUS].tolist():
+            out.make_way.append((j, (float(pos[i, 0]), float(pos[i, 1]))))
 
     def _escape(self, i: int, t: int, d: float, prox: Proximity, r: RobotArrays,
                 out: Verdicts) -> None:
@@ -97,6 +117,7 @@ class ProgressMonitor:
         base = float(prox.away[i]) if prox.in_collision[i] else float(self.rng.uniform(-math.pi, math.pi))
         self.escape_heading[i] = base + jitter
         self.escape_until[i] = t + self.escape_ticks
+        self.blocked_turn[i] = 0.0  # the escape may turn again
         self.best_tick[i] = t + self.escape_ticks
         self.best_d[i] = np.inf
         giveup = self.stuck_count[i] >= self.give_up

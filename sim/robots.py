@@ -66,14 +66,17 @@ class RobotArrays:
         """A relayer near its gatherer closes in on it rather than on the exchange point."""
         if self.followers == 0:
             return
-        f = np.flatnonzero((self.follow >= 0) & self.has_goal)
+        f = np.flatnonzero(self.follow >= 0)
         q = self.follow[f]
         near = np.hypot(pos[q, 0] - pos[f, 0], pos[q, 1] - pos[f, 1]) < FOLLOW_RADIUS
         for i, j, close in zip(f.tolist(), q.tolist(), near.tolist(), strict=True):
             m = mems[i]
-            if close:
+            if close:  # also a follower already waiting at the exchange point
                 self.goal[i] = pos[j]
                 self.reach[i] = 2 * radius + FOLLOW_GAP
+                self.has_goal[i] = True
             elif m.goal is not None:
                 self.goal[i] = m.goal
                 self.reach[i] = m.reach
+            else:
+                self.has_goal[i] = False

@@ -31,6 +31,8 @@ class Msg(IntEnum):
     RELAY_DECLINE = 4
     DATA_TRANSFER = 5
     TRANSFER_ACK = 6
+    RELAY_CONFIRM = 7  # the chosen relayer acknowledges the accept
+    RELAY_WITHDRAW = 8  # an applicant that committed elsewhere withdraws its application
 
 
 STATE_NAMES = tuple(s.name.lower() for s in State)
@@ -40,7 +42,7 @@ MSG_NAMES = tuple(m.name.lower() for m in Msg)
 EVENT_KINDS = (
     "cell_claimed", "cell_released", "cell_visited", "blob_sensed", "data_transferred",
     "handoff_failed", "deposit", "recharge", "robot_dead", "data_lost", "stuck",
-    "energy_insufficient", "fault", "run_end",
+    "energy_insufficient", "fault", "run_end", "parked_low_battery",
 )
 
 # message delivery status

@@ -24,18 +24,20 @@ from swarmlog.sim.types import Message, Msg, State
 P = FsmParams(
     capacity=84.85, lam=1.0, margin=0.2, reserve=1.0, buffer_capacity=1,
     sinks=((6.5, 0.5),), docks=((8.5, 0.5),), xps=((2.5, 7.5), (7.5, 7.5), (12.5, 7.5)),
-    strategy=1, far_threshold=7.5, area_radius=0.5, reach=0.2, term_reach=0.2,
+    strategy=1, far_threshold=7.5, area_radius=0.5, reach=0.2, term_reach=0.2, side=15.0,
+    keepout=0.8,
     timeout_ticks=100, sense_ticks=20, transfer_ticks=10, transfer_range=0.5,
-    rendezvous_ticks=1200, request_slack_ticks=20, charge_ticks=0,
+    rendezvous_ticks=1200, confirm_ticks=20, standby_ticks=100, idle_ticks=10, charge_ticks=0,
 )
 
 
 class Cells:
     """A stand-in for the shared table: a list of free cells with centres."""
 
-    def __init__(self, free=((112, (7.5, 7.5)),), blobs=None):
+    def __init__(self, free=((112, (7.5, 7.5)),), blobs=None, all_visited=None):
         self.free = dict(free)
         self.blobs = blobs or {}
+        self.visited_all = not self.free if all_visited is None else all_visited
 
     def nearest(self, x, y, exclude=-1):
         cand = [(math.hypot(cx - x, cy - y), c) for c, (cx, cy) in self.free.items() if c != exclude]
@@ -46,6 +48,12 @@ class Cells:
 
     def free_count(self):
         return len(self.free)
+
+    def all_visited(self):
+        return self.visited_all
+
+    def unvisited(self):
+        return 0 if self.visited_all else 1 + len(self.free)
 
     def blob_at(self, cell):
         return self.blobs.get(cell, -1)
@@ -75,8 +83,11 @@ FULL = ((1, 200),)
      obs(x=7.0, y=11.0, battery=12.0), State.RECHARGE),
     ("full, far, battery low for anything", mem(buffer=FULL), obs(x=7.0, y=14.0, battery=5.0), State.RECHARGE),
     ("holding data, no cells left", mem(buffer=FULL), obs(cells=Cells(free=())), State.DEPOSIT),
-    ("empty buffer, open request heard", mem(heard=(Request(7, 1, 1, 500),)), obs(), State.AVAILABLE),
-    ("request heard but expired", mem(heard=(Request(7, 1, 1, 5),)), obs(tick=10), State.EXPLORE),
+    ("empty buffer, open request heard", mem(heard=(Request(7, 1, 1, 400, 500),)), obs(), State.AVAILABLE),
+    ("request heard but expired", mem(heard=(Request(7, 1, 1, 5, 5),)), obs(tick=10), State.EXPLORE),
+    ("request heard, its slot closed", mem(heard=(Request(7, 1, 1, 5, 500),)), obs(tick=10), State.EXPLORE),
+    ("no free cell but cells still unvisited: idle", mem(), obs(cells=Cells(free=(), all_visited=False)),
+     State.AVAILABLE),
     ("cells remain", mem(), obs(), State.EXPLORE),
     ("nothing left", mem(), obs(cells=Cells(free=())), State.TERMINATE),
 ])
@@ -126,81 +137,154 @@ def test_sense_without_blob_takes_no_time():
     assert out.buffer == ()
 
 
-@pytest.mark.parametrize("strategy, expect", [(0, 5), (1, 9)])
-def test_relayer_choice_by_strategy(strategy, expect):
+APPS = (Applicant(5, 80.0, 4.0), Applicant(9, 60.0, 1.0), Applicant(2, 70.0, 2.0))
+
+
+def recruiting(**kw):
+    """A gatherer in its recruitment slot (request 3_000_000, closes at 100, standby to 200)."""
+    base = dict(buffer=FULL, xp=1, request=3_000_000, applicants=APPS, wake=100, deadline=200)
+    return mem(State.RECRUIT, **(base | kw))
+
+
+def sends(fx, type_):
+    return [s[1] for s in fx.send if s[0] == type_]
+
+
+@pytest.mark.parametrize("strategy, expect, rest", [(0, 5, [2, 9]), (1, 9, [2, 5])])
+def test_relayer_choice_by_strategy_then_confirmation(strategy, expect, rest):
     p = replace(P, strategy=strategy)
-    apps = (Applicant(5, 80.0, 4.0), Applicant(9, 60.0, 1.0), Applicant(2, 70.0, 2.0))
-    m = mem(State.RECRUIT, buffer=FULL, xp=1, request=3_000_000, applicants=apps, wake=100,
-            goal=(7.5, 7.5))
-    out, fx = decide(m, obs(tick=100, x=7.0, y=11.0), p)
-    assert out.state == State.EXCHANGE and out.partner == expect
-    accepts = [s for s in fx.send if s[0] == Msg.RELAY_ACCEPT]
-    releases = sorted(s[1] for s in fx.send if s[0] == Msg.RELAY_RELEASE)
-    assert accepts == [(Msg.RELAY_ACCEPT, expect, (("request", 3_000_000), ("xp", 1)))]
-    assert releases == sorted(a.robot for a in apps if a.robot != expect)
+    out, fx = decide(recruiting(), obs(tick=100, x=7.0, y=11.0), p)
+    # the best applicant is accepted; the runners-up are not released yet: they are on standby
+    assert out.state == State.RECRUIT and out.phase == "confirm" and out.partner == expect
+    assert fx.send == [(Msg.RELAY_ACCEPT, expect, (("request", 3_000_000), ("xp", 1)))]
+    assert out.wake == 100 + P.confirm_ticks and out.goal is None  # recruits in place
+    conf = msg(Msg.RELAY_CONFIRM, expect, 3, request=3_000_000)
+    out2, fx2 = decide(out, obs(tick=105, x=7.0, y=11.0, inbox=(conf,)), p)
+    assert out2.state == State.EXCHANGE and out2.partner == expect and out2.goal == (7.5, 7.5)
+    assert sorted(sends(fx2, Msg.RELAY_RELEASE)) == rest and fx2.retire  # request closed
+    assert out2.deadline == 105 + P.rendezvous_ticks
 
 
 @pytest.mark.parametrize("strategy", [0, 1])
 def test_ties_go_to_the_lowest_id(strategy):
     p = replace(P, strategy=strategy)
     apps = (Applicant(8, 50.0, 2.0), Applicant(4, 50.0, 2.0))
-    m = mem(State.RECRUIT, buffer=FULL, xp=1, request=1, applicants=apps, wake=100)
-    out, _ = decide(m, obs(tick=100, x=7.0, y=11.0), p)
+    out, _ = decide(recruiting(applicants=apps), obs(tick=100, x=7.0, y=11.0), p)
     assert out.partner == 4
 
 
 def test_recruitment_timeout_without_applicants_deposits_itself():
-    m = mem(State.RECRUIT, buffer=FULL, xp=1, request=1, wake=100, goal=(7.5, 7.5))
+    m = recruiting(applicants=())
     assert decide(m, obs(tick=99, x=7.0, y=11.0), P)[0].state == State.RECRUIT
-    out, _ = decide(m, obs(tick=100, x=7.0, y=11.0), P)
-    assert out.state == State.DEPOSIT and out.goal == (6.5, 0.5)
+    out, fx = decide(m, obs(tick=100, x=7.0, y=11.0), P)
+    assert out.state == State.DEPOSIT and out.goal == (6.5, 0.5) and fx.retire
 
 
-def test_responses_are_collected_only_for_our_request():
-    m = mem(State.RECRUIT, buffer=FULL, xp=1, request=11, wake=100)
+def test_responses_are_collected_only_for_our_open_slot():
+    m = recruiting(applicants=(), request=11)
     good = msg(Msg.AVAILABLE_RESPONSE, 6, 3, request=11, energy=50.0, dist=2.0)
+    again = msg(Msg.AVAILABLE_RESPONSE, 6, 3, request=11, energy=49.0, dist=2.5)
     stale = msg(Msg.AVAILABLE_RESPONSE, 7, 3, request=10, energy=90.0, dist=1.0)
-    out, _ = decide(m, obs(tick=20, inbox=(good, stale)), P)
-    assert out.applicants == (Applicant(6, 50.0, 2.0),)
+    out, fx = decide(m, obs(tick=20, inbox=(good, again, stale)), P)
+    assert out.applicants == (Applicant(6, 49.0, 2.5),)  # one entry per robot, the latest
+    assert fx.send == [(Msg.RELAY_RELEASE, 7, (("request", 10),))]  # a stale applicant is freed
+    late = msg(Msg.AVAILABLE_RESPONSE, 8, 3, request=11, energy=50.0, dist=2.0)
+    _, fx2 = decide(replace(out, phase="confirm", partner=6, wake=130), obs(tick=110, inbox=(late,)), P)
+    assert fx2.send == [(Msg.RELAY_RELEASE, 8, (("request", 11),))]  # the slot has closed
 
 
-def test_decline_tries_the_next_applicant_then_deposits():
-    m = mem(State.EXCHANGE, buffer=FULL, xp=1, request=1, partner=5,
-            applicants=(Applicant(9, 40.0, 3.0),), deadline=2000, wake=2000)
-    out, fx = decide(m, obs(tick=30, inbox=(msg(Msg.RELAY_DECLINE, 5, 3, request=1),)), P)
-    assert out.state == State.EXCHANGE and out.partner == 9
-    assert fx.send == [(Msg.RELAY_ACCEPT, 9, (("request", 1), ("xp", 1)))]
-    out2, _ = decide(out, obs(tick=40, inbox=(msg(Msg.RELAY_DECLINE, 9, 3, request=1),)), P)
-    assert out2.state == State.DEPOSIT and out2.buffer == FULL
+def test_lost_accept_or_lost_confirmation_falls_back_to_the_next_standby_applicant():
+    out, _ = decide(recruiting(), obs(tick=100, x=7.0, y=11.0), P)  # accepts 9 (strategy 1)
+    assert out.partner == 9
+    # nothing comes back within confirm_timeout: the accept or the confirmation was lost
+    assert decide(out, obs(tick=100 + P.confirm_ticks - 1), P)[0].partner == 9
+    out2, fx2 = decide(out, obs(tick=100 + P.confirm_ticks), P)
+    assert fx2.send == [(Msg.RELAY_RELEASE, 9, (("request", 3_000_000),)),  # if 9 did commit
+                        (Msg.RELAY_ACCEPT, 2, (("request", 3_000_000), ("xp", 1)))]
+    assert out2.state == State.RECRUIT and out2.partner == 2 and out2.applicants == (APPS[0],)
 
 
-def test_available_accepts_the_first_accept_and_declines_later_ones():
-    m = mem(State.AVAILABLE, heard=(Request(1, 1, 0, 500), Request(2, 2, 2, 500)), answered=(1, 2))
+def test_decline_or_withdrawal_tries_the_next_applicant_then_deposits():
+    out, _ = decide(recruiting(), obs(tick=100, x=7.0, y=11.0), P)  # accepts 9
+    out, fx = decide(out, obs(tick=103, inbox=(msg(Msg.RELAY_DECLINE, 9, 3, request=3_000_000),)), P)
+    assert out.partner == 2 and sends(fx, Msg.RELAY_ACCEPT) == [2]
+    out, fx = decide(out, obs(tick=106, inbox=(msg(Msg.RELAY_WITHDRAW, 2, 3, request=3_000_000),)), P)
+    assert out.partner == 5 and sends(fx, Msg.RELAY_ACCEPT) == [5]
+    out, fx = decide(out, obs(tick=109, inbox=(msg(Msg.RELAY_DECLINE, 5, 3, request=3_000_000),)), P)
+    assert out.state == State.DEPOSIT and out.buffer == FULL and fx.retire
+
+
+def test_no_fallback_once_the_standby_has_ended():
+    out, _ = decide(recruiting(deadline=110), obs(tick=100, x=7.0, y=11.0), P)  # accepts 9
+    out2, fx2 = decide(out, obs(tick=120), P)  # confirm timeout after the standby window
+    assert out2.state == State.DEPOSIT
+    assert sorted(sends(fx2, Msg.RELAY_RELEASE)) == [2, 5, 9] and not sends(fx2, Msg.RELAY_ACCEPT)
+
+
+def test_withdrawn_applicant_is_not_chosen():
+    m = recruiting()
+    out, _ = decide(m, obs(tick=50, inbox=(msg(Msg.RELAY_WITHDRAW, 9, 3, request=3_000_000),)), P)
+    assert [a.robot for a in out.applicants] == [5, 2]
+    out2, _ = decide(out, obs(tick=100, x=7.0, y=11.0), P)
+    assert out2.partner == 2
+
+
+def _standby(**kw):
+    reqs = (Request(1, 1, 0, 100, 200), Request(2, 2, 2, 100, 200))
+    return mem(State.AVAILABLE, **({"heard": reqs, "answered": (1, 2), "wake": 10} | kw))
+
+
+def test_an_accepted_robot_confirms_withdraws_elsewhere_and_declines_later_accepts():
     acc1 = msg(Msg.RELAY_ACCEPT, 1, 3, request=1, xp=0)
     acc2 = msg(Msg.RELAY_ACCEPT, 2, 3, request=2, xp=2)
-    out, fx = decide(m, obs(tick=50, inbox=(acc1, acc2)), P)
+    out, fx = decide(_standby(), obs(tick=50, inbox=(acc1, acc2)), P)
     assert out.state == State.TO_EXCHANGE and out.partner == 1 and out.goal == (2.5, 7.5)
-    assert fx.send == [(Msg.RELAY_DECLINE, 2, (("request", 2),))]
-    assert out.deadline == 50 + P.rendezvous_ticks
+    assert fx.send == [(Msg.RELAY_CONFIRM, 1, (("request", 1),)),
+                       (Msg.RELAY_WITHDRAW, 2, (("request", 2),)),
+                       (Msg.RELAY_DECLINE, 2, (("request", 2),))]
+    assert out.deadline == 50 + P.rendezvous_ticks and out.heard == ()
+
+
+def test_a_runner_up_on_standby_takes_a_fallback_accept():
+    # its gatherer chose someone else first; nothing released it, so it is still available
+    m = _standby(heard=(Request(1, 1, 0, 100, 200),), answered=(1,))
+    out, _ = decide(m, obs(tick=150), P)  # woken by its timer inside the standby window
+    assert out.state == State.AVAILABLE and 150 < out.wake <= 200
+    out2, fx2 = decide(out, obs(tick=160, inbox=(msg(Msg.RELAY_ACCEPT, 1, 3, request=1, xp=0),)), P)
+    assert out2.state == State.TO_EXCHANGE and sends(fx2, Msg.RELAY_CONFIRM) == [1]
 
 
 def test_available_answers_with_energy_and_distance():
-    m = mem()
-    o = obs(x=7.5, y=5.5, inbox=(), battery=60.0)
-    m = replace(m, state=State.EXPLORE, goal=(7.5, 7.5), cell=112)
-    req = msg(Msg.RELAY_REQUEST, 1, -1, tick=0, request=1, xp=1)
+    m = replace(mem(), state=State.EXPLORE, goal=(7.5, 7.5), cell=112)
+    o = obs(x=7.5, y=5.5, battery=60.0)
+    req = msg(Msg.RELAY_REQUEST, 1, -1, tick=0, request=1, xp=1, closes=100, expires=200)
     out, fx = decide(m, replace(o, inbox=(req,)), P)
-    assert out.state == State.EXPLORE and out.heard[0].id == 1  # heard, but keeps exploring
-    out2 = dispatch(out, replace(o, tick=5), P, Fx(), "sensed")
-    assert out2.state == State.AVAILABLE
+    assert out.state == State.EXPLORE and out.heard == (Request(1, 1, 1, 100, 200),)
+    assert fx.send == []  # heard, but keeps exploring: it volunteers once its task is done
+    fx2 = Fx()
+    out2 = dispatch(out, replace(o, tick=5), P, fx2, "sensed")
+    assert out2.state == State.AVAILABLE and out2.answered == (1,)
+    assert fx2.send == [(Msg.AVAILABLE_RESPONSE, 1, (("request", 1), ("energy", 60.0), ("dist", 2.0)))]
 
 
-def test_available_goes_back_to_dispatch_when_requests_expire_or_are_released():
-    m = mem(State.AVAILABLE, heard=(Request(1, 1, 0, 120),), answered=(1,), wake=120)
+def test_available_goes_back_to_work_when_released_or_when_the_standby_ends():
+    m = _standby(heard=(Request(1, 1, 0, 100, 120),), answered=(1,))
     out, _ = decide(m, obs(tick=60, inbox=(msg(Msg.RELAY_RELEASE, 1, 3, request=1),)), P)
     assert out.state == State.EXPLORE
-    out2, _ = decide(m, obs(tick=120), P)
-    assert out2.state == State.EXPLORE
+    assert decide(m, obs(tick=119), P)[0].state == State.AVAILABLE
+    assert decide(m, obs(tick=120), P)[0].state == State.EXPLORE
+
+
+def test_an_idle_robot_waits_for_work_and_terminates_only_when_every_cell_is_visited():
+    fx = Fx()
+    idle = dispatch(mem(), obs(cells=Cells(free=(), all_visited=False)), P, fx, "t")
+    assert idle.state == State.AVAILABLE and idle.wake == P.idle_ticks and idle.goal is None
+    still, _ = decide(idle, obs(tick=10, cells=Cells(free=(), all_visited=False)), P)
+    assert still.state == State.AVAILABLE and still.wake == 20
+    back, _ = decide(still, obs(tick=20), P)  # a claim was released: a cell is free again
+    assert back.state == State.EXPLORE
+    done, _ = decide(still, obs(tick=20, cells=Cells(free=(), all_visited=True)), P)
+    assert done.state == State.TERMINATE
 
 
 def test_rendezvous_timeout():

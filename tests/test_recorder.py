@@ -29,7 +29,8 @@ from swarmlog.sim.types import STATE_NAMES, STATUS_NAMES, TickOutput
 
 SMALL = ["robots.count=8"]
 # a run that cannot end for a long while: every blob takes 5000 s to sense
-LONG = ["--set", "robots.count=30", "--set", "task.sense_time=5000", "--set", "run.time_limit=100000"]
+LONG = ["--set", "robots.count=30", "--set", "task.sense_time=5000", "--set", "run.time_limit=100000",
+        "--set", "energy.level=1000000.0"]  # sensing costs energy: a battery that outlasts it
 
 
 def sha(path: Path) -> str:

@@ -68,7 +68,8 @@ def check_invariants(sim, outs):
     assert set(deposited) | set(lost) <= set(sensed)
     if sim.outcome == "completed":
         assert sim.cells.all_visited(), "completed without covering every cell"
-        assert sorted(deposited) == sorted(int(c) for c in sim.world.blob_cells) == sensed
+        # every unit reached the sink, or was lost with a robot (and the log says so)
+        assert sorted(deposited + lost) == sorted(int(c) for c in sim.world.blob_cells) == sensed
         alive = sim.state != State.DEAD
         assert np.all(sim.state[alive] == State.TERMINATE)
 

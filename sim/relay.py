@@ -1,0 +1,336 @@
+"""The relay protocol between a gatherer and its relayer (thesis 3.3.2, 3.4.2), as FSM handlers.
+
+Gatherer: `recruit` (in place: broadcast `relay_request`, collect `available_response`s for the
+slot T) -> choose by strategy, `relay_accept` the best applicant and wait `confirm_timeout` for
+its `relay_confirm`; on a decline, a withdrawal or silence, accept the next applicant (the
+runners-up are still on standby) -> once confirmed, release the rest and drive to the exchange
+point (`exchange`) -> `data_transfer`, hand-off.
+
+Relayer: `available` (the thesis's idle state: answer every open request it can serve, wait) ->
+on an accept, confirm it, withdraw its other applications (`relay_withdraw`) and drive to the
+exchange point (`to_exchange`) -> receive the data, `relay` it to the sink. Applicants not
+chosen stay available until released or until the request's standby ends; a robot with nothing
+to do while cells remain unvisited also waits here.
+
+The dispatcher and the other states are sim/fsm.py's (referenced through the module, which
+imports this one).
+"""
+
+from __future__ import annotations
+
+from swarmlog.sim import fsm
+from swarmlog.sim.memory import (
+    Applicant,
+    Effects,
+    FsmParams,
+    Mem,
+    Obs,
+    Point,
+    Request,
+    dist,
+    nearest,
+    needed_energy,
+    replace,
+)
+from swarmlog.sim.types import Message, Msg, State
+
+RECRUITING, CONFIRMING = "", "confirm"  # the gatherer's phases in `recruit`
+
+
+# -- what a robot knows of the open requests ---------------------------------------------------
+def still_open(m: Mem, tick: int) -> tuple[Request, ...]:
+    return tuple(r for r in m.heard if r.expires > tick and r.gatherer != m.id)
+
+
+def _relay_trip(p: FsmParams, r: Request) -> tuple[Point, float]:
+    """The exchange point and the rest of a relay trip from it: to its sink, then a dock."""
+    xp = p.xps[r.xp]
+    sink = p.sinks[nearest(p.sinks, xp)[0]]
+    return xp, dist(xp, sink) + fsm.dock_tail(p, sink)
+
+
+def _servable(m: Mem, o: Obs, p: FsmParams) -> list[Request]:
+    """Requests still recruiting that this robot has the energy to relay for."""
+    out = []
+    for r in m.heard:
+        if r.closes > o.tick and r.gatherer != m.id:
+            xp, tail = _relay_trip(p, r)
+            if o.battery >= needed_energy(p, (o.x, o.y), xp, tail):
+                out.append(r)
+    return out
+
+
+def can_serve(m: Mem, o: Obs, p: FsmParams) -> bool:
+    return bool(_servable(m, o, p))
+
+
+def _standby(m: Mem, tick: int) -> list[Request]:
+    """Requests this robot applied to whose gatherer may still choose it."""
+    answered = set(m.answered)
+    return [r for r in m.heard if r.id in answered and r.expires > tick]
+
+
+# -- relayer side ------------------------------------------------------------------------------
+def _answer(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
+    answered = set(m.answered)
+    for r in _servable(m, o, p):
+        if r.id not in answered:
+            fx.send.append((Msg.AVAILABLE_RESPONSE, r.gatherer,
+                            (("request", r.id), ("energy", float(o.battery)),
+                             ("dist", dist((o.x, o.y), p.xps[r.xp])))))
+            answered.add(r.id)
+    return replace(m, answered=tuple(sorted(answered)))
+
+
+def _wait(m: Mem, o: Obs, p: FsmParams) -> Mem:
+    """Stay available: wake when the first standby ends, and at least every idle period."""
+    ends = [r.expires for r in _standby(m, o.tick)]
+    return replace(m, wake=min([o.tick + p.idle_ticks, *ends]))
+
+
+STATION_CLEARANCE = 2.5  # m: an idle robot does not wait closer than this to a sink or dock
+
+
+def _out_of_the_way(p: FsmParams, o: Obs) -> Point | None:
+    """Where an idle robot standing in a station's approach should wait instead: straight out
+    from the station (sinks and docks lie along a wall), or None where it stands is fine."""
+    stations = p.sinks + p.docks
+    k, d = nearest(stations, (o.x, o.y))
+    if d >= STATION_CLEARANCE:
+        return None
+    sx, sy = stations[k]
+    cx, cy = p.xps[nearest(p.xps, (sx, sy))[0]]  # towards the middle of the arena
+    dx, dy = cx - sx, cy - sy
+    n = max((dx * dx + dy * dy) ** 0.5, 1e-9)
+    return (sx + STATION_CLEARANCE * 1.2 * dx / n, sy + STATION_CLEARANCE * 1.2 * dy / n)
+
+
+def start_available(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
+    """Stop and wait (the thesis's idle state); but not in the approach to a sink or dock."""
+    m = fsm.enter(m, fx, State.AVAILABLE, cause, answered=())
+    away = _out_of_the_way(p, o)
+    if away is not None and fsm.energy_ok(m, o, p, fx, away, fsm.dock_tail(p, away)):
+        m = replace(m, goal=away, reach=p.area_radius, tail=fsm.dock_tail(p, away))
+    return _wait(_answer(m, o, p, fx), o, p)
+
+
+def available(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
+    """Stay while a gatherer may still choose us or a request can be served; else back to
+    work (a free cell), or on to terminate (every cell visited), or go on waiting."""
+    m = _answer(replace(m, heard=still_open(m, o.tick)), o, p, fx)
+    if o.arrived:
+        m = replace(m, goal=None)
+    if _standby(m, o.tick):
+        return _wait(m, o, p)
+    if o.cells.free_count() > 0 or o.cells.all_visited():
+        return fsm.dispatch(m, o, p, fx, "requests_expired" if m.answered else "work_appeared")
+    return _wait(m, o, p)
+
+
+def _on_accept(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
+    rid = int(msg.get("request"))
+    req = next((r for r in _standby(m, o.tick) if r.id == rid), None)
+    if m.state != State.AVAILABLE or req is None:
+        fx.send.append((Msg.RELAY_DECLINE, msg.sender, (("request", rid),)))
+        return m
+    fx.send.append((Msg.RELAY_CONFIRM, msg.sender, (("request", rid),)))
+    others = [r for r in _standby(m, o.tick) if r.id != rid]
+    for r in others:  # committed: the other gatherers must not count on us
+        fx.send.append((Msg.RELAY_WITHDRAW, r.gatherer, (("request", r.id),)))
+    gone = {rid} | {r.id for r in others}
+    xp, tail = _relay_trip(p, req)
+    return fsm.enter(m, fx, State.TO_EXCHANGE, "relay_accepted", goal=xp, reach=p.area_radius,
+                     tail=tail, follow=msg.sender, partner=msg.sender, xp=req.xp, request=rid,
+                     deadline=o.tick + p.rendezvous_ticks, wake=o.tick + p.rendezvous_ticks,
+                     heard=tuple(r for r in m.heard if r.id not in gone), answered=())
+
+
+def to_exchange(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
+    if o.handoff == "in":  # the world has moved the data into our buffer (fsm.hand_over)
+        fx.send.append((Msg.TRANSFER_ACK, m.partner, (("request", m.request),
+                                                      ("units", len(o.handoff_units)))))
+        m = replace(m, relayed=True, partner=-1)
+        return fsm.go_sink(m, o, p, fx, "data_received")
+    if o.arrived and m.phase == "":  # wait here, but close in on the gatherer when it comes near
+        m = replace(m, goal=None)
+    if m.phase == "receiving" and o.tick >= m.wake:
+        return fsm.dispatch(replace(m, partner=-1), o, p, fx, "transfer_timeout")
+    if o.tick >= m.deadline:
+        return fsm.dispatch(replace(m, partner=-1), o, p, fx, "rendezvous_timeout")
+    return m
+
+
+# -- gatherer side -----------------------------------------------------------------------------
+def start_recruit(m: Mem, o: Obs, p: FsmParams, fx: Effects, xi: int) -> Mem:
+    """Broadcast a request and open the recruitment slot, here: applicants answer a gatherer
+    that stays within their reach (docs/decisions.md, "Recruiting in place")."""
+    rid = m.id * 1_000_000 + m.requests_made
+    closes = o.tick + p.timeout_ticks
+    expires = closes + p.standby_ticks
+    fx.send.append((Msg.RELAY_REQUEST, -1, (("request", rid), ("xp", xi), ("closes", closes),
+                                             ("expires", expires))))
+    return fsm.enter(m, fx, State.RECRUIT, "far_and_full", goal=None, xp=xi, request=rid,
+                     requests_made=m.requests_made + 1, applicants=(), partner=-1,
+                     deadline=expires, wake=closes, phase=RECRUITING)
+
+
+def _choose(apps: tuple[Applicant, ...], strategy: int) -> tuple[Applicant, ...]:
+    """Applicants best first: max energy (0) or nearest the exchange point (1); ties lowest id."""
+    if strategy == 0:
+        return tuple(sorted(apps, key=lambda a: (-a.energy, a.robot)))
+    return tuple(sorted(apps, key=lambda a: (a.dist, a.robot)))
+
+
+def _release_all(m: Mem, fx: Effects, robots) -> None:
+    for r in robots:
+        fx.send.append((Msg.RELAY_RELEASE, r, (("request", m.request),)))
+
+
+def _next_applicant(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
+    """Accept the best applicant not yet tried, while they are still on standby; else carry
+    the data ourselves."""
+    if m.applicants and o.tick < m.deadline:
+        nxt, rest = m.applicants[0], m.applicants[1:]
+        fx.send.append((Msg.RELAY_ACCEPT, nxt.robot, (("request", m.request), ("xp", m.xp))))
+        return replace(m, phase=CONFIRMING, partner=nxt.robot, applicants=rest,
+                       wake=o.tick + p.confirm_ticks)
+    _release_all(m, fx, [a.robot for a in m.applicants])
+    fx.retire = True
+    return fsm.go_sink(replace(m, applicants=(), partner=-1), o, p, fx, cause)
+
+
+def recruit(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
+    if m.phase == RECRUITING and o.tick >= m.wake:  # the slot closes
+        m = replace(m, applicants=_choose(m.applicants, p.strategy))
+        return _next_applicant(m, o, p, fx, "no_applicant")
+    if m.phase == CONFIRMING and o.tick >= m.wake:  # the chosen one never confirmed
+        _release_all(m, fx, [m.partner])  # in case it did commit and only its answer was lost
+        return _next_applicant(replace(m, partner=-1), o, p, fx, "no_relayer_confirmed")
+    return m
+
+
+def _on_confirm(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
+    if m.state != State.RECRUIT or m.phase != CONFIRMING or msg.sender != m.partner:
+        _release_all(m, fx, [msg.sender])  # a confirmation we no longer wait for
+        return m
+    _release_all(m, fx, [a.robot for a in m.applicants])
+    fx.retire = True
+    xp = p.xps[m.xp]
+    return fsm.enter(m, fx, State.EXCHANGE, "relayer_confirmed", goal=xp, reach=p.area_radius,
+                     tail=fsm.dock_tail(p, xp), applicants=(),
+                     deadline=o.tick + p.rendezvous_ticks, wake=o.tick + p.rendezvous_ticks)
+
+
+def exchange(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
+    if o.handoff == "ok":
+        return fsm.dispatch(replace(m, buffer=(), partner=-1), o, p, fx, "transferred")
+    if o.handoff == "failed":  # the partner was not (or no longer) ours
+        return fsm.go_sink(replace(m, partner=-1), o, p, fx, "handoff_failed")
+    if o.arrived:
+        m = replace(m, goal=None)
+    if m.phase == "" and o.partner_dist <= p.transfer_range:
+        fx.send.append((Msg.DATA_TRANSFER, m.partner,
+                        (("request", m.request), ("units", len(m.buffer)))))
+        return replace(m, phase="transfer", goal=None, wake=o.tick + p.transfer_ticks)
+    if m.phase == "transfer" and o.tick >= m.wake:
+        fx.handoff = m.partner
+        return replace(m, phase="handoff", wake=-1)
+    if m.phase == "" and o.tick >= m.deadline:
+        _release_all(m, fx, [m.partner])
+        return fsm.go_sink(replace(m, partner=-1), o, p, fx, "rendezvous_timeout")
+    return m
+
+
+# -- messages ----------------------------------------------------------------------------------
+def on_message(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
+    if msg.type == Msg.RELAY_REQUEST:
+        return _on_request(m, o, p, fx, msg)
+    if msg.addressee != m.id:
+        return m
+    handler = _ON_ADDRESSED.get(msg.type)
+    return m if handler is None else handler(m, o, p, fx, msg)
+
+
+def _on_request(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
+    rid = int(msg.get("request"))
+    if msg.sender == m.id or any(r.id == rid for r in m.heard):
+        return m
+    req = Request(rid, msg.sender, int(msg.get("xp")), int(msg.get("closes")),
+                  int(msg.get("expires")))
+    m = replace(m, heard=tuple(sorted(m.heard + (req,), key=lambda r: r.id)))
+    if m.state == State.AVAILABLE:
+        return _wait(_answer(m, o, p, fx), o, p)
+    if m.state == State.TERMINATE and m.phase == "parked" and not m.buffer and can_serve(m, o, p):
+        return fsm.dispatch(m, o, p, fx, "relay_request_heard")
+    return m
+
+
+def _on_response(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
+    rid = int(msg.get("request"))
+    if m.state == State.RECRUIT and rid == m.request and m.phase == RECRUITING:
+        app = Applicant(msg.sender, float(msg.get("energy")), float(msg.get("dist")))
+        rest = tuple(a for a in m.applicants if a.robot != msg.sender)
+        return replace(m, applicants=rest + (app,))
+    _release_all(replace(m, request=rid), fx, [msg.sender])  # too late: do not keep it waiting
+    return m
+
+
+def _on_decline(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
+    if m.state == State.RECRUIT and m.phase == CONFIRMING and msg.sender == m.partner:
+        return _next_applicant(replace(m, partner=-1), o, p, fx, "relay_declined")
+    return m
+
+
+def _on_withdraw(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
+    if m.state != State.RECRUIT or int(msg.get("request")) != m.request:
+        return m
+    m = replace(m, applicants=tuple(a for a in m.applicants if a.robot != msg.sender))
+    if m.phase == CONFIRMING and msg.sender == m.partner:
+        return _next_applicant(replace(m, partner=-1), o, p, fx, "relayer_withdrew")
+    return m
+
+
+def _on_release(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
+    rid = int(msg.get("request"))
+    m = replace(m, heard=tuple(r for r in m.heard if r.id != rid),
+                answered=tuple(a for a in m.answered if a != rid))
+    if m.state == State.AVAILABLE:
+        return available(m, o, p, fx)
+    if m.state == State.TO_EXCHANGE and msg.sender == m.partner and m.phase != "receiving":
+        return fsm.dispatch(replace(m, partner=-1), o, p, fx, "released")
+    if m.state == State.EXCHANGE and msg.sender == m.partner and m.phase != "handoff":
+        # the relayer gave up (battery): carry the data ourselves
+        return fsm.go_sink(replace(m, partner=-1), o, p, fx, "relayer_withdrew")
+    return m
+
+
+def _on_transfer(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
+    if m.state == State.TO_EXCHANGE and msg.sender == m.partner:
+        # wait for the hand-off, but not forever: the gatherer may have gone
+        return replace(m, phase="receiving", goal=None, follow=-1,
+                       wake=o.tick + 2 * p.transfer_ticks + 10)
+    return m
+
+
+_ON_ADDRESSED = {  # TRANSFER_ACK: the hand-off itself is done by the world, the ack is for the log
+    Msg.AVAILABLE_RESPONSE: _on_response,
+    Msg.RELAY_ACCEPT: _on_accept,
+    Msg.RELAY_CONFIRM: _on_confirm,
+    Msg.RELAY_DECLINE: _on_decline,
+    Msg.RELAY_WITHDRAW: _on_withdraw,
+    Msg.RELAY_RELEASE: _on_release,
+    Msg.DATA_TRANSFER: _on_transfer,
+}
+
+
+def abandon(m: Mem, fx: Effects) -> Mem:
+    """Leave the relay protocol (battery low): whoever counts on us is released."""
+    if m.state == State.RECRUIT:
+        _release_all(m, fx, [a.robot for a in m.applicants] + ([m.partner] if m.partner >= 0 else []))
+        fx.retire = True
+    elif m.state in (State.EXCHANGE, State.TO_EXCHANGE) and m.partner >= 0:
+        _release_all(m, fx, [m.partner])
+    elif m.state == State.AVAILABLE:
+        for r in _standby(m, -1):
+            fx.send.append((Msg.RELAY_WITHDRAW, r.gatherer, (("request", r.id),)))
+    return replace(m, partner=-1, applicants=(), answered=())

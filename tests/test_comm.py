@@ -1,0 +1,72 @@
+"""The radio: gossip with a hop limit, loss, and persistent messages (virtual stigmergy)."""
+
+import numpy as np
+
+from swarmlog.sim.comm import Radio
+from swarmlog.sim.types import DELIVERED, DROPPED, Msg
+
+
+def radio(n, loss=0.0, hop_limit=8, seed=0):
+    return Radio(n, 3.0, hop_limit, loss, np.random.default_rng(seed), side=30.0)
+
+
+def run(r, positions, ticks, start=1):
+    """Step the radio over a list of position arrays (one per tick, the last one repeated)."""
+    got = []
+    for k in range(ticks):
+        pos = positions[min(k, len(positions) - 1)]
+        deliveries, records = r.step(np.asarray(pos, float), np.ones(r.n, bool), start + k)
+        got += [(start + k, who, m.id) for who, m in deliveries]
+    return got
+
+
+FAR = [[1.0, 1.0], [20.0, 20.0]]
+NEAR = [[1.0, 1.0], [2.0, 1.0]]
+
+
+def test_an_ordinary_broadcast_never_reaches_a_robot_that_comes_into_range_later():
+    r = radio(2)
+    r.send(Msg.RELAY_REQUEST, 0, -1, 0, ())
+    assert run(r, [FAR, FAR, NEAR], 5) == []
+
+
+def test_a_persistent_request_reaches_a_newcomer_until_it_expires_or_is_retired():
+    r = radio(2)
+    r.send(Msg.RELAY_REQUEST, 0, -1, 0, (), until=10)
+    assert run(r, [FAR, FAR, NEAR], 5) == [(3, 1, 0)]  # heard as soon as it came into range
+    late = radio(2)
+    late.send(Msg.RELAY_REQUEST, 0, -1, 0, (), until=2)
+    assert run(late, [FAR, FAR, FAR, NEAR], 6) == []  # it came after the request expired
+    gone = radio(2)
+    gone.send(Msg.RELAY_REQUEST, 0, -1, 0, (), until=10)
+    run(gone, [FAR], 2)
+    gone.retire(0, Msg.RELAY_REQUEST)
+    assert run(gone, [NEAR], 3, start=3) == []
+
+
+def test_a_persistent_addressed_message_is_carried_to_its_addressee():
+    # 0 -> 2 with nobody in between; robot 1 passes by 0, then by 2
+    r = radio(3)
+    r.send(Msg.RELAY_ACCEPT, 0, 2, 0, (), until=20)
+    near0 = [[1.0, 1.0], [2.0, 1.0], [20.0, 20.0]]
+    near2 = [[1.0, 1.0], [19.0, 20.0], [20.0, 20.0]]
+    assert run(r, [near0, near0, near2], 5) == [(3, 2, 0)]
+    assert r.active == []  # consumed
+
+
+def test_persistent_messages_keep_the_hop_limit_and_loss():
+    line = [[1.0 + 2.5 * k, 1.0] for k in range(12)]  # neighbours only, 2.5 m apart
+    r = radio(12, hop_limit=4)
+    r.send(Msg.RELAY_REQUEST, 0, -1, 0, (), until=50)
+    got = {who for _, who, _ in run(r, [line], 20)}
+    assert got == {1, 2, 3, 4}
+    lossy = radio(2, loss=0.5, seed=3)
+    lossy.send(Msg.RELAY_REQUEST, 0, -1, 0, (), until=50)
+    status = []
+    for k in range(30):
+        _, recs = lossy.step(np.asarray(NEAR), np.ones(2, bool), k + 1)
+        status += [rec.status for rec in recs]
+        if DELIVERED in status:
+            break
+    assert status.count(DELIVERED) == 1 and status[-1] == DELIVERED
+    assert all(s == DROPPED for s in status[:-1])  # dropped deliveries are retried, and logged
