@@ -103,6 +103,17 @@ def compare(m: Measured, keys: list[str]) -> tuple[pl.DataFrame, pl.DataFrame]:
     return pl.DataFrame(rows), pl.DataFrame(tests)
 
 
+def funnel_plot(m: Measured, keys: list[str], out: Path, title: str = "relay funnel") -> list[Path]:
+    """The relay funnel of each group (metrics/funnel_plot.py), groups in level order."""
+    from swarmlog.metrics.funnel_plot import funnel_figure, funnel_table
+    runs = m.runs.with_columns(_group_label(m.runs, keys))
+    order = sorted(runs["group"].unique().to_list(), key=_sort_key)
+    runs = runs.sort(pl.col("group").replace_strict(order, list(range(len(order)))))
+    table = funnel_table(runs, runs["group"])
+    return funnel_figure(table, out / "relay_funnel", title,
+                         "Pooled over each group's runs: every request counts once.")
+
+
 def box_plots(m: Measured, keys: list[str], out: Path,
               metrics: tuple[str, ...] | None = None) -> list[Path]:
     """One box plot per metric, one box per group (PNG and SVG), like the thesis's figures."""

@@ -26,7 +26,9 @@ FUNNEL_RUN = ("requests_sent", "request_reach", "applicants_per_request", "reque
               "selections", "accepts_delivered", "accepts_acknowledged", "handoffs",
               "handoffs_per_request", "first_choice_success", "fallbacks_tried",
               "fallbacks_succeeded", "fallback_success", "declines", "withdrawals",
-              "requests_unserved", "relayer_share")
+              "requests_unserved", "relayer_share",
+              # counts behind the funnel figure: requests that got at least so far
+              "n_reached", "n_answered", "n_accept_delivered", "n_confirmed")
 # per robot
 FUNNEL_ROBOT = ("requests_sent", "applications", "times_selected", "handoffs_as_gatherer",
                 "handoffs_as_relayer", "declines_sent", "withdrawals_sent")
@@ -135,5 +137,9 @@ def funnel(msgs: pl.DataFrame, events: pl.DataFrame, n: int,
         "withdrawals": int(robot["withdrawals_sent"].sum()),
         "requests_unserved": sent - handoffs,
         "relayer_share": _rate(r, g + r),
+        "n_reached": sum(len(q.reached) for q in qs),
+        "n_answered": sum(bool(q.applicants) for q in qs),
+        "n_accept_delivered": sum(bool(q.delivered) for q in qs),
+        "n_confirmed": sum(bool(q.confirmed) for q in qs),
     }
     return run, robot

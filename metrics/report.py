@@ -91,6 +91,39 @@ def invariants(m: Measured) -> pl.DataFrame:
     })
 
 
+RELAY_KEYS = ("comm.range", "comm.persist", "task.strategy")
+
+
+def _varied(m: Measured, key: str) -> list[str]:
+    col = f"cfg:{key}"
+    return sorted(set(m.runs[col].to_list()), key=level_key) if col in m.runs.columns else []
+
+
+def relay_sections(m: Measured, out: Path) -> list[str]:
+    """The relay funnel against each thesis parameter the runs vary, and the relay-reach
+    experiment (range x persistence x strategy) when the runs vary those."""
+    from swarmlog.metrics.compare import funnel_plot
+    from swarmlog.metrics.funnel_plot import funnel_table
+    md = ["## The relay funnel", "",
+          "What share of the relay requests got how far, pooled over each group's runs (every "
+          "request counts once); the last row is the share of the units that relayers deposited.", ""]
+    for name, key in (("strategy", "task.strategy"), ("robots", "robots.count"),
+                      ("timeout", "task.timeout"), ("energy", "energy.level")):
+        if len(_varied(m, key)) < 2:
+            continue
+        files = funnel_plot(m, [key], out / f"funnel_vs_{name}", f"relay funnel vs {name}")
+        md += [f"![relay funnel vs {name}]({files[0].relative_to(out)})", ""]
+    if all(len(_varied(m, k)) >= 2 for k in RELAY_KEYS[:2]):
+        keys = list(RELAY_KEYS)
+        files = funnel_plot(m, keys, out / "relay_reach", "relay reach: range x persistence x strategy")
+        runs = m.runs.with_columns(pl.concat_str([pl.col(f"cfg:{k}") for k in keys],
+                                                 separator=" / ").alias("g"))
+        table = funnel_table(runs, runs["g"]).sort("group")
+        md += ["## Relay reach (comm.range / comm.persist / task.strategy)", "",
+               f"![relay reach]({files[0].relative_to(out)})", "", _md_table(table), ""]
+    return md
+
+
 def _md_table(df: pl.DataFrame) -> str:
     cols = df.columns
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
@@ -130,6 +163,7 @@ def report(items, out: str | Path, jobs: int = 2, progress=None) -> Path:
             md.append(f"- {t['metric']}: {t['test']} p = {p:.3g} ({verdict}); {t['direction']}"
                       if p is not None else f"- {t['metric']}: no test")
         md.append("")
+    md += relay_sections(m, out)
     path = out / "report.md"
     path.write_text("\n".join(md), encoding="utf-8")
     return path

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarmlog.sim import kernels
 from swarmlog.sim.sensing import radio_neighbours
 from swarmlog.sim.types import DELIVERED, DROPPED, SENT, Message, MessageRecord, Msg
 
@@ -38,21 +39,23 @@ class Radio:
     Every robot that hears a message for the first time forwards it once (Buzz-style gossip)
     until the hop limit. An addressed message is consumed by its addressee: once it arrives
     nobody forwards it further (copies would reach nobody who uses them). A persistent
-    message (`send(..., until=tick)`) is re-sent every tick by every robot holding it (below
-    the hop limit) to the neighbours that do not hold it yet, so robots that come into range
-    later still get it, until that tick or until its sender retires it; an addressed one is
-    carried so until its addressee has it (store and forward through the moving swarm). Each delivery over one
-    link is dropped with probability `loss`, drawn from the radio's own random stream.
+    message (`send(..., until=tick)`) spreads the same way, and besides every robot holding it
+    (below the hop limit) offers it again every `period` ticks to the neighbours that do not
+    hold it yet, so robots that come into range later still get it, until that tick or until
+    its sender retires it; an addressed one is carried so until its addressee has it (store and
+    forward through the moving swarm). Each delivery over one link is dropped with probability
+    `loss`, drawn from the radio's own random stream.
     """
 
     def __init__(self, n: int, comm_range: float, hop_limit: int, loss: float,
-                 rng: np.random.Generator, side: float):
+                 rng: np.random.Generator, side: float, period: int = 1):
         self.n = n
         self.side = side
         self.range = comm_range
         self.hop_limit = hop_limit
         self.loss = loss
         self.rng = rng
+        self.period = max(1, period)
         self.active: list[_InFlight] = []
         self.next_id = 0
 
@@ -88,15 +91,15 @@ class Radio:
         """Advance every message one hop. Returns (inbox deliveries, log records)."""
         deliveries: list[tuple[int, Message]] = []
         records: list[MessageRecord] = []
-        if not self.active:
-            return deliveries, records
+        self.active = [f for f in self.active if f.until < 0 or tick <= f.until]
+        full = tick % self.period == 0  # every holder offers its persistent messages again
+        if not any(f.until < 0 or full or len(f.frontier) for f in self.active):
+            return deliveries, records  # nothing can move this tick: no neighbourhoods needed
         indptr, indices = radio_neighbours(pos, self.range, self.side)
         still: list[_InFlight] = []
         for f in self.active:
             if f.until >= 0:
-                if tick > f.until:
-                    continue
-                keep = self._persist(f, indptr, indices, can_hear, deliveries, records)
+                keep = self._persist(f, indptr, indices, can_hear, deliveries, records, full)
             else:
                 keep = self._hop(f, indptr, indices, can_hear, deliveries, records)
             if keep:
@@ -128,18 +131,33 @@ class Radio:
             return True
         return False
 
-    def _persist(self, f: _InFlight, indptr, indices, can_hear, deliveries, records) -> bool:
-        """Every holder below the hop limit offers it to the neighbours that lack it."""
-        holders = np.flatnonzero(f.seen & can_hear)
-        holders = holders[f.hops[holders] < self.hop_limit]
-        src, dst = _gather(indptr, indices, holders)
-        ok = can_hear[dst] & ~f.seen[dst]
-        got, missed, s_ok, d_ok = self._links(src[ok], dst[ok])
-        if len(got):
-            best = np.full(self.n, np.iinfo(np.int64).max)
-            np.minimum.at(best, d_ok, f.hops[s_ok] + 1)
-            f.hops[got] = best[got]
-            f.seen[got] = True
+    def _persist(self, f: _InFlight, indptr, indices, can_hear, deliveries, records,
+                 full: bool) -> bool:
+        """The robots that got it last tick (every holder, when `full`) offer it to the
+        neighbours that lack it, below the hop limit."""
+        if not full and not len(f.frontier):
+            return True  # nobody new to offer it this tick
+        offer = f.seen & can_hear
+        if not full:
+            fresh = np.zeros_like(offer)
+            fresh[f.frontier] = True
+            offer &= fresh
+        if self.loss == 0:  # the common case, in one compiled pass
+            got = kernels.persist_spread(indptr, indices, offer, f.seen, f.hops, can_hear,
+                                         self.hop_limit)
+            missed = got[:0]
+        else:
+            holders = np.flatnonzero(offer)
+            holders = holders[f.hops[holders] < self.hop_limit]
+            src, dst = _gather(indptr, indices, holders)
+            ok = can_hear[dst] & ~f.seen[dst]
+            got, missed, s_ok, d_ok = self._links(src[ok], dst[ok])
+            if len(got):
+                best = np.full(self.n, np.iinfo(np.int64).max)
+                np.minimum.at(best, d_ok, f.hops[s_ok] + 1)
+                f.hops[got] = best[got]
+                f.seen[got] = True
+        f.frontier = got
         m = f.msg
         if m.addressee >= 0:  # carried by whoever holds it until its addressee has it
             if f.seen[m.addressee]:

@@ -123,6 +123,7 @@ class CommCfg(_Section):
     hop_limit: Annotated[int, Field(ge=1, le=1000)]
     loss: Annotated[float, Field(ge=0, lt=1)]
     persist: bool
+    persist_period: Pos
 
 
 class TaskCfg(_Section):

@@ -139,7 +139,7 @@ class Simulation:
                                         cfg.robots.radius, self.world.side,
                                         cfg.nav.front_half_angle)
         self.radio = Radio(n, comm_range(cfg), cfg.comm.hop_limit, cfg.comm.loss, rng_comm,
-                           self.world.side)
+                           self.world.side, max(1, ticks_of(cfg.comm.persist_period, self.dt)))
         self.persist = cfg.comm.persist
         self.mems = [Mem(id=i, slot=(float(s[0]), float(s[1])), reach=cfg.nav.reach)
                      for i, s in enumerate(self.world.slots)]
@@ -239,7 +239,7 @@ class Simulation:
     def _observations(self, pos: np.ndarray, inbox: dict[int, list[Message]]) -> Iterator[tuple[int, Obs]]:
         """The robots that must decide this tick, in id order, with what they observe."""
         r, p, t = self.robots, self.params, self.tick
-        r.steer_followers(pos, self.mems, self.cfg.robots.radius)
+        r.steer_followers(pos, self.cfg.robots.radius)
         _, arrived, low, wake = kernels.wake_scan(
             pos, r.goal, r.has_goal, self.alive, r.reach, r.tail, self.battery,
             _CHECKED, r.state, r.wake_at, t, p.lam, p.margin, p.reserve, _DISPATCH)

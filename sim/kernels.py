@@ -151,6 +151,28 @@ def wake_scan(pos, goal, has_goal, alive, reach, tail, battery, checked, state, 
 
 
 @njit(cache=True)
+def follow_targets(pos, follow, has_goal, mem_goal, mem_has_goal, mem_reach, goal, reach,
+                   follow_radius, follow_reach):
+    """A follower within `follow_radius` of its partner steers at it (reach `follow_reach`);
+    farther away, at its own goal (`mem_*`, from its memory)."""
+    for i in range(pos.shape[0]):
+        j = follow[i]
+        if j < 0:
+            continue
+        if math.hypot(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1]) < follow_radius:
+            goal[i, 0] = pos[j, 0]
+            goal[i, 1] = pos[j, 1]
+            reach[i] = follow_reach
+            has_goal[i] = True
+        elif mem_has_goal[i]:
+            goal[i, 0] = mem_goal[i, 0]
+            goal[i, 1] = mem_goal[i, 1]
+            reach[i] = mem_reach[i]
+        else:
+            has_goal[i] = False
+
+
+@njit(cache=True)
 def field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan):
     """Nav mode `field`: the heading of each robot's potential field. The goal attracts with
     unit strength; every robot within `field_range` (centre to centre) repels, from 0 at the
@@ -310,14 +332,21 @@ def count_states(state_ticks, state):
 
 @njit(cache=True)
 def progress(has_goal, alive, escape_until, state, terminate_state, dgoal, best_d, best_tick,
-             home_best, term_since, t, prog, window, fallback_ticks, park_ticks, fallback_radius):
+             home_best, term_since, t, prog, window, fallback_ticks, park_ticks, fallback_radius,
+             at_station, front, reach, area):
     """Stuck detection: no 0.05 m of progress toward the goal within the window. Also the
-    terminate rules (near the slot after fallback_ticks; anywhere after park_ticks).
-    Returns (term, stuck) masks, not exclusive; updates the trackers in place."""
+    terminate rules (near the slot after fallback_ticks; anywhere after park_ticks), and the
+    crowded station: bound for a sink or dock (`at_station[state]`), blocked ahead within
+    2 x `area` of it. Returns (term, stuck, crowded) masks, not exclusive; updates the
+    trackers in place."""
     n = has_goal.shape[0]
     term = np.zeros(n, np.bool_)
     stuck = np.zeros(n, np.bool_)
+    crowded = np.zeros(n, np.bool_)
     for i in range(n):
+        if (has_goal[i] and alive[i] and at_station[state[i]] and front[i]
+                and dgoal[i] <= 2 * area and reach[i] >= area):
+            crowded[i] = True
         # tracked: moving toward a goal and not in an escape manoeuvre
         if not (has_goal[i] and alive[i] and escape_until[i] <= t):
             continue
@@ -334,7 +363,7 @@ def progress(has_goal, alive, escape_until, state, terminate_state, dgoal, best_
                 term[i] = True
         if t - best_tick[i] >= window:
             stuck[i] = True
-    return term, stuck
+    return term, stuck, crowded
 
 
 @njit(cache=True)
@@ -370,3 +399,35 @@ def radio_pairs(pos, comm_range, side):
     for i in range(n):  # neighbours by id, as the radio's deterministic order wants
         indices[degree[i]:degree[i + 1]].sort()
     return degree, indices
+
+
+@njit(cache=True)
+def persist_spread(indptr, indices, offer, seen, hops, can_hear, hop_limit):
+    """One tick of a persistent message without loss: every robot in `offer` (holders that
+    transmit this tick, below the hop limit) offers it to its neighbours that can hear and
+    lack it. Marks them in `seen`, sets their hop (one more than the lowest-hop holder that
+    reached them); returns them by id."""
+    n = seen.shape[0]
+    best = np.full(n, -1, np.int64)
+    count = 0
+    for i in range(n):
+        if not offer[i] or hops[i] >= hop_limit:
+            continue
+        for k in range(indptr[i], indptr[i + 1]):
+            j = indices[k]
+            if seen[j] or not can_hear[j]:
+                continue
+            if best[j] < 0:
+                count += 1
+                best[j] = hops[i] + 1
+            elif hops[i] + 1 < best[j]:
+                best[j] = hops[i] + 1
+    got = np.empty(count, np.int64)
+    m = 0
+    for j in range(n):
+        if best[j] >= 0:
+            got[m] = j
+            m += 1
+            seen[j] = True
+            hops[j] = best[j]
+    return got

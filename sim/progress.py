@@ -82,20 +82,22 @@ class ProgressMonitor:
     def check(self, t: int, pos: np.ndarray, dgoal: np.ndarray, prox: Proximity,
               r: RobotArrays, alive: np.ndarray) -> Verdicts:
         """Detect, escape, report. Updates the trackers in place."""
-        term, stuck = kernels.progress(
+        # crowded: at a sink or dock whose crowd blocks the way: served at the crowd's edge
+        term, stuck, crowded = kernels.progress(
             r.has_goal, alive, self.escape_until, r.state, _TERMINATE, dgoal, self.best_d,
             self.best_tick, self.home_best, self.term_since, t, self.progress, self.window,
-            self.fallback_ticks, self.park_anywhere_ticks, self.fallback_radius)
+            self.fallback_ticks, self.park_anywhere_ticks, self.fallback_radius, _AT_STATION,
+            prox.front, r.reach, self.area)
         out = Verdicts([], [], [], [])
-        # at a sink or dock whose crowd blocks the way: served from the crowd's edge (queueing)
-        at_station = _AT_STATION[r.state] & r.has_goal & alive & prox.front
-        crowded = at_station & (dgoal <= 2 * self.area) & (r.reach >= self.area)
-        out.arrived.extend(np.flatnonzero(crowded).tolist())
+        if crowded.any():
+            out.arrived.extend(np.flatnonzero(crowded).tolist())
         if term.any():  # never park where others must get through: sinks and docks
             cand = np.flatnonzero(term)
             term[cand] = self._clear_of_stations(pos[cand])
             out.arrived.extend(np.flatnonzero(term).tolist())
             stuck &= ~term  # parking, not stuck; but one that may not park here is stuck
+        if not stuck.any():
+            return out
         for i in np.flatnonzero(stuck & ~crowded).tolist():
             self._escape(i, t, dgoal[i], prox, r, out)
             self._make_way(i, pos, r, out)

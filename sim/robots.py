@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarmlog.sim import kernels
 from swarmlog.sim.memory import Mem
 from swarmlog.sim.types import State
 
@@ -33,6 +34,9 @@ class RobotArrays:
     want_partner: np.ndarray  # a gatherer waiting for its relayer to come within transfer range
     parked: np.ndarray
     buffer_n: np.ndarray  # units held
+    mem_goal: np.ndarray  # (n, 2) the goal in memory (goal differs for a follower closing in)
+    mem_has_goal: np.ndarray
+    mem_reach: np.ndarray
     followers: int = 0  # robots with follow >= 0, to skip the follow pass when none
 
     @classmethod
@@ -41,7 +45,9 @@ class RobotArrays:
                    has_goal=np.zeros(n, bool), reach=np.full(n, reach), tail=np.zeros(n),
                    wake_at=np.full(n, -1, np.int64), partner=np.full(n, -1, np.int64),
                    follow=np.full(n, -1, np.int64), want_partner=np.zeros(n, bool),
-                   parked=np.zeros(n, bool), buffer_n=np.zeros(n, np.int64))
+                   parked=np.zeros(n, bool), buffer_n=np.zeros(n, np.int64),
+                   mem_goal=np.zeros((n, 2)), mem_has_goal=np.zeros(n, bool),
+                   mem_reach=np.full(n, reach))
 
     def derive(self, i: int, m: Mem) -> None:
         """Robot i's arrays from its memory: the only writer of these arrays but the follow pass."""
@@ -55,28 +61,17 @@ class RobotArrays:
         self.want_partner[i] = m.state == State.EXCHANGE and m.phase == "" and m.partner >= 0
         self.parked[i] = m.state == State.TERMINATE and m.phase == "parked"
         if m.goal is None:
-            self.has_goal[i] = False
+            self.has_goal[i] = self.mem_has_goal[i] = False
         else:
-            self.has_goal[i] = True
-            self.goal[i] = m.goal
-            self.reach[i] = m.reach
+            self.has_goal[i] = self.mem_has_goal[i] = True
+            self.goal[i] = self.mem_goal[i] = m.goal
+            self.reach[i] = self.mem_reach[i] = m.reach
             self.tail[i] = m.tail
 
-    def steer_followers(self, pos: np.ndarray, mems: list[Mem], radius: float) -> None:
-        """A relayer near its gatherer closes in on it rather than on the exchange point."""
-        if self.followers == 0:
-            return
-        f = np.flatnonzero(self.follow >= 0)
-        q = self.follow[f]
-        near = np.hypot(pos[q, 0] - pos[f, 0], pos[q, 1] - pos[f, 1]) < FOLLOW_RADIUS
-        for i, j, close in zip(f.tolist(), q.tolist(), near.tolist(), strict=True):
-            m = mems[i]
-            if close:  # also a follower already waiting at the exchange point
-                self.goal[i] = pos[j]
-                self.reach[i] = 2 * radius + FOLLOW_GAP
-                self.has_goal[i] = True
-            elif m.goal is not None:
-                self.goal[i] = m.goal
-                self.reach[i] = m.reach
-            else:
-                self.has_goal[i] = False
+    def steer_followers(self, pos: np.ndarray, radius: float) -> None:
+        """A relayer near its gatherer closes in on it rather than on the exchange point (also
+        when it got there first and waits)."""
+        if self.followers:
+            kernels.follow_targets(pos, self.follow, self.has_goal, self.mem_goal,
+                                   self.mem_has_goal, self.mem_reach, self.goal, self.reach,
+                                   FOLLOW_RADIUS, 2 * radius + FOLLOW_GAP)

@@ -354,3 +354,38 @@ def test_dispatch_never_picks_a_goal_it_cannot_afford(battery, x, y, held, nfree
         assert battery >= needed_energy(P, (x, y), out.goal, out.tail)
     if held:
         assert out.state in (State.RECRUIT, State.DEPOSIT, State.RECHARGE)
+
+
+def test_a_parked_robot_steps_aside_for_a_stuck_one_and_parks_again():
+    m = mem(State.TERMINATE, phase="parked")  # its slot: (7.25, 0.5)
+    out, _ = decide(m, obs(x=7.25, y=0.5, make_way=(7.25, 0.2)), P)  # the stuck one is south
+    assert out.phase == "aside" and out.goal == pytest.approx((7.25, 1.1))
+    back, _ = decide(out, obs(x=7.25, y=1.1, arrived=True), P)
+    assert back.phase == "" and back.goal == (7.25, 0.5)
+    parked, _ = decide(back, obs(x=7.25, y=0.5, arrived=True, cells=Cells(free=())), P)
+    assert parked.phase == "parked"
+
+
+def test_terminating_with_a_low_battery_parks_where_it_is():
+    m = mem(State.TERMINATE, goal=(7.25, 0.5))
+    out, fx = decide(m, obs(x=3.0, y=6.0, battery=2.0, battery_low=True), P)
+    assert out.state == State.TERMINATE and out.phase == "parked" and out.goal is None
+    assert [e.kind for e in fx.events] == ["parked_low_battery"]
+    # but not in a station's approach: there it goes to the dock, which is right there
+    out2, _ = decide(m, obs(x=8.5, y=1.0, battery=2.0, battery_low=True), P)
+    assert out2.state == State.RECHARGE
+
+
+def test_terminate_takes_the_home_slot_the_table_gives_and_gives_it_back():
+    class Home:
+        def choose(self):
+            return 4
+
+        def position(self, slot):
+            return (9.75, 0.75) if slot == 4 else (0.0, 0.0)
+    fx = Fx()
+    out = dispatch(mem(), obs(cells=Cells(free=()), home=Home()), P, fx, "t")
+    assert out.state == State.TERMINATE and out.home == 4 and out.goal == (9.75, 0.75)
+    assert fx.home_claim == 4
+    woken, fx2 = decide(replace(out, phase="parked", goal=None), obs(cells=Cells()), P)
+    assert woken.state == State.EXPLORE and fx2.home_release == 4 and woken.home == -1

@@ -146,3 +146,25 @@ def test_nearest_cell_index_matches_brute_force():
         ids = np.flatnonzero(table.free)
         d2 = (table.cx[ids] - x) ** 2 + (table.cy[ids] - y) ** 2
         assert table.nearest(x, y) == ids[np.argmin(d2)]
+
+
+def test_home_slots_fill_from_the_wall_out_and_never_behind_a_parked_robot():
+    from swarmlog.sim.cells import HomeSlots
+    cfg = load_config(None, ["robots.count=30"], seed=0)
+    slots = Simulation(cfg).world.slots
+    home = HomeSlots(slots, cfg.robots.slot_spacing)
+    order = []
+    for _ in range(len(slots)):
+        s = home.choose()
+        # nobody parked farther from the wall in its column
+        x, y = slots[s]
+        taken = slots[home.taken]
+        assert not np.any((np.abs(taken[:, 0] - x) < 0.3) & (taken[:, 1] > y))
+        home.claim(s)
+        order.append(s)
+    assert sorted(order) == list(range(len(slots))) and home.choose() == -1
+    assert [slots[s][1] for s in order[:10]] == [cfg.robots.slot_first_row_y] * 10  # wall row first
+    home.release(order[3])  # a hole in the first row, behind the others: offered only as the last
+    assert home.choose() == order[3]  # resort, with every other slot taken
+    home.release(order[-1])  # a free slot in the outermost row goes first
+    assert home.choose() == order[-1]

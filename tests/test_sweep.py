@@ -100,7 +100,7 @@ def test_dask_gives_the_same_files(tmp_path, smoke_runs):
 def test_report_has_every_figure_and_equals_compare(smoke_runs, tmp_path):
     path = report([smoke_runs], tmp_path / "rep", jobs=1)
     md = path.read_text()
-    assert md.count("## ") == 1 + 4 * len(FIGURES)  # invariants + every (metric, parameter)
+    assert md.count("## ") == 2 + 4 * len(FIGURES)  # invariants, every (metric, parameter), funnel
     assert md.count("**Missing slice**") == 4 * len(FIGURES) - 2  # smoke holds two slices
     assert (tmp_path / "rep/distance_vs_strategy/robot_distance.png").stat().st_size > 1000
     assert "| 8 | 8 | 0 |" in md  # runs, completed, timeouts
@@ -115,6 +115,13 @@ def test_report_has_every_figure_and_equals_compare(smoke_runs, tmp_path):
     p = tests.filter(pl.col("metric") == "distance")["p_value"][0]
     assert f"p = {p:.3g}" in md
     assert NAMES["S"] == "strategy"
+    # the relay funnel against the two parameters the smoke grid varies, from the same runs
+    assert (tmp_path / "rep/funnel_vs_strategy/relay_funnel.png").stat().st_size > 1000
+    assert "funnel_vs_robots/relay_funnel.png" in md and "funnel_vs_timeout" not in md
+    from swarmlog.metrics.funnel_plot import funnel_table
+    table = funnel_table(m.runs, m.runs["cfg:task.strategy"])
+    assert table["requests"].sum() == m.runs["requests_sent"].sum() > 0
+    assert all(0 <= v <= 1 for v in table["handed off"].to_list())
 
 
 def test_bad_experiment_file_is_one_line(tmp_path):
