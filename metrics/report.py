@@ -118,7 +118,9 @@ def relay_sections(m: Measured, out: Path) -> list[str]:
         files = funnel_plot(m, keys, out / "relay_reach", "relay reach: range x persistence x strategy")
         runs = m.runs.with_columns(pl.concat_str([pl.col(f"cfg:{k}") for k in keys],
                                                  separator=" / ").alias("g"))
-        table = funnel_table(runs, runs["g"]).sort("group")
+        table = funnel_table(runs, runs["g"])
+        table = table[sorted(range(table.height), key=lambda k: [
+            level_key(v) for v in table["group"][k].split(" / ")])]
         md += ["## Relay reach (comm.range / comm.persist / task.strategy)", "",
                f"![relay reach]({files[0].relative_to(out)})", "", _md_table(table), ""]
     return md

@@ -137,18 +137,13 @@ class Radio:
         neighbours that lack it, below the hop limit."""
         if not full and not len(f.frontier):
             return True  # nobody new to offer it this tick
-        offer = f.seen & can_hear
-        if not full:
-            fresh = np.zeros_like(offer)
-            fresh[f.frontier] = True
-            offer &= fresh
+        offer = np.flatnonzero(f.seen) if full else f.frontier
         if self.loss == 0:  # the common case, in one compiled pass
             got = kernels.persist_spread(indptr, indices, offer, f.seen, f.hops, can_hear,
                                          self.hop_limit)
             missed = got[:0]
         else:
-            holders = np.flatnonzero(offer)
-            holders = holders[f.hops[holders] < self.hop_limit]
+            holders = offer[can_hear[offer] & (f.hops[offer] < self.hop_limit)]
             src, dst = _gather(indptr, indices, holders)
             ok = can_hear[dst] & ~f.seen[dst]
             got, missed, s_ok, d_ok = self._links(src[ok], dst[ok])

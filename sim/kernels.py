@@ -403,15 +403,15 @@ def radio_pairs(pos, comm_range, side):
 
 @njit(cache=True)
 def persist_spread(indptr, indices, offer, seen, hops, can_hear, hop_limit):
-    """One tick of a persistent message without loss: every robot in `offer` (holders that
-    transmit this tick, below the hop limit) offers it to its neighbours that can hear and
+    """One tick of a persistent message without loss: every robot in `offer` (ids of holders
+    that transmit this tick) below the hop limit offers it to its neighbours that can hear and
     lack it. Marks them in `seen`, sets their hop (one more than the lowest-hop holder that
     reached them); returns them by id."""
     n = seen.shape[0]
     best = np.full(n, -1, np.int64)
     count = 0
-    for i in range(n):
-        if not offer[i] or hops[i] >= hop_limit:
+    for i in offer:
+        if not can_hear[i] or hops[i] >= hop_limit:
             continue
         for k in range(indptr[i], indptr[i + 1]):
             j = indices[k]
