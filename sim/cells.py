@@ -136,20 +136,36 @@ class HomeSlots:
     fills from the wall out and never boxes anybody in.
     """
 
-    def __init__(self, slots: np.ndarray, spacing: float):
+    def __init__(self, slots: np.ndarray, spacing: float, tiles: np.ndarray | None = None,
+                 tile: float = 0.0):
         self.xy = slots
         self.taken = np.zeros(len(slots), dtype=bool)
         self.spacing = spacing
+        self.tile_of = np.zeros(len(slots), np.int64) if tiles is None else tiles
+        self.tile = tile  # side of a tile (a tiled world has a home block in every tile)
+        t = int(self.tile_of.max()) + 1 if len(slots) else 1
+        self.centres = np.array([self.xy[self.tile_of == j].mean(axis=0) if np.any(self.tile_of == j)
+                                 else (np.inf, np.inf) for j in range(t)]).reshape(-1, 2)
 
     def position(self, slot: int) -> tuple[float, float]:
         return (float(self.xy[slot, 0]), float(self.xy[slot, 1]))
 
-    def choose(self) -> int:
-        """The slot a robot that terminates now should take (-1: none left)."""
+    def choose(self, x: float = 0.0, y: float = 0.0) -> int:
+        """The slot a robot at (x, y) that terminates now should take (-1: none left): in the
+        nearest home block that has one free."""
         free = np.flatnonzero(~self.taken)
         if not len(free):
             return -1
-        taken = self.xy[self.taken]
+        d = np.hypot(self.centres[:, 0] - x, self.centres[:, 1] - y)
+        for j in np.argsort(d, kind="stable").tolist():
+            mine = free[self.tile_of[free] == j]
+            if len(mine):
+                return self._reachable(mine, j)
+        return int(free[0])
+
+    def _reachable(self, free: np.ndarray, tile: int) -> int:
+        same = self.taken & (self.tile_of == tile)
+        taken = self.xy[same]
         for s in free.tolist():
             x, y = self.xy[s]
             if not np.any((np.abs(taken[:, 0] - x) < 0.75 * self.spacing) & (taken[:, 1] > y)):

@@ -55,9 +55,11 @@ class RunCfg(_Section):
 
 
 class ArenaCfg(_Section):
-    side: Pos | None = None  # None: 15 m, or 15*sqrt(N/20) when scale_with_robots
+    side: Pos | None = None  # derived when scale_with_robots: tiles x tile
     cell: Pos
     scale_with_robots: bool
+    tile: Pos | None = None  # the thesis arena a scaled world is tiled with (derived: 15 m)
+    tiles: Annotated[int, Field(ge=1)] | None = None  # tiles per side (derived: round(sqrt(N/20)))
 
 
 class WorldCfg(_Section):
@@ -191,50 +193,58 @@ class Config(_Section):
         if self.arena.scale_with_robots:
             given = [k for k in ("sinks", "docks", "exchange_points", "blobs")
                      if getattr(self.world, k) is not None]
-            if self.arena.side is not None:
-                given.insert(0, "arena.side")
+            given[:0] = [f"arena.{k}" for k in ("side", "tile", "tiles")
+                         if getattr(self.arena, k) is not None]
             if given:
                 raise ValueError(f"arena.scale_with_robots derives {', '.join(given)}: do not set them")
         return self
 
 
+ROBOTS_PER_TILE = 20  # the thesis default's swarm on the thesis arena
+
+
 def _default_side(cfg: Config) -> float:
     if cfg.arena.side is not None:
         return cfg.arena.side
-    if cfg.arena.scale_with_robots:
-        return round(15.0 * math.sqrt(cfg.robots.count / 20.0), 3)
     raise ConfigError("arena.side: needed unless arena.scale_with_robots is true")
+
+
+def _tiled(cfg: Config) -> Config:
+    """The scaled world: k x k copies of the thesis arena (k = round(sqrt(N / 20)), so each
+    tile holds about the thesis default's 20 robots), every tile with the thesis's own sink,
+    dock, three exchange points and 50 blobs, and a home block along its south edge: each
+    station serves about as many robots as in the thesis world, at any N."""
+    base = defaults(False)
+    tile = float(base["arena"]["side"])
+    k = max(1, round(math.sqrt(cfg.robots.count / ROBOTS_PER_TILE)))
+    origins = [(tile * i, tile * j) for j in range(k) for i in range(k)]
+
+    def place(points):
+        return [(round(ox + x, 6), round(oy + y, 6)) for ox, oy in origins for x, y in points]
+    w = base["world"]
+    world = cfg.world.model_copy(update=dict(
+        sinks=place(w["sinks"]), docks=place(w["docks"]), exchange_points=place(w["exchange_points"]),
+        blobs=int(w["blobs"]) * k * k))
+    arena = cfg.arena.model_copy(update=dict(side=tile * k, tile=tile, tiles=k))
+    return cfg.model_copy(update=dict(arena=arena, world=world))
 
 
 def resolve(cfg: Config) -> Config:
     """Fill every derived value so the returned config states the whole scenario."""
-    side = _default_side(cfg)
-    w = cfg.world
     if cfg.arena.scale_with_robots:
-        n_cells_side = max(1, int(side // cfg.arena.cell))
-        pairs = max(1, int(side // 15.0))
-        sinks = [(round(6.5 * side / 15.0 if pairs == 1 else 6.5 + 15.0 * k, 6), 0.5)
-                 for k in range(pairs)]
-        docks = [(round(8.5 * side / 15.0 if pairs == 1 else 8.5 + 15.0 * k, 6), 0.5)
-                 for k in range(pairs)]
-        n_xp = max(1, int(round(side / 5.0)))
-        step = side / n_xp
-        xps = [(round(step * (k + 0.5), 6), round(side / 2, 6)) for k in range(n_xp)]
-        blobs = min(round(50 * cfg.robots.count / 20), n_cells_side * n_cells_side)
-        world = w.model_copy(update=dict(sinks=sinks, docks=docks, exchange_points=xps, blobs=blobs))
-        robots = cfg.robots.model_copy(update=dict(slots_per_row=None))
+        cfg = _tiled(cfg)
     else:
         missing = [k for k in ("sinks", "docks", "exchange_points", "blobs")
-                   if getattr(w, k) is None]
+                   if getattr(cfg.world, k) is None]
         if missing:
             raise ConfigError(f"world.{missing[0]}: needed unless arena.scale_with_robots is true")
-        world = w
-        robots = cfg.robots
+        side = _default_side(cfg)
+        cfg = cfg.model_copy(update=dict(arena=cfg.arena.model_copy(update=dict(
+            side=side, tile=side, tiles=1))))
     task = cfg.task
-    if task.far_threshold is None:
-        task = task.model_copy(update=dict(far_threshold=side / 2.0))
-    out = cfg.model_copy(update=dict(arena=cfg.arena.model_copy(update=dict(side=side)),
-                                     world=world, robots=robots, task=task))
+    if task.far_threshold is None:  # half the (tile's) side, as the thesis's request rule says
+        task = task.model_copy(update=dict(far_threshold=cfg.arena.tile / 2.0))
+    out = cfg.model_copy(update=dict(task=task))
     _check_world(out)
     return out
 
@@ -269,8 +279,9 @@ def _check_world(cfg: Config) -> None:
 
 
 def emin(cfg: Config) -> float:
-    """E_min = k * arena diagonal * lambda (k = energy.emin_diagonals, 2 in the thesis)."""
-    return cfg.energy.emin_diagonals * math.sqrt(2.0) * cfg.arena.side * cfg.energy.lambda_
+    """E_min = k * arena diagonal * lambda (k = energy.emin_diagonals, 2 in the thesis); in a
+    tiled world, the diagonal of one tile (every tile has its own dock)."""
+    return cfg.energy.emin_diagonals * math.sqrt(2.0) * cfg.arena.tile * cfg.energy.lambda_
 
 
 def energy_capacity(cfg: Config) -> float:

@@ -130,7 +130,8 @@ class Simulation:
         self.world: World = build_world(cfg, rng_world)
         self.params = fsm_params(cfg)
         self.cells = CellTable(self.world)
-        self.home = HomeSlots(self.world.slots, cfg.robots.slot_spacing)
+        self.home = HomeSlots(self.world.slots, cfg.robots.slot_spacing, self.world.slot_tile,
+                              cfg.arena.tile)
         self.n = n = cfg.robots.count
         self.dt = cfg.run.dt
         self.physics = Physics(self.world.slots, self.world.side, cfg.robots.radius, self.dt,

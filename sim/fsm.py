@@ -26,6 +26,9 @@ from swarmlog.sim.memory import (  # noqa: F401 - re-exported: the FSM's vocabul
 )
 from swarmlog.sim.types import Event, State
 
+# a robot keeps its home slot while it waits or parks there (and while it dispatches)
+_KEEPS_HOME = frozenset({State.TERMINATE, State.AVAILABLE, State.DISPATCH, State.DEAD})
+
 
 def dock_tail(p: FsmParams, q: Point) -> float:
     return nearest(p.docks, q)[1]
@@ -36,7 +39,7 @@ def enter(m: Mem, fx: Effects, state: State, cause: str, **kw) -> Mem:
     A robot leaving its parking place gives its home slot back."""
     fx.transitions.append((m.state, state, cause))
     defaults = dict(goal=None, follow=-1, wake=-1, phase="")
-    if m.home >= 0 and m.state == State.TERMINATE and state != State.DEAD:
+    if m.home >= 0 and state not in _KEEPS_HOME:
         fx.home_release, defaults["home"] = m.home, -1
     defaults.update(kw)
     return replace(m, state=state, **defaults)
@@ -104,11 +107,15 @@ def _go_home(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     """Terminate: park at the home slot the shared table gives (its own start slot without one).
     Nothing is left to do, so the battery need only reach the slot, not a dock after it: a
     robot low on energy parks rather than fighting the end-of-run crowd to the dock."""
-    home = o.home.choose() if o.home is not None else -1
+    if m.home >= 0:  # waiting idle at a home slot: park in it
+        home = m.home
+    else:
+        home = o.home.choose(o.x, o.y) if o.home is not None else -1
     slot = o.home.position(home) if home >= 0 else m.slot
     if not energy_ok(m, o, p, fx, slot, 0.0):
         return go_recharge(m, o, p, fx, "battery_low")
-    fx.home_claim = home
+    if home != m.home:
+        fx.home_claim = home
     return enter(m, fx, State.TERMINATE, "all_cells_visited", goal=slot, reach=p.term_reach,
                  tail=0.0, slot=slot, home=home)
 

@@ -91,26 +91,21 @@ def _wait(m: Mem, o: Obs, p: FsmParams) -> Mem:
 STATION_CLEARANCE = 2.5  # m: an idle robot does not wait closer than this to a sink or dock
 
 
-def _out_of_the_way(p: FsmParams, o: Obs) -> Point | None:
-    """Where an idle robot standing in a station's approach should wait instead: straight out
-    from the station (sinks and docks lie along a wall), or None where it stands is fine."""
-    stations = p.sinks + p.docks
-    k, d = nearest(stations, (o.x, o.y))
-    if d >= STATION_CLEARANCE:
-        return None
-    sx, sy = stations[k]
-    cx, cy = p.xps[nearest(p.xps, (sx, sy))[0]]  # towards the middle of the arena
-    dx, dy = cx - sx, cy - sy
-    n = max((dx * dx + dy * dy) ** 0.5, 1e-9)
-    return (sx + STATION_CLEARANCE * 1.2 * dx / n, sy + STATION_CLEARANCE * 1.2 * dy / n)
-
-
 def start_available(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
-    """Stop and wait (the thesis's idle state); but not in the approach to a sink or dock."""
+    """Stop and wait (the thesis's idle state); but not in the approach to a sink or dock: a
+    robot idle there waits at a home slot instead (where parked robots are out of the way),
+    still available."""
     m = fsm.enter(m, fx, State.AVAILABLE, cause, answered=())
-    away = _out_of_the_way(p, o)
-    if away is not None and fsm.energy_ok(m, o, p, fx, away, fsm.dock_tail(p, away)):
-        m = replace(m, goal=away, reach=p.area_radius, tail=fsm.dock_tail(p, away))
+    near = nearest(p.sinks + p.docks, (o.x, o.y))[1] < STATION_CLEARANCE
+    if (near or m.home >= 0) and o.home is not None:
+        home = m.home if m.home >= 0 else o.home.choose(o.x, o.y)
+        if home >= 0:
+            slot = o.home.position(home)
+            if fsm.energy_ok(m, o, p, fx, slot, fsm.dock_tail(p, slot)):
+                if home != m.home:
+                    fx.home_claim = home
+                m = replace(m, goal=slot, reach=p.term_reach, tail=fsm.dock_tail(p, slot),
+                            home=home)
     return _wait(_answer(m, o, p, fx), o, p)
 
 

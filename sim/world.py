@@ -22,19 +22,18 @@ class World:
     blob_colour: np.ndarray  # (b,) int index into colours
     colours: tuple[str, ...]
     slots: np.ndarray  # (n, 2) start slot of each robot
+    slot_tile: np.ndarray  # (n,) the tile each slot lies in (0 in the thesis world)
 
     @property
     def n_cells(self) -> int:
         return self.grid * self.grid
 
 
-def start_slots(cfg: Config, side: float, sinks: np.ndarray, docks: np.ndarray) -> np.ndarray:
-    """Rows along the south wall, centred on the arena's middle, keeping clear of sinks and docks.
-
-    Candidates are ordered row by row, then outward from the centre. No slot lies in the
-    corridor north of a sink or dock (|x - station x| < robots.slot_keepout): robots parked at
-    the end of a run never wall off a sink or the dock.
-    """
+def _tile_slots(cfg: Config, side: float, stations: np.ndarray, count: int) -> np.ndarray:
+    """`count` slots of one (tile of the) arena in its own coordinates: rows along its south
+    edge, centred on its middle, keeping clear of its sinks and docks. Candidates are ordered
+    row by row, then outward from the centre. No slot lies in the corridor north of a sink or
+    dock (|x - station x| < robots.slot_keepout): parked robots never wall a station off."""
     r = cfg.robots
     sp = r.slot_spacing
     margin = max(r.radius * 2, sp / 2)
@@ -48,22 +47,38 @@ def start_slots(cfg: Config, side: float, sinks: np.ndarray, docks: np.ndarray) 
     offsets[1::2] = (k + 0.5) * sp
     xs = centre + offsets
     xs = xs[(xs >= margin - 1e-9) & (xs <= side - margin + 1e-9)]
-    keep = np.vstack([sinks, docks])
     slots: list[tuple[float, float]] = []
     y = r.slot_first_row_y
-    while len(slots) < r.count:
+    while len(slots) < count:
         if y > side - margin:
             raise ConfigError("robots.count: the start slots do not fit in the arena")
         row = 0
         for x in xs:
-            if row >= per_row or len(slots) >= r.count:
+            if row >= per_row or len(slots) >= count:
                 break
-            if np.min(np.abs(keep[:, 0] - x)) < r.slot_keepout:
+            if len(stations) and np.min(np.abs(stations[:, 0] - x)) < r.slot_keepout:
                 continue
             slots.append((float(x), float(y)))
             row += 1
         y += sp
-    return np.array(slots, dtype=np.float64)
+    return np.array(slots, dtype=np.float64).reshape(-1, 2)
+
+
+def start_slots(cfg: Config, side: float, sinks: np.ndarray, docks: np.ndarray) -> np.ndarray:
+    """Every robot's start slot: robot i starts in tile i mod T (T tiles; 1 in the thesis
+    world), in that tile's slot i // T. Returns (n, 2) and each slot's tile (n,)."""
+    tile, k = float(cfg.arena.tile), int(cfg.arena.tiles)
+    n, t = cfg.robots.count, k * k
+    stations = np.vstack([sinks, docks])
+    slots = np.empty((n, 2))
+    tiles = np.arange(n) % t
+    for j in range(t):
+        ox, oy = tile * (j % k), tile * (j // k)
+        local = stations[(stations[:, 0] >= ox) & (stations[:, 0] < ox + tile)
+                         & (stations[:, 1] >= oy) & (stations[:, 1] < oy + tile)] - (ox, oy)
+        mine = np.flatnonzero(tiles == j)
+        slots[mine] = _tile_slots(cfg, tile, local, len(mine)) + (ox, oy)
+    return slots, tiles
 
 
 def build_world(cfg: Config, rng: np.random.Generator) -> World:
@@ -78,9 +93,10 @@ def build_world(cfg: Config, rng: np.random.Generator) -> World:
     colour = rng.integers(0, len(cfg.world.colours), size=n_blobs)
     sinks = np.array(cfg.world.sinks, dtype=np.float64)
     docks = np.array(cfg.world.docks, dtype=np.float64)
+    slots, slot_tile = start_slots(cfg, side, sinks, docks)
     return World(
         side=side, cell=cfg.arena.cell, grid=grid, sinks=sinks, docks=docks,
         exchange_points=np.array(cfg.world.exchange_points, dtype=np.float64),
         blob_cells=cells, blob_xy=xy, blob_colour=colour.astype(np.int64),
-        colours=tuple(cfg.world.colours), slots=start_slots(cfg, side, sinks, docks),
+        colours=tuple(cfg.world.colours), slots=slots, slot_tile=slot_tile,
     )

@@ -378,7 +378,7 @@ def test_terminating_with_a_low_battery_parks_where_it_is():
 
 def test_terminate_takes_the_home_slot_the_table_gives_and_gives_it_back():
     class Home:
-        def choose(self):
+        def choose(self, x, y):
             return 4
 
         def position(self, slot):

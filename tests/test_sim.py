@@ -12,6 +12,7 @@ from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
 from swarmlog.sim import Simulation, load_config
+from swarmlog.sim.config import energy_capacity
 from swarmlog.sim.types import State
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -117,13 +118,22 @@ def test_a_robot_that_dies_loses_its_data_and_the_log_says_so():
     check_invariants(sim, outs)
 
 
-def test_scaled_preset_builds_the_world_in_proportion():
+@pytest.mark.parametrize("n", [20, 50, 1000, 10000])
+def test_scaled_world_keeps_the_thesis_load_per_station(n):
+    cfg = load_config(ROOT / "data/scenarios/scaled.toml", [f"robots.count={n}"], seed=0)
+    k = max(1, round((n / 20) ** 0.5))  # tiles per side: about 20 robots a tile
+    assert cfg.arena.tiles == k and cfg.arena.side == 15.0 * k and cfg.arena.tile == 15.0
+    assert len(cfg.world.sinks) == len(cfg.world.docks) == k * k
+    assert len(cfg.world.exchange_points) == 3 * k * k and cfg.world.blobs == 50 * k * k
+    assert 10 <= n / len(cfg.world.sinks) <= 25  # the thesis grid's N = 10-20 a sink
+    thesis = load_config(None, [])
+    tile_sinks = {(x % 15.0, y % 15.0) for x, y in cfg.world.sinks}
+    assert tile_sinks == {tuple(p) for p in thesis.world.sinks}  # the thesis's own layout
+    assert cfg.task.far_threshold == 7.5 and energy_capacity(cfg) == energy_capacity(thesis)
+
+
+def test_scaled_preset_builds_its_world():
     cfg = load_config(ROOT / "data/scenarios/scaled.toml", ["robots.count=1000"], seed=0)
-    side = cfg.arena.side
-    assert side == pytest.approx(15 * (1000 / 20) ** 0.5, rel=1e-3)
-    assert cfg.world.blobs == 2500
-    assert len(cfg.world.exchange_points) == round(side / 5)
-    assert all(abs(p[1] - side / 2) < 1e-6 for p in cfg.world.exchange_points)
     sim = Simulation(cfg)
     assert len(sim.world.slots) == 1000
     d = np.hypot(*(sim.world.slots[:, None, :] - sim.world.slots[None, :, :]).transpose(2, 0, 1))
@@ -134,7 +144,7 @@ def test_scaled_preset_builds_the_world_in_proportion():
 
 def test_nearest_cell_index_matches_brute_force():
     from swarmlog.sim.cells import CellTable
-    cfg = load_config(ROOT / "data/scenarios/scaled.toml", ["robots.count=400"], seed=0)
+    cfg = load_config(ROOT / "data/scenarios/scaled.toml", ["robots.count=1000"], seed=0)
     sim = Simulation(cfg)
     table = CellTable(sim.world)
     assert table.n > 4096
