@@ -130,7 +130,7 @@ class Simulation:
         self.world: World = build_world(cfg, rng_world)
         self.params = fsm_params(cfg)
         self.cells = CellTable(self.world)
-        self.home = HomeSlots(self.world.slots, cfg.robots.slot_spacing, self.world.slot_tile,
+        self.home = HomeSlots(self.world.home_slots, cfg.robots.slot_spacing, self.world.home_tile,
                               cfg.arena.tile)
         self.n = n = cfg.robots.count
         self.dt = cfg.run.dt
@@ -243,7 +243,7 @@ class Simulation:
         r.steer_followers(pos, self.cfg.robots.radius)
         _, arrived, low, wake = kernels.wake_scan(
             pos, r.goal, r.has_goal, self.alive, r.reach, r.tail, self.battery,
-            _CHECKED, r.state, r.wake_at, t, p.lam, p.margin, p.reserve, _DISPATCH)
+            _CHECKED, r.state, r.wake_at, t, p.lam, p.margin, p.reserve, _DISPATCH, p.capacity)
         pd: dict[int, float] = {}
         if r.want_partner.any():
             wp = np.flatnonzero(r.want_partner)

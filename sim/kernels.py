@@ -127,8 +127,9 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
 
 @njit(cache=True)
 def wake_scan(pos, goal, has_goal, alive, reach, tail, battery, checked, state, wake_at, t,
-              lam, margin, reserve, dispatch_state):
-    """Distance to goal, arrival, battery check (Alg. 6) and timers: who must decide this tick."""
+              lam, margin, reserve, dispatch_state, capacity):
+    """Distance to goal, arrival, battery check (Alg. 6) and timers: who must decide this tick.
+    A full battery is never low: it cannot do better (the robot goes anyway)."""
     n = pos.shape[0]
     dgoal = np.zeros(n)
     arrived = np.zeros(n, np.bool_)
@@ -142,7 +143,8 @@ def wake_scan(pos, goal, has_goal, alive, reach, tail, battery, checked, state, 
         if has_goal[i]:
             if d < reach[i]:
                 arrived[i] = True
-            if checked[state[i]] and battery[i] < lam * (d + tail[i]) * (1.0 + margin) + reserve:
+            if (checked[state[i]] and battery[i] < lam * (d + tail[i]) * (1.0 + margin) + reserve
+                    and battery[i] < capacity - 1e-9):
                 low[i] = True
         if (state[i] == dispatch_state or (wake_at[i] >= 0 and wake_at[i] <= t)
                 or arrived[i] or low[i]):

@@ -23,6 +23,8 @@ class World:
     colours: tuple[str, ...]
     slots: np.ndarray  # (n, 2) start slot of each robot
     slot_tile: np.ndarray  # (n,) the tile each slot lies in (0 in the thesis world)
+    home_slots: np.ndarray  # (h, 2) where robots may park: the start slots, then spares (tiled)
+    home_tile: np.ndarray  # (h,)
 
     @property
     def n_cells(self) -> int:
@@ -64,21 +66,31 @@ def _tile_slots(cfg: Config, side: float, stations: np.ndarray, count: int) -> n
     return np.array(slots, dtype=np.float64).reshape(-1, 2)
 
 
-def start_slots(cfg: Config, side: float, sinks: np.ndarray, docks: np.ndarray) -> np.ndarray:
+HOME_SPARE = 0.5  # a tiled world's home blocks hold this many more slots than robots start there
+
+
+def start_slots(cfg: Config, side: float, sinks: np.ndarray, docks: np.ndarray):
     """Every robot's start slot: robot i starts in tile i mod T (T tiles; 1 in the thesis
-    world), in that tile's slot i // T. Returns (n, 2) and each slot's tile (n,)."""
+    world), in that tile's slot i // T. Returns the start slots (n, 2) and their tiles (n,),
+    and the home slots where robots may park, with theirs: the start slots and, in a tiled
+    world (where robots end in other tiles than they started in), spare slots in every block."""
     tile, k = float(cfg.arena.tile), int(cfg.arena.tiles)
     n, t = cfg.robots.count, k * k
     stations = np.vstack([sinks, docks])
     slots = np.empty((n, 2))
     tiles = np.arange(n) % t
+    spares, spare_tiles = [], []
     for j in range(t):
         ox, oy = tile * (j % k), tile * (j // k)
         local = stations[(stations[:, 0] >= ox) & (stations[:, 0] < ox + tile)
                          & (stations[:, 1] >= oy) & (stations[:, 1] < oy + tile)] - (ox, oy)
         mine = np.flatnonzero(tiles == j)
-        slots[mine] = _tile_slots(cfg, tile, local, len(mine)) + (ox, oy)
-    return slots, tiles
+        extra = int(np.ceil(HOME_SPARE * len(mine))) if t > 1 else 0
+        block = _tile_slots(cfg, tile, local, len(mine) + extra) + (ox, oy)
+        slots[mine] = block[:len(mine)]
+        spares.append(block[len(mine):])
+        spare_tiles.append(np.full(extra, j))
+    return slots, tiles, np.vstack([slots, *spares]), np.concatenate([tiles, *spare_tiles])
 
 
 def build_world(cfg: Config, rng: np.random.Generator) -> World:
@@ -93,10 +105,11 @@ def build_world(cfg: Config, rng: np.random.Generator) -> World:
     colour = rng.integers(0, len(cfg.world.colours), size=n_blobs)
     sinks = np.array(cfg.world.sinks, dtype=np.float64)
     docks = np.array(cfg.world.docks, dtype=np.float64)
-    slots, slot_tile = start_slots(cfg, side, sinks, docks)
+    slots, slot_tile, home, home_tile = start_slots(cfg, side, sinks, docks)
     return World(
         side=side, cell=cfg.arena.cell, grid=grid, sinks=sinks, docks=docks,
         exchange_points=np.array(cfg.world.exchange_points, dtype=np.float64),
         blob_cells=cells, blob_xy=xy, blob_colour=colour.astype(np.int64),
-        colours=tuple(cfg.world.colours), slots=slots, slot_tile=slot_tile,
+        colours=tuple(cfg.world.colours), slots=slots, slot_tile=slot_tile, home_slots=home,
+        home_tile=home_tile,
     )
