@@ -26,6 +26,7 @@ from swarmlog.sim.memory import (  # noqa: F401 - re-exported: the FSM's vocabul
 )
 from swarmlog.sim.types import Event, State
 
+IDLE_TOP_UP = 0.5  # a robot with nothing to do recharges first when below this share of E
 # a robot keeps its home slot while it waits or parks there (and while it dispatches)
 _KEEPS_HOME = frozenset({State.TERMINATE, State.AVAILABLE, State.DISPATCH, State.DEAD})
 
@@ -99,6 +100,8 @@ def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
     # cells claimed but not visited yet (the table does not show this decision's own visit):
     # wait for work, idle
     if o.cells.unvisited() - (fx.visit >= 0) > 0:
+        if o.battery < IDLE_TOP_UP * p.capacity:  # time to spare: top up first
+            return go_recharge(m, o, p, fx, "idle_top_up")
         return relay.start_available(m, o, p, fx, "no_free_cell")
     return _go_home(m, o, p, fx)
 
@@ -220,16 +223,21 @@ def _recharge(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     return m
 
 
-STEP_ASIDE = 0.6  # m a parked robot moves out of a stuck robot's way
+STEP_ASIDE = 0.6  # m a waiting robot moves out of a stuck robot's way
+
+
+def step_aside(m: Mem, o: Obs, p: FsmParams) -> Mem:
+    """Move STEP_ASIDE away from the stuck robot at o.make_way (phase "aside")."""
+    dx, dy = o.x - o.make_way[0], o.y - o.make_way[1]
+    n = max((dx * dx + dy * dy) ** 0.5, 1e-9)
+    lo, hi = p.area_radius, p.side - p.area_radius
+    to = (min(max(o.x + STEP_ASIDE * dx / n, lo), hi), min(max(o.y + STEP_ASIDE * dy / n, lo), hi))
+    return replace(m, phase="aside", goal=to, reach=p.reach)
 
 
 def _terminate(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     if m.phase == "parked" and o.make_way is not None:  # step aside, then park again
-        dx, dy = o.x - o.make_way[0], o.y - o.make_way[1]
-        n = max((dx * dx + dy * dy) ** 0.5, 1e-9)
-        lo, hi = p.area_radius, p.side - p.area_radius
-        to = (min(max(o.x + STEP_ASIDE * dx / n, lo), hi), min(max(o.y + STEP_ASIDE * dy / n, lo), hi))
-        return replace(m, phase="aside", goal=to, reach=p.reach)
+        return step_aside(m, o, p)
     if m.phase == "aside" and o.arrived:
         return replace(m, phase="", goal=m.slot, reach=p.term_reach)
     if m.phase == "" and o.arrived:

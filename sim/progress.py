@@ -22,7 +22,7 @@ from swarmlog.sim.types import Event, State
 _TERMINATE, _EXPLORE = int(State.TERMINATE), int(State.EXPLORE)
 _AT_STATION = np.zeros(len(State), bool)
 _AT_STATION[[int(State.DEPOSIT), int(State.RELAY), int(State.RECHARGE)]] = True
-MAKE_WAY_RADIUS = 0.45  # m centre to centre: parked robots this close to a stuck one move
+MAKE_WAY_RADIUS = 0.45  # m centre to centre: waiting robots this close to a stuck one move
 
 
 def ticks_of(seconds: float, dt: float) -> int:
@@ -36,7 +36,7 @@ class Verdicts:
     arrived: list[int]  # counts as having reached its goal (parked, crowded area, near a cell)
     giveup: list[int]  # gives up the cell it was exploring
     events: list[Event]
-    make_way: list[tuple[int, tuple[float, float]]]  # parked robot, where the one it blocks is
+    make_way: list[tuple[int, tuple[float, float]]]  # waiting robot, where the one it blocks is
 
 
 class ProgressMonitor:
@@ -104,8 +104,9 @@ class ProgressMonitor:
         return out
 
     def _make_way(self, i: int, pos: np.ndarray, r: RobotArrays, out: Verdicts) -> None:
-        """Parked robots next to a stuck one step aside for it (then go back to park)."""
-        parked = np.flatnonzero(r.parked)
+        """Waiting robots (parked, or available with nothing to do) next to a stuck one step
+        aside for it (then go back)."""
+        parked = np.flatnonzero(r.waiting)
         if not len(parked):
             return
         d = np.hypot(pos[parked, 0] - pos[i, 0], pos[parked, 1] - pos[i, 1])

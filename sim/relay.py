@@ -113,8 +113,12 @@ def available(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     """Stay while a gatherer may still choose us or a request can be served; else back to
     work (a free cell), or on to terminate (every cell visited), or go on waiting."""
     m = _answer(replace(m, heard=still_open(m, o.tick)), o, p, fx)
-    if o.arrived:
-        m = replace(m, goal=None)
+    if o.make_way is not None and m.goal is None:  # out of a stuck robot's way
+        m = fsm.step_aside(m, o, p)
+    elif o.arrived and m.phase == "aside" and m.home >= 0:  # back to the home slot it waits at
+        m = replace(m, phase="", goal=o.home.position(m.home), reach=p.term_reach)
+    elif o.arrived:
+        m = replace(m, goal=None, phase="")
     if _standby(m, o.tick):
         return _wait(m, o, p)
     if o.cells.free_count() > 0 or o.cells.all_visited():

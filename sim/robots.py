@@ -33,6 +33,7 @@ class RobotArrays:
     follow: np.ndarray  # partner to close in on, -1 none
     want_partner: np.ndarray  # a gatherer waiting for its relayer to come within transfer range
     parked: np.ndarray
+    waiting: np.ndarray  # standing still with nothing to do but wait: steps aside when asked
     buffer_n: np.ndarray  # units held
     mem_goal: np.ndarray  # (n, 2) the goal in memory (goal differs for a follower closing in)
     mem_has_goal: np.ndarray
@@ -45,7 +46,8 @@ class RobotArrays:
                    has_goal=np.zeros(n, bool), reach=np.full(n, reach), tail=np.zeros(n),
                    wake_at=np.full(n, -1, np.int64), partner=np.full(n, -1, np.int64),
                    follow=np.full(n, -1, np.int64), want_partner=np.zeros(n, bool),
-                   parked=np.zeros(n, bool), buffer_n=np.zeros(n, np.int64),
+                   parked=np.zeros(n, bool), waiting=np.zeros(n, bool),
+                   buffer_n=np.zeros(n, np.int64),
                    mem_goal=np.zeros((n, 2)), mem_has_goal=np.zeros(n, bool),
                    mem_reach=np.full(n, reach))
 
@@ -60,6 +62,7 @@ class RobotArrays:
         self.follow[i] = m.follow
         self.want_partner[i] = m.state == State.EXCHANGE and m.phase == "" and m.partner >= 0
         self.parked[i] = m.state == State.TERMINATE and m.phase == "parked"
+        self.waiting[i] = self.parked[i] or (m.state == State.AVAILABLE and m.goal is None)
         if m.goal is None:
             self.has_goal[i] = self.mem_has_goal[i] = False
         else:
