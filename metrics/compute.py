@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import polars as pl
 
-from swarmlog.metrics.funnel import FUNNEL_ROBOT, FUNNEL_RUN, funnel
+from swarmlog.metrics.funnel import FUNNEL_ROBOT, FUNNEL_RUN, Funnel
 from swarmlog.recorder.reader import Recording, event_rows
 
 TASKS: dict[str, tuple[str, ...]] = {
@@ -37,6 +37,7 @@ ROBOT_METRICS = ("distance", *(f"time_{t}_s" for t in TASKS), *(f"frac_{t}" for 
                  "recharges", "min_battery", *FUNNEL_ROBOT)
 RUN_METRICS = ("completion_time_s", "duration_s", "units_sensed", "units_deposited",
                "deposits_gatherer", "deposits_relayer", "units_lost", "dead_robots", "stuck_events",
+               "stuck_per_robot_hour",
                "recharges", "min_battery", "coverage", "messages_sent", "messages_delivered",
                "messages_dropped", *FUNNEL_RUN)
 
@@ -61,9 +62,8 @@ def _throughput(rows: list[tuple[int, str, int]], dt: float) -> pl.DataFrame:
                                      "units": pl.Int64, "cumulative": pl.Int64}, orient="row")
 
 
-def _message_counts(msgs: pl.DataFrame) -> pl.DataFrame:
+def _message_counts(pairs: Counter) -> pl.DataFrame:
     """Messages by type and status, sorted by both."""
-    pairs = Counter(zip(msgs["type"].to_list(), msgs["status"].to_list(), strict=True))
     keys = sorted(pairs)
     return pl.DataFrame({"type": pl.Series([k[0] for k in keys], dtype=pl.String),
                          "status": pl.Series([k[1] for k in keys], dtype=pl.String),
@@ -85,44 +85,83 @@ def distance(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.hypot(np.diff(x64, axis=0), np.diff(y64, axis=0)).sum(axis=0)
 
 
-def _deposits(ev: pl.DataFrame, n: int) -> tuple[np.ndarray, list[tuple[int, str, int]], np.ndarray]:
+class _Run:
+    """What the metrics need of a run, accumulated batch by batch (recorder Batch): per robot
+    distance, state ticks, near-half ticks, minimum battery; the events and message counts
+    the metrics use. Nothing else of a batch is kept, so a run of any length fits."""
+
+    EVENT_KINDS = ("deposit", "recharge", "cell_visited", "data_transferred", "run_end")
+    COUNTED = ("blob_sensed", "data_lost", "robot_dead", "stuck")
+
+    def __init__(self, rec: Recording):
+        n, ns = rec.n_robots, len(rec.state_names)
+        self.n, self.half = n, rec.world["side"] / 2.0
+        self.ticks = 0
+        self.counts = np.zeros((n, ns), np.int64)
+        self.dist = np.zeros(n)
+        self.near = np.zeros(n, np.int64)
+        self.min_battery = np.full(n, np.inf)
+        self.last: tuple[np.ndarray, np.ndarray] | None = None
+        self.events: dict[str, list] = {k: [] for k in self.EVENT_KINDS}
+        self.kinds: Counter = Counter()
+        self.pairs: Counter = Counter()
+        self.funnel = Funnel(n)
+
+    def add(self, b) -> None:
+        a = b.arrays
+        if len(b.ticks):
+            x, y = a["x"], a["y"]
+            if self.last is not None:  # the step from the previous batch's last tick
+                x, y = np.vstack([self.last[0], x]), np.vstack([self.last[1], y])
+            self.dist += distance(x, y)
+            self.last = (a["x"][-1:], a["y"][-1:])
+            self.counts += state_ticks(a["state"], self.counts.shape[1])
+            self.near += (a["y"] < self.half).sum(axis=0)
+            np.minimum(self.min_battery, a["battery"].min(axis=0), out=self.min_battery)
+            self.ticks += len(b.ticks)
+        ev = b.events
+        for kind in self.EVENT_KINDS:
+            self.events[kind] += event_rows(ev, kind)
+        self.kinds.update(k for k in ev["kind"].to_list() if k in self.COUNTED)
+        msgs = b.messages
+        self.pairs.update(zip(msgs["type"].to_list(), msgs["status"].to_list(), strict=True))
+        self.funnel.add(msgs)
+
+
+def _deposits(acc: _Run) -> tuple[np.ndarray, list[tuple[int, str, int]], np.ndarray]:
     """Units deposited per robot and role (n, 2), the deposits in tick order (tick, role,
-    units), and recharges per robot, from the events."""
-    dep = np.zeros((n, 2), np.int64)
+    units), and recharges per robot."""
+    dep = np.zeros((acc.n, 2), np.int64)
     rows = []
-    for t, r, d in event_rows(ev, "deposit"):
+    for t, r, d in acc.events["deposit"]:
         dep[r, ROLES.index(d["role"])] += int(d["units"])
         rows.append((t, d["role"], int(d["units"])))
-    rech = np.zeros(n, np.int64)
-    for _, r, _ in event_rows(ev, "recharge"):
+    rech = np.zeros(acc.n, np.int64)
+    for _, r, _ in acc.events["recharge"]:
         rech[r] += 1
     return dep, rows, rech
 
 
-def _per_robot(rec: Recording, a: dict, dep: np.ndarray, rech: np.ndarray) -> pl.DataFrame:
-    dt, n, names = rec.dt, rec.n_robots, rec.state_names
-    ticks = len(a["tick"])
-    counts = state_ticks(a["state"], len(names)) if ticks else np.zeros((n, len(names)), np.int64)
-    col = {s: i for i, s in enumerate(names)}
-    near = (a["y"] < rec.world["side"] / 2.0).sum(axis=0) if ticks else np.zeros(n, np.int64)
-    robot = {"robot": np.arange(n, dtype=np.int32), "distance": distance(a["x"], a["y"])}
+def _per_robot(rec: Recording, acc: _Run, dep: np.ndarray, rech: np.ndarray) -> pl.DataFrame:
+    dt, n, ticks = rec.dt, acc.n, acc.ticks
+    col = {s: i for i, s in enumerate(rec.state_names)}
+    robot = {"robot": np.arange(n, dtype=np.int32), "distance": acc.dist}
     for task, states in TASKS.items():
-        tk = sum(counts[:, col[s]] for s in states)
+        tk = sum(acc.counts[:, col[s]] for s in states)
         robot[f"time_{task}_s"] = tk * dt
         robot[f"frac_{task}"] = tk / ticks if ticks else np.zeros(n)
-    robot["near_s"] = near * dt
-    robot["far_s"] = (ticks - near) * dt
+    robot["near_s"] = acc.near * dt
+    robot["far_s"] = (ticks - acc.near) * dt
     robot["deposits_gatherer"] = dep[:, 0]
     robot["deposits_relayer"] = dep[:, 1]
     robot["deposits_total"] = dep.sum(axis=1)
     robot["recharges"] = rech
-    robot["min_battery"] = a["battery"].min(axis=0).astype(np.float64) if ticks else np.full(n, np.nan)
+    robot["min_battery"] = acc.min_battery.astype(np.float64) if ticks else np.full(n, np.nan)
     return pl.DataFrame(robot)
 
 
-def _coverage(ev: pl.DataFrame, n_cells: int, dt: float) -> pl.DataFrame:
-    vticks, per_tick = np.unique(ev["tick"].filter(ev["kind"] == "cell_visited").to_numpy(),
-                                 return_counts=True)
+def _coverage(visited: list[tuple[int, int, dict]], n_cells: int, dt: float) -> pl.DataFrame:
+    vticks, per_tick = np.unique(np.array([t for t, _, _ in visited], np.int64), return_counts=True)
     cum = np.cumsum(per_tick)
     return pl.DataFrame({"tick": pl.Series(vticks, dtype=pl.Int64), "time_s": vticks * dt,
                          "cells_visited": pl.Series(cum, dtype=pl.UInt32),
@@ -130,23 +169,26 @@ def _coverage(ev: pl.DataFrame, n_cells: int, dt: float) -> pl.DataFrame:
 
 
 def compute(rec: Recording) -> RunMetrics:
-    a = rec.robot_arrays()
-    dt, n = rec.dt, rec.n_robots
-    ticks = len(a["tick"])
-    ev = rec.events()
-    dep, deposit_rows, rech = _deposits(ev, n)
-    msgs = rec.messages()
-    relay_run, relay_robot = funnel(msgs, ev, n, (int(dep[:, 0].sum()), int(dep[:, 1].sum())))
-    per_robot = _per_robot(rec, a, dep, rech).with_columns(
+    """Every metric of one recording, in one pass over its batches (a chunk at a time for a
+    big file: memory stays bounded)."""
+    acc = _Run(rec)
+    for b in rec.iter_batches():
+        acc.add(b)
+    dt, n, ticks = rec.dt, acc.n, acc.ticks
+    dep, deposit_rows, rech = _deposits(acc)
+    relay_run, relay_robot = acc.funnel.result(acc.events["data_transferred"],
+                                               (int(dep[:, 0].sum()), int(dep[:, 1].sum())))
+    per_robot = _per_robot(rec, acc, dep, rech).with_columns(
         **{k: pl.Series(v) for k, v in relay_robot.items()})
     n_cells = rec.world["grid"] ** 2
-    coverage = _coverage(ev, n_cells, dt)
-    mcount = _message_counts(msgs)
-    status = msgs["status"]
-    status_total = {s: int((status == s).sum()) for s in ("sent", "delivered", "dropped")}
-    kinds = ev["kind"]
-    outcome = rec.outcome
+    coverage = _coverage(acc.events["cell_visited"], n_cells, dt)
+    status_total = Counter()
+    for (_, st), c in acc.pairs.items():
+        status_total[st] += c
+    ends = acc.events["run_end"]
+    outcome = ends[-1][2]["outcome"] if ends else "incomplete"
     visited = coverage["cells_visited"]
+    duration_h = n * ticks * dt / 3600
     per_run = {
         "path": str(rec.path),
         "seed": rec.seed,
@@ -156,21 +198,23 @@ def compute(rec: Recording) -> RunMetrics:
         "ticks": ticks,
         "duration_s": ticks * dt,
         "completion_time_s": (ticks - 1) * dt if outcome == "completed" else None,
-        "units_sensed": int((kinds == "blob_sensed").sum()),
+        "units_sensed": acc.kinds["blob_sensed"],
         "units_deposited": int(dep.sum()),
         "deposits_gatherer": int(dep[:, 0].sum()),
         "deposits_relayer": int(dep[:, 1].sum()),
-        "units_lost": int((kinds == "data_lost").sum()),
-        "dead_robots": int((kinds == "robot_dead").sum()),
-        "stuck_events": int((kinds == "stuck").sum()),
+        "units_lost": acc.kinds["data_lost"],
+        "dead_robots": acc.kinds["robot_dead"],
+        "stuck_events": acc.kinds["stuck"],
+        "stuck_per_robot_hour": acc.kinds["stuck"] / duration_h if duration_h else None,
         "recharges": int(rech.sum()),
-        "min_battery": float(a["battery"].min()) if ticks else None,
+        "min_battery": float(acc.min_battery.min()) if ticks else None,
         "coverage": float(visited[-1] / n_cells) if len(visited) else 0.0,
         "messages_sent": status_total["sent"],
         "messages_delivered": status_total["delivered"],
         "messages_dropped": status_total["dropped"],
     }
     per_run.update(relay_run)
+    mcount = _message_counts(acc.pairs)
     for t, s, c in mcount.iter_rows():
         per_run[f"msg_{t}_{s}"] = int(c)
     return RunMetrics(per_robot, per_run, coverage, _throughput(deposit_rows, dt), mcount)

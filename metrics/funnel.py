@@ -10,7 +10,6 @@ request id the payloads carry; recordings from before `relay_confirm` existed st
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -38,7 +37,7 @@ FUNNEL_ROBOT = ("requests_sent", "applications", "times_selected", "handoffs_as_
 class _Request:
     gatherer: int
     tick: int
-    reached: set = field(default_factory=set)
+    reached: int = 0  # deliveries: the radio delivers a request to a robot at most once
     applicants: set = field(default_factory=set)
     accepts: list = field(default_factory=list)  # robots accepted, in order
     delivered: set = field(default_factory=set)  # robots an accept reached
@@ -47,51 +46,72 @@ class _Request:
 
 
 def _relay_rows(msgs: pl.DataFrame):
+    """(tick, type, sender, addressee, receiver, status, request id) of the relay messages;
+    the id is read from the payload's JSON by one vectorised pattern (payloads are written
+    with sorted keys, no spaces)."""
     keep = msgs["type"].is_in(RELAY_TYPES)
     cols = [msgs[c].filter(keep).to_list() for c in
-            ("tick", "type", "sender", "addressee", "receiver", "status", "payload")]
-    for t, typ, snd, adr, rcv, st, pay in zip(*cols, strict=True):
-        yield t, typ, snd, adr, rcv, st, int(json.loads(pay).get("request", -1))
+            ("tick", "type", "sender", "addressee", "receiver", "status")]
+    rid = (msgs["payload"].filter(keep).str.extract(r'"request":(-?\d+)')
+           .cast(pl.Int64, strict=False).fill_null(-1).to_list())
+    return zip(*cols, rid, strict=True)
 
 
-def _requests(msgs: pl.DataFrame, n: int) -> tuple[dict[int, _Request], dict[str, np.ndarray]]:
-    reqs: dict[int, _Request] = {}
-    robot = {k: np.zeros(n, np.int64) for k in FUNNEL_ROBOT}
-    for t, typ, snd, adr, rcv, st, rid in _relay_rows(msgs):
-        if typ == "relay_request":
+class Funnel:
+    """The relay funnel accumulated over a run's message batches, in order (`add`), then
+    matched with its hand-offs (`result`)."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self.reqs: dict[int, _Request] = {}
+        self.robot = {k: np.zeros(n, np.int64) for k in FUNNEL_ROBOT}
+
+    def add(self, msgs: pl.DataFrame) -> None:
+        reqs, robot = self.reqs, self.robot
+        for t, typ, snd, adr, rcv, st, rid in _relay_rows(msgs):
+            if typ == "relay_request":
+                if st == "sent":
+                    reqs.setdefault(rid, _Request(snd, t))
+                    robot["requests_sent"][snd] += 1
+                elif st == "delivered" and rid in reqs:
+                    reqs[rid].reached += 1
+                continue
+            q = reqs.get(rid)
             if st == "sent":
-                reqs.setdefault(rid, _Request(snd, t))
-                robot["requests_sent"][snd] += 1
-            elif st == "delivered" and rid in reqs:
-                reqs[rid].reached.add(rcv)
-            continue
-        q = reqs.get(rid)
-        if st == "sent":
-            if typ == "available_response":
-                robot["applications"][snd] += 1
-            elif typ == "relay_accept" and q is not None:
-                q.accepts.append(adr)
-            elif typ == "relay_decline":
-                robot["declines_sent"][snd] += 1
-            elif typ == "relay_withdraw":
-                robot["withdrawals_sent"][snd] += 1
-        elif st == "delivered" and q is not None and rcv == adr:
-            if typ == "available_response":
-                q.applicants.add(snd)
-            elif typ == "relay_accept":
-                q.delivered.add(rcv)
-                robot["times_selected"][rcv] += 1
-            elif typ == "relay_confirm":
-                q.confirmed.add(snd)
-    return reqs, robot
+                self._sent(typ, snd, adr, q)
+            elif st == "delivered" and q is not None and rcv == adr:
+                if typ == "available_response":
+                    q.applicants.add(snd)
+                elif typ == "relay_accept":
+                    q.delivered.add(rcv)
+                    robot["times_selected"][rcv] += 1
+                elif typ == "relay_confirm":
+                    q.confirmed.add(snd)
+
+    def _sent(self, typ: str, snd: int, adr: int, q: _Request | None) -> None:
+        if typ == "available_response":
+            self.robot["applications"][snd] += 1
+        elif typ == "relay_accept" and q is not None:
+            q.accepts.append(adr)
+        elif typ == "relay_decline":
+            self.robot["declines_sent"][snd] += 1
+        elif typ == "relay_withdraw":
+            self.robot["withdrawals_sent"][snd] += 1
+
+    def result(self, transfers: list[tuple[int, int, dict]],
+               deposits: tuple[int, int]) -> tuple[dict, dict[str, np.ndarray]]:
+        """(per-run funnel, per-robot counts) given the `data_transferred` events (tick,
+        gatherer, data) and the units deposited (by gatherers, by relayers)."""
+        _match_handoffs(self.reqs, transfers, self.robot)
+        return _summary(list(self.reqs.values()), self.n, self.robot, deposits), self.robot
 
 
-def _match_handoffs(reqs: dict[int, _Request], events: pl.DataFrame,
+def _match_handoffs(reqs: dict[int, _Request], transfers: list[tuple[int, int, dict]],
                     robot: dict[str, np.ndarray]) -> None:
     latest: dict[int, list[tuple[int, int]]] = {}
     for rid, q in reqs.items():
         latest.setdefault(q.gatherer, []).append((q.tick, rid))
-    for t, g, d in event_rows(events, "data_transferred"):
+    for t, g, d in transfers:
         rid = int(d.get("request", -1))
         if rid not in reqs:  # older recordings: the gatherer's latest request before the hand-off
             before = [r for tk, r in latest.get(g, []) if tk <= t]
@@ -108,10 +128,15 @@ def _rate(a: float, b: float) -> float | None:
 
 def funnel(msgs: pl.DataFrame, events: pl.DataFrame, n: int,
            deposits: tuple[int, int]) -> tuple[dict, dict[str, np.ndarray]]:
-    """(per-run funnel, per-robot counts). `deposits` is (by gatherers, by relayers)."""
-    reqs, robot = _requests(msgs, n)
-    _match_handoffs(reqs, events, robot)
-    qs = list(reqs.values())
+    """(per-run funnel, per-robot counts) of a whole run. `deposits` is (by gatherers, by
+    relayers)."""
+    f = Funnel(n)
+    f.add(msgs)
+    return f.result(event_rows(events, "data_transferred"), deposits)
+
+
+def _summary(qs: list[_Request], n: int, robot: dict[str, np.ndarray],
+             deposits: tuple[int, int]) -> dict:
     sent = len(qs)
     handoffs = sum(q.handoff_to >= 0 for q in qs)
     selected = [q for q in qs if q.accepts]
@@ -119,9 +144,9 @@ def funnel(msgs: pl.DataFrame, events: pl.DataFrame, n: int,
     fb_tried = sum(len(q.accepts) - 1 for q in selected)
     fb_ok = sum(q.handoff_to in q.accepts[1:] for q in selected)
     g, r = deposits
-    run = {
+    return {
         "requests_sent": sent,
-        "request_reach": _rate(sum(len(q.reached) for q in qs), sent * max(n - 1, 1)),
+        "request_reach": _rate(sum(q.reached for q in qs), sent * max(n - 1, 1)),
         "applicants_per_request": _rate(sum(len(q.applicants) for q in qs), sent),
         "requests_answered": _rate(sum(bool(q.applicants) for q in qs), sent),
         "selections": len(selected),
@@ -137,9 +162,8 @@ def funnel(msgs: pl.DataFrame, events: pl.DataFrame, n: int,
         "withdrawals": int(robot["withdrawals_sent"].sum()),
         "requests_unserved": sent - handoffs,
         "relayer_share": _rate(r, g + r),
-        "n_reached": sum(len(q.reached) for q in qs),
+        "n_reached": sum(q.reached for q in qs),
         "n_answered": sum(bool(q.applicants) for q in qs),
         "n_accept_delivered": sum(bool(q.delivered) for q in qs),
         "n_confirmed": sum(bool(q.confirmed) for q in qs),
     }
-    return run, robot

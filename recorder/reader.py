@@ -9,6 +9,7 @@ numpy arrays and polars DataFrames.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -17,7 +18,7 @@ import numpy as np
 import polars as pl
 
 from swarmlog import SwarmlogError
-from swarmlog.recorder import codec, walk, wire
+from swarmlog.recorder import codec, stream, walk, wire
 from swarmlog.recorder.schema import (
     CLASSES,
     CONFIG,
@@ -26,6 +27,7 @@ from swarmlog.recorder.schema import (
     MESSAGES,
     META_END,
     PROFILE,
+    ROBOT_ARRAYS,
     ROBOTS,
     SCHEMA_VERSION,
     WORLD,
@@ -67,6 +69,12 @@ class Recording:
     _raw: dict[str, walk.MessageSegments] = field(repr=False, default_factory=dict)
     _robot_rows: wire.RobotRows | None = field(repr=False, default=None)
     _decoded: dict = field(repr=False, default_factory=dict)  # channel topic -> decoded
+    _lazy: stream.Index | None = field(repr=False, default=None)  # big file: read chunk by chunk
+
+    @property
+    def lazy(self) -> bool:
+        """Read chunk by chunk (a file over LAZY_BYTES): iter_batches() holds one chunk."""
+        return self._lazy is not None
 
     # -- what the run was --
     @property
@@ -110,11 +118,15 @@ class Recording:
     @cached_property
     def outcome(self) -> str:
         """completed / timeout / all_dead / interrupted, or incomplete when it never ended."""
+        if self.lazy:  # the end record says it (a run that never ended has none)
+            return self.metadata.get(META_END, {}).get("outcome", "incomplete")
         ends = event_rows(self.events(), "run_end")
         return ends[-1][2]["outcome"] if ends else "incomplete"
 
     @property
     def ticks(self) -> int:
+        if self.lazy:
+            return self.channels[ROBOTS.topic].count if ROBOTS.topic in self.channels else 0
         return len(self.robot_arrays()["tick"])
 
     @property
@@ -144,12 +156,50 @@ class Recording:
         return self._decoded[topic]
 
     def _payloads(self, topic: str) -> list[bytes]:
+        if self.lazy:
+            return [p for _, by in self._chunks() for p in by.get(topic, [])]
         msgs = self._raw.get(topic)
         return list(msgs.payloads()) if msgs is not None else []
 
     def robot_arrays(self) -> dict[str, np.ndarray]:
-        """Per-tick arrays of shape (ticks, robots) for x, y, theta, battery, buffer, state."""
+        """Per-tick arrays of shape (ticks, robots) for x, y, theta, battery, buffer, state
+        (of a big file, all of it in memory: iter_batches() reads it a chunk at a time)."""
+        if self.lazy:
+            return self._channel(ROBOTS.topic, lambda: _concat(
+                [dict(b.arrays, tick=b.ticks) for b in self.iter_batches()], self.n_robots))
         return self._channel(ROBOTS.topic, lambda: self._robot_rows.arrays(self.n_robots))
+
+    def iter_batches(self) -> Iterator[Batch]:
+        """The run in consecutive batches of whole ticks: robot arrays, events and messages.
+        A small file is one batch; a big one a batch per chunk, read when it is asked for."""
+        if not self.lazy:
+            a = self.robot_arrays()
+            yield Batch(a["tick"], {k: a[k] for k in ROBOT_ARRAYS}, self.events(), self.messages())
+            return
+        for arrays, payloads in self._chunks(robots=True):
+            ev = decode_table(EVENTS, payloads.get(EVENTS.topic, []), self.vocabulary)
+            msgs = decode_table(MESSAGES, payloads.get(MESSAGES.topic, []), self.vocabulary)
+            yield Batch(arrays["tick"], {k: arrays[k] for k in ROBOT_ARRAYS}, ev, msgs)
+
+    def _chunks(self, robots: bool = False) -> Iterator[tuple[dict, dict[str, list[bytes]]]]:
+        """A big file's chunks one by one: (robot arrays (empty unless `robots`), payloads of
+        the other channels by topic). Damage found on the way marks the recording incomplete."""
+        index = self._lazy
+        with open(self.path, "rb") as f:
+            for buf, groups, problem in stream.iter_chunks(f, index):
+                arrays, payloads = _concat([], self.n_robots), {}
+                for ch, rows in groups.items():
+                    c = index.scan.channels.get(ch)
+                    if c is None:
+                        continue
+                    if c.topic == ROBOTS.topic:
+                        if robots:
+                            arrays = _decode_robots(buf, rows, self.n_robots)
+                    else:
+                        payloads[c.topic] = [buf[s:s + n].tobytes() for s, n, _ in rows.tolist()]
+                if problem:
+                    self.complete, self.problem = False, f"damaged ({problem}): read up to the damage"
+                yield arrays, payloads
 
     def robot_states(self) -> pl.DataFrame:
         """Long format: one row per tick and robot. `state` is the index into `state_names`."""
@@ -217,12 +267,44 @@ def event_rows(events: pl.DataFrame, kind: str) -> list[tuple[int, int, dict]]:
                 events["data"].filter(m).to_list(), strict=True)]
 
 
+@dataclass
+class Batch:
+    """Consecutive ticks of a run: the unit metrics and the replay drawer take."""
+
+    ticks: np.ndarray
+    arrays: dict  # x, y, theta, battery, buffer, state: (ticks, robots)
+    events: pl.DataFrame
+    messages: pl.DataFrame
+
+
+def _decode_robots(buf: np.ndarray, rows: np.ndarray, n: int) -> dict[str, np.ndarray]:
+    robots = wire.RobotRows(codec.decode_robot_states_lib)
+    robots.reserve(int(rows[:, 1].sum()) + len(rows) * stream.MESSAGE_HEADER, stream.MESSAGE_HEADER)
+    robots.add(buf, rows)
+    a = robots.arrays(n)
+    return {k: v.copy() for k, v in a.items()}  # its arrays are sized for the chunk, not a view
+
+
+def _concat(parts: list[dict], n: int) -> dict[str, np.ndarray]:
+    dtypes = {"x": np.float32, "y": np.float32, "theta": np.float32, "battery": np.float32,
+              "buffer": np.uint16, "state": np.uint8}
+    out = {k: (np.concatenate([p[k] for p in parts]) if parts else np.zeros((0, n), d))
+           for k, d in dtypes.items()}
+    out["tick"] = np.concatenate([p["tick"] for p in parts]) if parts else np.zeros(0, np.int64)
+    return out
+
+
 def _fail(path: Path, why: str) -> RecordingError:
     return RecordingError(f"{path}: {why}")
 
 
-def open_recording(path: str | Path) -> Recording:
-    """Open a swarmlog MCAP file. Raises RecordingError with one clear line if it cannot."""
+LAZY_BYTES = 256 * 1024 * 1024  # files larger than this are read chunk by chunk
+
+
+def open_recording(path: str | Path, lazy: bool | None = None) -> Recording:
+    """Open a swarmlog MCAP file. Raises RecordingError with one clear line if it cannot.
+    A file over LAZY_BYTES (or any with lazy=True) is indexed, not read: its data is read a
+    chunk at a time as it is used, so memory stays bounded whatever the file's size."""
     path = Path(path)
     if not path.exists():
         raise _fail(path, "no such file")
@@ -232,6 +314,8 @@ def open_recording(path: str | Path) -> Recording:
     if size == 0:
         raise _fail(path, "empty file")
     try:
+        if lazy or (lazy is None and size > LAZY_BYTES):
+            return _open_lazy(path, size)
         with open(path, "rb") as f:
             data = f.read()
     except OSError as e:
@@ -253,35 +337,33 @@ def _check_header(header) -> None:
                              f"written by {header.library!r})")
 
 
-def _scan(path: Path, data: bytes) -> Recording:
-    try:
-        robots = wire.RobotRows(codec.decode_robot_states_lib)
-        found = walk.scan(data, _check_chunk, {ROBOTS.topic: robots}, _check_header)
-    except (walk.McapDamage, walk.Refused) as e:
-        raise _fail(path, str(e)) from None
-    header = found.header
-    if header is None:
+def _check_definitions(path: Path, found: walk.Scan) -> None:
+    if found.header is None:
         raise _fail(path, "not a readable MCAP file (no header record)")
     if len(found.channels) > MAX_CHANNELS:
         raise _fail(path, f"more than {MAX_CHANNELS} channels: refused")
     for sch in found.schemas.values():
         if len(sch.data) > MAX_SCHEMA_BYTES:
             raise _fail(path, f"schema {sch.name!r} is {len(sch.data)} bytes: refused")
+
+
+def _channel_infos(found: walk.Scan, counts) -> dict[str, ChannelInfo]:
+    """Per topic (the first channel on a topic is read): schema, encoding, message count and
+    first and last log times from `counts(channel id) -> (count, first, last)`."""
     info: dict[str, ChannelInfo] = {}
-    raw: dict[str, walk.MessageSegments] = {}
     for cid, ch in found.channels.items():
-        if ch.topic in info:  # a second channel on a topic: the first one is read
-            continue
-        sch = found.schemas.get(ch.schema_id)
-        msgs = raw[ch.topic] = found.messages.get(cid, walk.MessageSegments())
-        times = msgs.log_times()
-        info[ch.topic] = ChannelInfo(ch.topic, sch.name if sch else "", ch.message_encoding,
-                                     len(times), int(times[0]) if len(times) else None,
-                                     int(times[-1]) if len(times) else None)
+        if ch.topic not in info:
+            sch = found.schemas.get(ch.schema_id)
+            info[ch.topic] = ChannelInfo(ch.topic, sch.name if sch else "", ch.message_encoding,
+                                         *counts(cid))
+    return info
+
+
+def _recording(path: Path, size: int, found: walk.Scan, info: dict[str, ChannelInfo],
+               cfg_raw: list[bytes], world_raw: list[bytes], **rest) -> Recording:
+    """The checks every recording passes once its config and world are read."""
     metadata = found.metadata
     complete, problem = found.footer and not found.problem, found.problem
-    cfg_raw = list(raw[CONFIG.topic].payloads()) if CONFIG.topic in raw else []
-    world_raw = list(raw[WORLD.topic].payloads()) if WORLD.topic in raw else []
     if not cfg_raw or not world_raw:
         if problem:
             raise _fail(path, f"incomplete before its config and world were written: {problem}")
@@ -298,6 +380,52 @@ def _scan(path: Path, data: bytes) -> Recording:
         complete, problem = False, "the run never finished (no end record)"
     if not complete and not problem:
         problem = "no footer: the file was not closed"
-    return Recording(path=path, size=len(data), header_library=header.library, complete=complete,
-                     problem=problem, config_record=cfg, world_json=world_raw[0], channels=info,
-                     metadata=metadata, _raw=raw, _robot_rows=robots)
+    return Recording(path=path, size=size, header_library=found.header.library,
+                     complete=complete, problem=problem, config_record=cfg,
+                     world_json=world_raw[0], channels=info, metadata=metadata, **rest)
+
+
+def _scan(path: Path, data: bytes) -> Recording:
+    try:
+        robots = wire.RobotRows(codec.decode_robot_states_lib)
+        found = walk.scan(data, _check_chunk, {ROBOTS.topic: robots}, _check_header)
+    except (walk.McapDamage, walk.Refused) as e:
+        raise _fail(path, str(e)) from None
+    _check_definitions(path, found)
+    raw: dict[str, walk.MessageSegments] = {}
+
+    def counts(cid: int):
+        msgs = found.messages.get(cid, walk.MessageSegments())
+        raw.setdefault(found.channels[cid].topic, msgs)
+        t = msgs.log_times()
+        return len(t), int(t[0]) if len(t) else None, int(t[-1]) if len(t) else None
+    info = _channel_infos(found, counts)
+    cfg_raw = list(raw[CONFIG.topic].payloads()) if CONFIG.topic in raw else []
+    world_raw = list(raw[WORLD.topic].payloads()) if WORLD.topic in raw else []
+    return _recording(path, len(data), found, info, cfg_raw, world_raw, _raw=raw,
+                      _robot_rows=robots)
+
+
+def _open_lazy(path: Path, size: int) -> Recording:
+    """Index the file and read only the chunks that hold its config and world."""
+    with open(path, "rb") as f:
+        try:
+            index = stream.index_file(f, size, check_header=_check_header, check_chunk=_check_chunk)
+        except (walk.McapDamage, walk.Refused) as e:
+            raise _fail(path, str(e)) from None
+        found = index.scan
+        _check_definitions(path, found)
+        first: dict[str, list[bytes]] = {}
+        for buf, groups, problem in stream.iter_chunks(f, index):
+            for ch, rows in groups.items():
+                c = found.channels.get(ch)
+                if c is not None and c.topic in (CONFIG.topic, WORLD.topic):
+                    first.setdefault(c.topic, []).extend(
+                        buf[s:s + n].tobytes() for s, n, _ in rows.tolist())
+            if len(first) == 2 or problem:
+                found.problem = found.problem or (f"damaged ({problem}): read up to the damage"
+                                                  if problem else "")
+                break
+    info = _channel_infos(found, lambda cid: tuple(index.counts.get(cid, (0, None, None))))
+    return _recording(path, size, found, info, first.get(CONFIG.topic, []),
+                      first.get(WORLD.topic, []), _lazy=index)

@@ -25,8 +25,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 import rerun.blueprint.components as rrbc
 
-from swarmlog.recorder.reader import Recording, event_rows
-from swarmlog.recorder.schema import ROBOT_ARRAYS
+from swarmlog.recorder.reader import Batch, Recording, event_rows
 from swarmlog.replay.style import (
     BLOB_COLOURS,
     FALLBACK,
@@ -127,16 +126,6 @@ def _snapshot(ticks: list[int], snaps: list, t: int, snap) -> None:
     else:
         ticks.append(t)
         snaps.append(snap)
-
-
-@dataclass
-class Batch:
-    """Consecutive ticks of a run at full resolution: the unit the drawer draws."""
-
-    ticks: np.ndarray
-    arrays: dict  # x, y, theta, battery, buffer, state: (ticks, robots)
-    events: pl.DataFrame
-    messages: pl.DataFrame
 
 
 class Drawer:
@@ -374,14 +363,13 @@ class Drawer:
 
 
 def send_recording(stream: rr.RecordingStream, rec: Recording, opts: ReplayOptions) -> dict:
-    """Everything of one recording into `stream`, as one batch."""
-    a = rec.robot_arrays()
-    if not len(a["tick"]):
+    """Everything of one recording into `stream`: one batch for a small file, a batch per
+    chunk for a big one (the drawer carries its state from batch to batch, as live does)."""
+    if not rec.ticks:
         raise ValueError("the recording holds no ticks")
     drawer = Drawer(stream, rec.world, rec.state_names, rec.dt, opts, rec.n_robots)
-    window = drawer._window(a["tick"])
-    if not window.any():
+    if not drawer._window(np.arange(rec.ticks)).any():
         raise ValueError(f"no ticks between {opts.start} s and {opts.end} s")
-    arrays = {k: a[k] for k in ROBOT_ARRAYS}
-    drawer.send(Batch(a["tick"], arrays, rec.events(), rec.messages()))
+    for batch in rec.iter_batches():
+        drawer.send(batch)
     return {"ticks": drawer.ticks_sent, "robots": len(drawer.robots)}

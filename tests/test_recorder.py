@@ -423,3 +423,58 @@ def test_wire_field_numbers_are_the_schemas():
     from swarmlog.recorder.schema import field_number
     for name in ("tick", "x", "y", "theta", "battery", "buffer", "state"):
         assert getattr(wire, f"F_{name.upper()}") == field_number("RobotStates", name), name
+
+
+def test_a_big_file_is_read_chunk_by_chunk_with_the_same_results(tmp_path):
+    """Over LAZY_BYTES a recording is indexed, not read: it holds no chunk data, hands out a
+    batch per chunk, and every channel, metric and replay equals the in-memory reading."""
+    from swarmlog.metrics import compute
+    from swarmlog.recorder.info import summarize
+    from swarmlog.replay import replay
+    cfg = load_config(None, ["robots.count=12", "comm.loss=0.1"], seed=3)
+    path = tmp_path / "r.mcap"
+    record(cfg, path)
+    whole, lazy = open_recording(path), open_recording(path, lazy=True)
+    assert lazy.lazy and not whole.lazy and lazy._raw == {} and lazy._robot_rows is None
+    batches = list(lazy.iter_batches())
+    assert len(batches) > 3 and max(len(b.ticks) for b in batches) < whole.ticks / 3
+    assert np.array_equal(np.concatenate([b.ticks for b in batches]), np.arange(whole.ticks))
+    a, b = whole.robot_arrays(), lazy.robot_arrays()
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+    for ch in ("events", "messages", "fsm"):
+        assert getattr(whole, ch)().equals(getattr(lazy, ch)()), ch
+    s1, s2 = summarize(whole), summarize(lazy)
+    assert {k: v for k, v in s1.items() if k != "path"} == {k: v for k, v in s2.items() if k != "path"}
+    m1, m2 = compute(whole), compute(lazy)
+    assert m1.per_run == m2.per_run and m1.coverage.equals(m2.coverage)
+    for c in m1.per_robot.columns:
+        np.testing.assert_allclose(m1.per_robot[c].to_numpy(), m2.per_robot[c].to_numpy(), rtol=1e-12)
+    from test_replay import read_rrd
+
+    import swarmlog.recorder.reader as reader_mod
+    replay(path, save=tmp_path / "whole.rrd")
+    old = reader_mod.LAZY_BYTES
+    reader_mod.LAZY_BYTES = 0  # replay opens the file itself: make it lazy
+    try:
+        replay(path, save=tmp_path / "lazy.rrd")
+    finally:
+        reader_mod.LAZY_BYTES = old
+    w, z = read_rrd(tmp_path / "whole.rrd"), read_rrd(tmp_path / "lazy.rrd")
+    assert set(w) == set(z)
+    for ent in w:
+        for comp, (ticks, values) in w[ent].items():
+            mine = sorted(zip(z[ent][comp][0], map(repr, z[ent][comp][1]), strict=True))
+            assert sorted(zip(ticks, map(repr, values), strict=True)) == mine, (ent, comp)
+
+
+def test_a_cut_big_file_is_read_up_to_its_last_whole_chunk(tmp_path):
+    cfg = load_config(None, ["robots.count=12"], seed=3)
+    path = tmp_path / "r.mcap"
+    record(cfg, path)
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    whole, lazy = open_recording(cut), open_recording(cut, lazy=True)
+    assert not lazy.complete and lazy.outcome == "incomplete" == whole.outcome
+    assert lazy.ticks == whole.ticks > 0
+    assert np.array_equal(lazy.robot_arrays()["x"], whole.robot_arrays()["x"])

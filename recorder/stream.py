@@ -1,0 +1,183 @@
+"""Reading a big MCAP file in bounded memory: an index of its records, then one chunk at a time.
+
+`index_file` walks the top-level records without loading chunk data (it reads each record's
+length and seeks past it): header, schemas, channels, metadata and footer are parsed as the
+in-memory walk parses them (recorder/walk.py), chunks are noted by where their data lies, and
+the message indexes after each chunk give every channel's message count and time span without
+decompressing anything. `iter_chunks` then reads, checks and splits the chunks one by one, so a
+pass over a file holds one chunk (256 KiB uncompressed, as swarmlog writes them) and what the
+caller keeps of it.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import BinaryIO
+
+import numpy as np
+from mcap.opcode import Opcode
+from mcap.records import Chunk, Footer, Header, Metadata
+
+from swarmlog.recorder.container import MAGIC, MESSAGE_HEADER, OP_MESSAGE, RECORD_PREFIX
+from swarmlog.recorder.walk import (
+    McapDamage,
+    Refused,
+    Scan,
+    _definition,
+    _group_messages,
+    _Opener,
+    _parse,
+)
+
+_CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression length
+SMALL_RECORD = 64 * 1024 * 1024  # a non-chunk record larger than this is not swarmlog's: refused
+
+
+@dataclass
+class ChunkRef:
+    """Where one chunk's compressed data lies in the file, and what its record says of it."""
+
+    data_offset: int
+    data_length: int
+    compression: str
+    uncompressed_size: int
+    crc: int
+    t0: int
+    t1: int
+
+
+@dataclass
+class Index:
+    scan: Scan  # header, schemas, channels, metadata, footer, problem (no messages)
+    chunks: list[ChunkRef] = field(default_factory=list)
+    counts: dict[int, list[int]] = field(default_factory=dict)  # channel: count, first, last ns
+
+
+def _read(f: BinaryIO, n: int) -> bytes:
+    b = f.read(n)
+    if len(b) != n:
+        raise EOFError("inside a record (killed while recording?)")
+    return b
+
+
+def _count(index: Index, content: bytes) -> None:
+    """A message index record: channel id, then (log time, offset) pairs."""
+    (ch,) = struct.unpack_from("<H", content)
+    (n,) = struct.unpack_from("<I", content, 2)
+    times = np.frombuffer(content, "<u8", count=n // 8, offset=6).reshape(-1, 2)[:, 0] if n else []
+    if len(times):
+        c = index.counts.setdefault(ch, [0, int(times.min()), int(times.max())])
+        c[0] += len(times)
+        c[1], c[2] = min(c[1], int(times.min())), max(c[2], int(times.max()))
+
+
+def _chunk_ref(f: BinaryIO, start: int, length: int) -> ChunkRef:
+    head = _read(f, _CHUNK_HEAD.size)
+    t0, t1, size, crc, n = _CHUNK_HEAD.unpack(head)
+    compression = _read(f, n).decode()
+    (data_length,) = struct.unpack("<Q", _read(f, 8))
+    data_offset = start + RECORD_PREFIX + _CHUNK_HEAD.size + n + 8
+    if data_offset + data_length > start + RECORD_PREFIX + length:
+        raise McapDamage("a chunk record is shorter than its data length says")
+    return ChunkRef(data_offset, data_length, compression, size, crc, t0, t1)
+
+
+def index_file(f: BinaryIO, size: int, check_header=None, check_chunk=None) -> Index:
+    """The file's records but its chunks' contents. Raises McapDamage only for the magic;
+    later damage is reported in `Index.scan.problem` (everything before it is kept)."""
+    f.seek(0)
+    if f.read(len(MAGIC)) != MAGIC:
+        raise McapDamage("not an MCAP file (bad magic bytes)")
+    index = Index(Scan())
+    try:
+        _walk(f, size, index, check_header, check_chunk)
+    except Refused:
+        raise
+    except EOFError as e:
+        index.scan.problem = f"cut short {e}: read up to the last whole chunk"
+    except McapDamage as e:
+        index.scan.problem = f"damaged ({e}): read up to the damage"
+    except Exception as e:  # noqa: BLE001 - a damaged record must never become a traceback
+        index.scan.problem = f"damaged ({type(e).__name__}: {e}): read up to the damage"
+    return index
+
+
+def _walk(f: BinaryIO, size: int, index: Index, check_header, check_chunk) -> None:
+    out = index.scan
+    pos = len(MAGIC)
+    while pos < size:
+        f.seek(pos)
+        op, length = struct.unpack("<BQ", _read(f, RECORD_PREFIX))
+        if length > size - pos - RECORD_PREFIX:
+            raise EOFError("inside a record (killed while recording?)")
+        if op == Opcode.CHUNK:
+            ref = _chunk_ref(f, pos, length)
+            if check_chunk is not None:
+                check_chunk(SimpleNamespace(uncompressed_size=ref.uncompressed_size,
+                                            data=range(ref.data_length)))
+            index.chunks.append(ref)
+        elif op in (Opcode.HEADER, Opcode.SCHEMA, Opcode.CHANNEL, Opcode.METADATA,
+                    Opcode.MESSAGE_INDEX, Opcode.FOOTER, Opcode.MESSAGE):
+            if length > SMALL_RECORD:
+                raise McapDamage(f"a record of {length:,} bytes outside any chunk")
+            content = memoryview(_read(f, length))
+            if op == Opcode.HEADER:
+                out.header = _parse(Header, content)
+                if check_header is not None:
+                    check_header(out.header)
+            elif op in (Opcode.SCHEMA, Opcode.CHANNEL):
+                _definition(out, op, content)
+            elif op == Opcode.METADATA:
+                m = _parse(Metadata, content)
+                out.metadata[m.name] = dict(m.metadata)
+            elif op == Opcode.MESSAGE_INDEX:
+                _count(index, bytes(content))
+            elif op == Opcode.MESSAGE:  # a message outside any chunk: a chunk of its own
+                index.chunks.append(ChunkRef(-pos, RECORD_PREFIX + length, "", RECORD_PREFIX + length,
+                                             0, 0, 0))
+            else:
+                _parse(Footer, content)
+                f.seek(pos + RECORD_PREFIX + length)
+                if f.read(len(MAGIC)) != MAGIC:
+                    raise EOFError("after the footer, before the closing magic")
+                out.footer = True
+                return
+        pos += RECORD_PREFIX + length
+
+
+def iter_chunks(f: BinaryIO, index: Index) -> Iterator[tuple[np.ndarray, dict[int, np.ndarray], str]]:
+    """Each chunk in file order, opened: (its bytes, its message rows by channel id, problem).
+    Channel definitions found inside a chunk are added to `index.scan` before its messages are
+    handed out. The bytes are a reused buffer: use them before asking for the next chunk. The
+    first damage ends the iteration (its problem is the last item's)."""
+    opener = _Opener([SimpleNamespace(uncompressed_size=c.uncompressed_size) for c in index.chunks])
+    for ref in index.chunks:
+        if ref.data_offset < 0:  # a bare message record, read whole
+            f.seek(-ref.data_offset)
+            data = f.read(ref.data_length)
+        else:
+            f.seek(ref.data_offset)
+            data = f.read(ref.data_length)
+        chunk = Chunk(compression=ref.compression, data=data, message_start_time=ref.t0,
+                      message_end_time=ref.t1, uncompressed_crc=ref.crc,
+                      uncompressed_size=ref.uncompressed_size)
+        if len(data) != ref.data_length:
+            yield opener.buf[:0], {}, "a chunk is cut short"
+            return
+        buf, rows, problem = opener.open(chunk)
+        msgs, chans, bounds, others = _group_messages(rows)
+        if others:
+            for op, start, length in rows[rows[:, 0] != OP_MESSAGE][:, :3].tolist():
+                if op in (Opcode.SCHEMA, Opcode.CHANNEL):
+                    _definition(index.scan, op, memoryview(buf)[start:start + length])
+        groups = {ch: msgs[lo:hi] for ch, lo, hi in
+                  zip(chans.tolist(), bounds[:-1].tolist(), bounds[1:].tolist(), strict=True)}
+        yield buf, groups, problem
+        if problem:
+            return
+
+
+__all__ = ["ChunkRef", "Index", "MESSAGE_HEADER", "index_file", "iter_chunks"]
