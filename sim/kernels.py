@@ -287,7 +287,14 @@ def control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sen
             blocked_turn[i] = 0.0
         v[i] = vi
         w[i] = wi
-    for i in range(n):
+    _wheels(v, w, theta, wheel_base, vmax, vel)
+    return dgoal
+
+
+@njit(cache=True, inline="always")
+def _wheels(v, w, theta, wheel_base, vmax, vel):
+    """Saturate the wheels at vmax (scaling v and w together) and write body velocities."""
+    for i in range(v.shape[0]):
         half = w[i] * wheel_base / 2
         m = max(abs(v[i] - half), abs(v[i] + half)) / vmax
         if m > 1.0:
@@ -296,7 +303,6 @@ def control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sen
         vel[i, 0] = v[i] * math.cos(theta[i])
         vel[i, 1] = v[i] * math.sin(theta[i])
         vel[i, 2] = w[i]
-    return dgoal
 
 
 @njit(cache=True)
