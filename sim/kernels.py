@@ -344,16 +344,16 @@ def progress(has_goal, alive, escape_until, state, terminate_state, dgoal, best_
              at_station, front, reach, area):
     """Stuck detection: no 0.05 m of progress toward the goal within the window. Also the
     terminate rules (near the slot after fallback_ticks; anywhere after park_ticks), and the
-    crowded station: bound for a sink or dock (`at_station[state]`), blocked ahead within
-    3 x `area` of it. Returns (term, stuck, crowded) masks, not exclusive; updates the
-    trackers in place."""
+    crowded station: bound for a sink or dock (`at_station[state]`), within 2 x `area` of it,
+    or within 3 x `area` with its way ahead blocked. Returns (term, stuck, crowded) masks,
+    not exclusive; updates the trackers in place."""
     n = has_goal.shape[0]
     term = np.zeros(n, np.bool_)
     stuck = np.zeros(n, np.bool_)
     crowded = np.zeros(n, np.bool_)
     for i in range(n):
-        if (has_goal[i] and alive[i] and at_station[state[i]] and front[i]
-                and dgoal[i] <= 3 * area and reach[i] >= area):
+        if (has_goal[i] and alive[i] and at_station[state[i]] and reach[i] >= area
+                and (dgoal[i] <= 2 * area or (front[i] and dgoal[i] <= 3 * area))):
             crowded[i] = True
         # tracked: moving toward a goal and not in an escape manoeuvre
         if not (has_goal[i] and alive[i] and escape_until[i] <= t):

@@ -87,7 +87,7 @@ class ProgressMonitor:
             r.has_goal, alive, self.escape_until, r.state, _TERMINATE, dgoal, self.best_d,
             self.best_tick, self.home_best, self.term_since, t, self.progress, self.window,
             self.fallback_ticks, self.park_anywhere_ticks, self.fallback_radius, _AT_STATION,
-            prox.front, r.reach, self.area)
+            prox.in_collision, r.reach, self.area)
         out = Verdicts([], [], [], [])
         if crowded.any():
             out.arrived.extend(np.flatnonzero(crowded).tolist())

@@ -178,3 +178,22 @@ def test_home_slots_fill_from_the_wall_out_and_never_behind_a_parked_robot():
     assert home.choose() == order[3]  # resort, with every other slot taken
     home.release(order[-1])  # a free slot in the outermost row goes first
     assert home.choose() == order[-1]
+
+
+MAX_STUCK_DETECTIONS = 24  # 24 x the 5 s window: nobody is without progress on a goal for 2 min
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow],
+          derandomize=True, phases=[Phase.explicit, Phase.generate])
+@given(n=st.integers(20, 400), energy=st.sampled_from(["emin", "2emin", "emax"]),
+       strategy=st.sampled_from([0, 1]), seed=st.integers(0, 2**16))
+@example(n=400, energy="emin", strategy=1, seed=0)
+def test_scaled_worlds_complete_without_jams(n, energy, strategy, seed):
+    sim, outs = run_all([f"robots.count={n}", f"energy.level='{energy}'",
+                         f"task.strategy={strategy}"], seed=seed,
+                        path=ROOT / "data/scenarios/scaled.toml")
+    check_invariants(sim, outs)
+    assert sim.outcome == "completed", f"ended as {sim.outcome} at {sim.tick * sim.dt:.0f} s"
+    assert sim.counters.dead == 0 and sim.counters.units_lost == 0
+    worst = max((e.get("count") for o in outs for e in o.events if e.kind == "stuck"), default=0)
+    assert worst <= MAX_STUCK_DETECTIONS, f"a robot was stuck {worst} times on one goal"
