@@ -12,10 +12,29 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+import swarmlog.data
 from swarmlog import SwarmlogError
 
-DATA_DIR = Path(__file__).resolve().parent.parent / "data"
+DATA_DIR = Path(swarmlog.data.__file__).resolve().parent  # data/, installed as swarmlog.data
 THESIS_SCENARIO = DATA_DIR / "scenarios" / "thesis.toml"
+
+
+def bundled(kind: str) -> dict[str, Path]:
+    """The shipped files of a kind ("scenarios" or "experiments"), by name."""
+    return {p.stem: p for p in sorted((DATA_DIR / kind).glob("*.toml"))}
+
+
+def find_file(name: str | Path, kind: str) -> Path:
+    """A scenario or experiment given as a path, or by the name of a bundled one."""
+    p = Path(name)
+    if p.is_file():
+        return p
+    ship = bundled(kind)
+    if str(name) in ship:
+        return ship[str(name)]
+    what = kind[:-1]
+    raise ConfigError(f"{name}: no such {what} file, nor a bundled {what} "
+                      f"(bundled: {', '.join(ship) or 'none'}; see `swarmlog scenarios`)")
 
 ENERGY_LEVELS = {"emin": 1.0, "2emin": 2.0, "emax": 4.0}
 TIMEOUT_LEVELS = ("tmin", "2tmin", "tmax")
@@ -405,6 +424,8 @@ def read_toml(path: str | Path) -> dict:
 def load_config(path: str | Path | None = None, overrides: list[str] | None = None,
                 seed: int | None = None) -> Config:
     """Read a scenario TOML (the thesis default when path is None) and resolve it."""
+    if path is not None:
+        path = find_file(path, "scenarios")
     data = read_toml(path if path is not None else THESIS_SCENARIO)
     data.setdefault("name", Path(path).stem if path is not None else "thesis")
     return from_dict(data, overrides, seed)

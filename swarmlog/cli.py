@@ -41,7 +41,8 @@ def main(debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks on
 @app.command()
 def record(
     scenario: Annotated[Path | None, typer.Argument(
-        help="Scenario TOML; default: the thesis scenario (N=20, 2emin, 2tmin, strategy 1).")] = None,
+        help="Scenario TOML, or a bundled scenario's name (`swarmlog scenarios`); default: "
+             "the thesis scenario (N=20, 2emin, 2tmin, strategy 1).")] = None,
     output: Annotated[Path | None, typer.Option("-o", "--output",
                                                 help="MCAP file to write (default: <scenario>-s<seed>.mcap).")] = None,
     seed: Annotated[int | None, typer.Option("--seed", help="Random seed (overrides run.seed).")] = None,
@@ -74,6 +75,18 @@ def record(
         _fail(e)
     typer.echo(f"{res.outcome}: {res.sim_seconds:.1f} s simulated in {res.wall_seconds:.2f} s "
                f"({res.realtime_factor:.0f}x real time), {res.size:,} bytes -> {res.path}")
+
+
+@app.command()
+def scenarios() -> None:
+    """List the bundled scenarios and experiments (use their names where a file is asked for)."""
+    from swarmlog.sim.config import bundled
+    for kind in ("scenarios", "experiments"):
+        typer.echo(f"{kind}:")
+        for name, path in bundled(kind).items():
+            first = next((ln.lstrip("# ").strip() for ln in path.read_text().splitlines()
+                          if ln.startswith("#")), "")
+            typer.echo(f"  {name:<12} {first}")
 
 
 @app.command()
@@ -231,7 +244,7 @@ def replay(
 
 @app.command()
 def sweep(
-    experiment: Annotated[Path, typer.Argument(help="Experiment TOML (e.g. data/experiments/thesis.toml).")],
+    experiment: Annotated[Path, typer.Argument(help="Experiment TOML, or a bundled experiment's name (thesis, smoke, relay_reach).")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Folder for the recordings and index.parquet.")],
     jobs: Annotated[int, typer.Option("-j", "--jobs", min=1, help="Local worker processes.")] = 2,
     dask: Annotated[str | None, typer.Option("--dask", help="Run on a Dask cluster: tcp://scheduler:8786 (workers write to -o).")] = None,

@@ -24,7 +24,7 @@ from pathlib import Path
 import polars as pl
 
 from swarmlog import SwarmlogError
-from swarmlog.sim.config import ConfigError, config_hash, load_config
+from swarmlog.sim.config import ConfigError, config_hash, find_file, load_config
 
 INDEX = "index.parquet"
 
@@ -64,9 +64,11 @@ def _toml_value(v) -> str:
 
 
 def load_experiment(path: str | Path) -> Experiment:
-    p = Path(path)
-    if not p.is_file():
-        raise SwarmlogError(f"{p}: no such experiment file")
+    """An experiment file, by path or by the name of a bundled one (`swarmlog scenarios`)."""
+    try:
+        p = find_file(path, "experiments")
+    except ConfigError as e:
+        raise SwarmlogError(str(e)) from None
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
@@ -75,8 +77,12 @@ def load_experiment(path: str | Path) -> Experiment:
     if unknown:
         raise SwarmlogError(f"{p}: unknown key {sorted(unknown)[0]!r} (expected name, scenario, seeds, axes, set)")
     scenario = data.get("scenario")
-    if scenario is not None:
-        scenario = str((p.parent / scenario).resolve())
+    if scenario is not None:  # relative to the experiment file, or a bundled scenario's name
+        near = p.parent / scenario
+        try:
+            scenario = str(near.resolve() if near.is_file() else find_file(scenario, "scenarios"))
+        except ConfigError as e:
+            raise SwarmlogError(f"{p}: {e}") from None
     seeds = data.get("seeds", [0])
     if isinstance(seeds, dict):
         seeds = list(range(int(seeds.get("start", 0)), int(seeds.get("start", 0)) + int(seeds["count"])))

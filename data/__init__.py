@@ -1,0 +1,1 @@
+"""swarmlog's shipped scenarios and experiment files (package data: `swarmlog.data`)."""

@@ -1,0 +1,42 @@
+"""The package as a user installs it: a wheel in a fresh virtual environment, used from an
+empty folder (scenarios and experiments ship as package data)."""
+
+import subprocess
+import sys
+import venv
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_wheel_records_measures_replays_and_sweeps_from_an_empty_folder(tmp_path):
+    dist = tmp_path / "dist"
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist),
+                    str(ROOT)], check=True, capture_output=True)
+    wheel = next(dist.glob("swarmlog-*.whl"))
+    env_dir = tmp_path / "venv"
+    # the dependencies are the ones this interpreter has: only swarmlog itself is new
+    venv.EnvBuilder(system_site_packages=True, with_pip=True).create(env_dir)
+    py = env_dir / "bin" / "python"
+    subprocess.run([str(py), "-m", "pip", "install", "-q", "--no-deps", str(wheel)], check=True,
+                   capture_output=True)
+    exe = env_dir / "bin" / "swarmlog"
+    work = tmp_path / "empty"
+    work.mkdir()
+
+    def run(*args):
+        r = subprocess.run([str(exe), *args], cwd=work, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, (args, r.stderr)
+        return r.stdout
+    where = subprocess.run([str(py), "-c", "import swarmlog.sim.config as c; print(c.DATA_DIR)"],
+                           cwd=work, capture_output=True, text=True, check=True).stdout.strip()
+    assert where.startswith(str(env_dir)), where  # the installed package, not the source tree
+    assert "thesis" in run("scenarios") and "smoke" in run("scenarios")
+    run("record", "thesis", "-o", "run.mcap", "--set", "robots.count=6", "--set", "run.time_limit=60")
+    assert "timeout" in run("info", "run.mcap")
+    assert "run.mcap" in run("metrics", "run.mcap")
+    run("replay", "run.mcap", "--save", "run.rrd")
+    assert (work / "run.rrd").stat().st_size > 1000
+    out = run("sweep", "smoke", "-o", "runs")
+    assert "8 runs" in out and len(list((work / "runs").glob("*.mcap"))) == 8
+    run("record", "scaled", "-o", "big.mcap", "--set", "robots.count=50", "--set", "run.time_limit=20")
