@@ -19,7 +19,7 @@ from typing import BinaryIO
 
 import numpy as np
 from mcap.opcode import Opcode
-from mcap.records import Chunk, Footer, Header, Metadata
+from mcap.records import Chunk, Footer
 
 from swarmlog.recorder.container import MAGIC, MESSAGE_HEADER, OP_MESSAGE, RECORD_PREFIX
 from swarmlog.recorder.walk import (
@@ -30,6 +30,7 @@ from swarmlog.recorder.walk import (
     _group_messages,
     _Opener,
     _parse,
+    file_record,
 )
 
 _CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression length
@@ -124,15 +125,8 @@ def _walk(f: BinaryIO, size: int, index: Index, check_header, check_chunk) -> No
             if length > SMALL_RECORD:
                 raise McapDamage(f"a record of {length:,} bytes outside any chunk")
             content = memoryview(_read(f, length))
-            if op == Opcode.HEADER:
-                out.header = _parse(Header, content)
-                if check_header is not None:
-                    check_header(out.header)
-            elif op in (Opcode.SCHEMA, Opcode.CHANNEL):
-                _definition(out, op, content)
-            elif op == Opcode.METADATA:
-                m = _parse(Metadata, content)
-                out.metadata[m.name] = dict(m.metadata)
+            if file_record(out, op, content, check_header):
+                pass
             elif op == Opcode.MESSAGE_INDEX:
                 _count(index, bytes(content))
             elif op == Opcode.MESSAGE:  # a message outside any chunk: a chunk of its own

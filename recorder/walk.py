@@ -170,6 +170,23 @@ def _parse(cls, content: memoryview, *extra):
     return cls.read(ReadDataStream(BytesIO(content)), *extra)
 
 
+def file_record(out: Scan, op: int, content: memoryview, check_header=None) -> bool:
+    """File a header, schema, channel or metadata record into `out` (the header checked by
+    `check_header`); False for any other record."""
+    if op == Opcode.HEADER:
+        out.header = _parse(Header, content)
+        if check_header is not None:
+            check_header(out.header)
+    elif op in (Opcode.SCHEMA, Opcode.CHANNEL):
+        _definition(out, op, content)
+    elif op == Opcode.METADATA:
+        m = _parse(Metadata, content)
+        out.metadata[m.name] = dict(m.metadata)
+    else:
+        return False
+    return True
+
+
 def _definition(out: Scan, op: int, content: memoryview) -> None:
     """File a schema or channel record (in the data section or inside a chunk); the first
     one with an id wins."""
@@ -303,16 +320,9 @@ def _walk(data: bytes, out: Scan, chunks: list[Chunk], check_header, check_chunk
             raise EOFError("inside a record (killed while recording?)")
         content = view[pos + RECORD_PREFIX:pos + RECORD_PREFIX + length]
         pos += RECORD_PREFIX + length
-        if op == Opcode.HEADER:
-            out.header = _parse(Header, content)
-            if check_header is not None:
-                check_header(out.header)
-        elif op in (Opcode.SCHEMA, Opcode.CHANNEL):
-            _definition(out, op, content)
-        elif op == Opcode.METADATA:
-            m = _parse(Metadata, content)
-            out.metadata[m.name] = dict(m.metadata)
-        elif op == Opcode.CHUNK:
+        if file_record(out, op, content, check_header):
+            continue
+        if op == Opcode.CHUNK:
             c = _chunk(content)
             if check_chunk is not None:
                 check_chunk(c)
