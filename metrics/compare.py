@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import polars as pl
-from scipy import stats
 
 from swarmlog import SwarmlogError
+from swarmlog.metrics import stats
 from swarmlog.metrics.api import Measured
 from swarmlog.metrics.compute import ROBOT_METRICS, RUN_METRICS
 
@@ -68,39 +68,56 @@ def _samples(m: Measured, keys: list[str], metrics: tuple[str, ...] | None = Non
             yield scope, metric, groups, samples
 
 
-def rank_test(samples: list[np.ndarray]) -> tuple[str, float | None]:
-    samples = [s for s in samples if len(s)]
-    if len(samples) < 2:
-        return "none", None
-    pooled = np.concatenate(samples)
-    if np.all(pooled == pooled[0]):
-        return ("mann-whitney-u" if len(samples) == 2 else "kruskal-wallis"), 1.0
-    if len(samples) == 2:
-        return "mann-whitney-u", float(stats.mannwhitneyu(samples[0], samples[1],
-                                                          alternative="two-sided").pvalue)
-    return "kruskal-wallis", float(stats.kruskal(*samples).pvalue)
+def _per_run(df: pl.DataFrame, metric: str, groups: list[str]) -> list[np.ndarray]:
+    """One value per run and group: the median over the run's robots (robot metrics)."""
+    agg = (df.select("group", "path", pl.col(metric).cast(pl.Float64))
+           .drop_nulls().filter(pl.col(metric).is_finite())
+           .group_by("group", "path").agg(pl.col(metric).median()))
+    return [np.sort(agg.filter(pl.col("group") == g)[metric].to_numpy()) for g in groups]
 
 
-def compare(m: Measured, keys: list[str]) -> tuple[pl.DataFrame, pl.DataFrame]:
-    """Per metric and group: n, median, q1, q3, iqr, mean; and per metric the test and p-value."""
+def compare(m: Measured, keys: list[str], metrics: tuple[str, ...] | None = None,
+            scopes: tuple[str, ...] = ("robot", "run")) -> tuple[pl.DataFrame, pl.DataFrame]:
+    """Per metric and group: n, median, q1, q3, iqr, mean (robot metrics over robots x seeds,
+    as the boxes show them); and per metric the test at the unit of replication, the run
+    (metrics/stats.py): rank test, Holm-corrected p (over the metrics compared in this call:
+    all, or `metrics` of `scopes`), Hodges-Lehmann shift with its interval."""
     rows, tests = [], []
-    for scope, metric, groups, samples in _samples(m, keys):
+    frames = {"robot": m.robots.with_columns(_group_label(m.robots, keys)),
+              "run": m.runs.with_columns(_group_label(m.runs, keys))}
+    for scope, metric, groups, samples in _samples(m, keys, metrics):
+        if scope not in scopes:
+            continue
         for g, v in zip(groups, samples, strict=True):
             q1, med, q3 = (np.percentile(v, [25, 50, 75]) if len(v) else (np.nan,) * 3)
             rows.append({"scope": scope, "metric": metric, "group": g, "n": len(v),
                          "median": float(med), "q1": float(q1), "q3": float(q3),
                          "iqr": float(q3 - q1), "mean": float(v.mean()) if len(v) else np.nan})
-        test, p = rank_test(samples)
-        meds = [float(np.median(s)) if len(s) else np.nan for s in samples]
-        if len(groups) >= 2 and not np.all(np.isnan(meds)):
-            hi, lo = groups[int(np.nanargmax(meds))], groups[int(np.nanargmin(meds))]
-            direction = "equal medians" if np.nanmax(meds) == np.nanmin(meds) else f"highest: {hi}; lowest: {lo}"
-        else:
-            direction = ""
-        tests.append({"scope": scope, "metric": metric, "groups": len(groups), "test": test,
-                      "p_value": p, "direction": direction,
-                      "significant": bool(p is not None and p < 0.05)})
+        runs = _per_run(frames["robot"], metric, groups) if scope == "robot" else samples
+        tests.append(_test(scope, metric, groups, runs))
+    for t, ph in zip(tests, stats.holm([t["p_value"] for t in tests]), strict=True):
+        t["p_holm"] = ph
+        t["significant"] = bool(ph is not None and ph < stats.ALPHA)
     return pl.DataFrame(rows), pl.DataFrame(tests)
+
+
+def _test(scope: str, metric: str, groups: list[str], runs: list[np.ndarray]) -> dict:
+    test, p = stats.rank_test(runs)
+    meds = [float(np.median(s)) if len(s) else np.nan for s in runs]
+    shift = lo = hi = np.nan
+    direction = ""
+    if len(groups) >= 2 and not np.all(np.isnan(meds)):
+        ih, il = int(np.nanargmax(meds)), int(np.nanargmin(meds))
+        if meds[ih] == meds[il]:
+            direction, (ih, il) = "equal medians", (len(groups) - 1, 0)
+        else:
+            direction = f"highest: {groups[ih]}; lowest: {groups[il]}"
+        shift, lo, hi = stats.shift_interval(runs[il], runs[ih])
+    return {"scope": scope, "metric": metric, "groups": len(groups),
+            "unit": "run (median over its robots)" if scope == "robot" else "run",
+            "runs": int(sum(len(r) for r in runs)), "test": test, "p_value": p,
+            "shift": shift, "ci_low": lo, "ci_high": hi, "verdict": stats.verdict(lo, hi),
+            "direction": direction}
 
 
 def funnel_plot(m: Measured, keys: list[str], out: Path, title: str = "relay funnel") -> list[Path]:

@@ -65,7 +65,7 @@ def slices(m: Measured, out: Path) -> list[Slice]:
                 res.append(Slice(group, varied, held, cols, figs, None, None, why, []))
                 continue
             sub = Measured(robots, runs, [], m.config_keys)
-            summary, tests = compare(sub, [key])
+            summary, tests = compare(sub, [key], metrics=cols, scopes=("robot",))
             summary = summary.filter(pl.col("scope") == "robot", pl.col("metric").is_in(cols))
             tests = tests.filter(pl.col("scope") == "robot", pl.col("metric").is_in(cols))
             stem = out / f"{group}_vs_{NAMES[varied]}"
@@ -141,8 +141,13 @@ def report(items, out: str | Path, jobs: int = 2, progress=None) -> Path:
     sl = slices(m, out)
     md = ["# swarmlog report", "",
           f"{m.runs.height} recordings; every number below is computed from the recordings alone "
-          "(`swarmlog metrics`). Boxes are over robots x seeds; tests are two-sided "
-          "Mann-Whitney U (2 groups) or Kruskal-Wallis (more), significant at p < 0.05.", "",
+          "(`swarmlog metrics`). Boxes and medians are over robots x seeds, as the thesis's "
+          "figures pool them. Tests are over runs, the replicates: a robot metric is first "
+          "reduced to its run's median over robots; two-sided Mann-Whitney U (2 groups) or "
+          "Kruskal-Wallis (more), p-values Holm-corrected over the metrics of a slice, "
+          "significant at p < 0.05; the effect is the Hodges-Lehmann shift of the highest "
+          "group over the lowest with its 95% interval, and \"no difference found\" when "
+          "the interval spans zero.", "",
           "## Invariants over all runs", "", _md_table(invariants(m)), ""]
     if m.errors:
         md += ["Unreadable files:", ""] + [f"- {p}: {e}" for p, e in m.errors] + [""]
@@ -161,8 +166,9 @@ def report(items, out: str | Path, jobs: int = 2, progress=None) -> Path:
         md += [_md_table(tab), ""]
         for t in s.tests.iter_rows(named=True):
             p = t["p_value"]
-            verdict = "significant" if t["significant"] else "not significant"
-            md.append(f"- {t['metric']}: {t['test']} p = {p:.3g} ({verdict}); {t['direction']}"
+            md.append(f"- {t['metric']}: {t['test']} over {t['runs']} runs, p = {p:.3g} "
+                      f"(Holm {t['p_holm']:.3g}); shift {t['shift']:.3g} "
+                      f"[{t['ci_low']:.3g}, {t['ci_high']:.3g}]: {t['verdict']}; {t['direction']}"
                       if p is not None else f"- {t['metric']}: no test")
         md.append("")
     md += relay_sections(m, out)

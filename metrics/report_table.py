@@ -37,19 +37,23 @@ def print_table(df: pl.DataFrame, per: str, console: Console | None = None) -> N
 
 def print_compare(summary: pl.DataFrame, tests: pl.DataFrame, console: Console | None = None) -> None:
     console = console or Console(width=200)
-    t = Table(title="comparison (robot metrics over robots x seeds, run metrics over seeds)")
-    for c in ("scope", "metric", "group", "n", "median", "IQR", "mean", "test", "p", "direction"):
-        t.add_column(c, justify="right" if c in ("n", "median", "IQR", "mean", "p") else "left")
+    t = Table(title="comparison: medians over robots x seeds (robot metrics) or seeds (run metrics); "
+              "tests over runs (a robot metric: the run's median), p Holm-corrected")
+    for c in ("scope", "metric", "group", "n", "median", "IQR", "mean", "test", "p (Holm)",
+              "shift [95% CI]", "verdict"):
+        t.add_column(c, justify="right" if c in ("n", "median", "IQR", "mean", "p (Holm)") else "left")
     tmap = {(r["scope"], r["metric"]): r for r in tests.iter_rows(named=True)}
     last = None
     for r in summary.iter_rows(named=True):
         key = (r["scope"], r["metric"])
         tr = tmap[key]
         first = key != last
-        p = tr["p_value"]
+        p = tr["p_holm"]
+        shift = f"{tr['shift']:.3g} [{tr['ci_low']:.3g}, {tr['ci_high']:.3g}]"
         t.add_row(r["scope"] if first else "", r["metric"] if first else "", r["group"], str(r["n"]),
                   _fmt(r["median"]), _fmt(r["iqr"]), _fmt(r["mean"]),
                   tr["test"] if first else "", (f"{p:.3g}" if p is not None else "-") if first else "",
-                  tr["direction"] if first else "", end_section=False)
+                  shift if first else "", f"{tr['verdict']}; {tr['direction']}" if first else "",
+                  end_section=False)
         last = key
     console.print(t)

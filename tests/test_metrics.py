@@ -183,3 +183,48 @@ def test_metrics_and_replay_never_import_sim():
             "print(any(m.startswith('swarmlog.sim') for m in sys.modules))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "False"
+
+
+def _constructed(shift: float, seed: int = 0, runs: int = 6, robots: int = 40):
+    """Two strategy groups; robots of one run share that run's offset (its world, its seed),
+    the groups differ by `shift`."""
+    from swarmlog.metrics.api import Measured
+    rng = np.random.default_rng(seed)
+    rows = []
+    for g in (0, 1):
+        for r in range(runs):
+            offset = rng.normal(0.0, 1.0)
+            for v in offset + g * shift + rng.normal(0.0, 0.05, robots):
+                rows.append({"path": f"g{g}r{r}", "cfg:task.strategy": str(g), "distance": v})
+    robots_df = pl.DataFrame(rows)
+    runs_df = robots_df.group_by("path", "cfg:task.strategy", maintain_order=True).agg(
+        pl.col("distance").median().alias("units_deposited"))
+    return Measured(robots_df, runs_df, [], ["task.strategy"])
+
+
+def test_robots_of_one_run_are_not_independent_samples():
+    from swarmlog.metrics.stats import rank_test
+    m = _constructed(shift=0.4)
+    pooled = [m.robots.filter(pl.col("cfg:task.strategy") == g)["distance"].to_numpy() for g in "01"]
+    assert rank_test(pooled)[1] < 0.05  # 240 "samples" a side: a spurious finding
+    _, tests = compare(m, ["task.strategy"], metrics=("distance",), scopes=("robot",))
+    t = tests.row(0, named=True)
+    assert t["unit"].startswith("run") and t["runs"] == 12
+    assert t["p_value"] > 0.05 and t["verdict"] == "no difference found"
+    assert t["ci_low"] <= 0 <= t["ci_high"]
+
+
+def test_a_real_shift_is_found_at_the_run_level_too():
+    from swarmlog.metrics.stats import rank_test
+    m = _constructed(shift=4.0)
+    pooled = [m.robots.filter(pl.col("cfg:task.strategy") == g)["distance"].to_numpy() for g in "01"]
+    assert rank_test(pooled)[1] < 0.05
+    _, tests = compare(m, ["task.strategy"], metrics=("distance", "units_deposited"))
+    by = {(r["scope"], r["metric"]): r for r in tests.iter_rows(named=True)}
+    for key in (("robot", "distance"), ("run", "units_deposited")):
+        t = by[key]
+        assert t["p_holm"] < 0.05 and t["significant"] and t["verdict"] == "difference", key
+        assert 2.0 < t["ci_low"] <= t["shift"] <= t["ci_high"] < 6.0, key  # about the true 4
+    # Holm over the two metrics: each p is at least its raw value and at most twice it
+    for t in by.values():
+        assert t["p_value"] <= t["p_holm"] <= min(1.0, 2 * t["p_value"])
