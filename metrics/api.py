@@ -9,6 +9,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import multiprocessing
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
@@ -55,7 +57,12 @@ def _one(path: Path):
         return path, None, str(e)
     cfg = flatten(rec.config)
     cfg["seed"] = rec.seed
-    return path, (m.per_robot, m.per_run, cfg), ""
+    grouping = {k: v for k, v in cfg.items() if k not in ("run.seed", "seed")}
+    m.per_run["group_hash"] = hashlib.sha256(json.dumps(grouping, sort_keys=True, default=str)
+                                             .encode()).hexdigest()[:12]
+    m.per_run["config_hash"] = rec.config_record.get("config_hash", "")
+    m.per_run["swarmlog_version"] = rec.config_record.get("swarmlog_version", "")
+    return path, (m.per_robot, m.per_run, cfg, m.throughput), ""
 
 
 @dataclass
@@ -64,6 +71,7 @@ class Measured:
     runs: pl.DataFrame
     errors: list[tuple[str, str]] = field(default_factory=list)
     config_keys: list[str] = field(default_factory=list)
+    throughput: pl.DataFrame | None = None  # path, time_s, role, cumulative: every deposit
 
 
 def _config_frame(cfg: dict, height: int) -> pl.DataFrame:
@@ -89,12 +97,14 @@ def measure(items: Iterable[str | Path], jobs: int = 1,
             results.append(_one(p))
             if progress:
                 progress(k + 1, len(paths))
-    robots, runs, errors, keys = [], [], [], set()
+    robots, runs, errors, keys, series = [], [], [], set(), []
     for path, ok, err in results:
         if ok is None:
             errors.append((str(path), err))
             continue
-        per_robot, per_run, cfg = ok
+        per_robot, per_run, cfg, throughput = ok
+        series.append(throughput.select("time_s", "role", "cumulative")
+                      .with_columns(path=pl.lit(str(path))))
         keys |= set(cfg)
         base = {"path": str(path), "seed": per_run["seed"], "outcome": per_run["outcome"],
                 "complete": per_run["complete"]}
@@ -104,4 +114,4 @@ def measure(items: Iterable[str | Path], jobs: int = 1,
     if not robots:
         raise SwarmlogError("no readable recording: " + "; ".join(e for _, e in errors))
     return Measured(pl.concat(robots, how="diagonal_relaxed"), pl.concat(runs, how="diagonal_relaxed"),
-                    errors, sorted(keys))
+                    errors, sorted(keys), pl.concat(series))

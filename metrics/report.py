@@ -7,8 +7,10 @@ from pathlib import Path
 
 import polars as pl
 
+from swarmlog.metrics import figures
 from swarmlog.metrics.api import Measured, measure
-from swarmlog.metrics.compare import box_plots, compare, level_key
+from swarmlog.metrics.compare import compare, level_key
+from swarmlog.metrics.report_doc import Block, render_html, render_md
 
 PARAMS = {"T": "task.timeout", "E": "energy.level", "N": "robots.count", "S": "task.strategy"}
 NAMES = {"T": "timeout", "E": "energy", "N": "robots", "S": "strategy"}
@@ -41,6 +43,33 @@ class Slice:
     tests: pl.DataFrame | None
     missing: str  # why the slice could not be drawn ("" when drawn)
     files: list[Path]
+    number: str = ""  # its thesis figure
+    caption: str = ""
+
+    @property
+    def title(self) -> str:
+        return f"{TITLES[self.group]} against {NAMES[self.varied]}"
+
+
+TITLES = {"distance": "distance per robot", "time_per_task": "time per task",
+          "throughput": "data throughput by role", "recharges": "recharges per robot"}
+_ORDER = "TENS"  # the figures of a group, in the order of the thesis's parameter table
+
+
+def _number(figs: str, varied: str) -> str:
+    first = figs.split("-")[0]
+    major, minor = first.split(".")
+    return f"{major}.{int(minor) + _ORDER.index(varied)}"
+
+
+def _draw(group: str, sub: Measured, key: str, levels: list[str], stem: Path, caption: str):
+    if group == "distance":
+        return figures.distance(sub.robots, key, levels, stem, caption)
+    if group == "time_per_task":
+        return figures.time_per_task(sub.robots, key, levels, stem, caption)
+    if group == "throughput":
+        return figures.throughput(sub.robots, sub.runs, sub.throughput, key, levels, stem, caption)
+    return figures.recharges(sub.robots, key, levels, stem, caption)
 
 
 def _filter(df: pl.DataFrame, held: dict) -> pl.DataFrame:
@@ -62,15 +91,25 @@ def slices(m: Measured, out: Path) -> list[Slice]:
                 have = ", ".join(levels) or "no runs"
                 why = (f"needs >= 2 levels of {NAMES[varied]} with "
                        f"{', '.join(f'{NAMES[k]}={v}' for k, v in held.items())}; found {have}")
-                res.append(Slice(group, varied, held, cols, figs, None, None, why, []))
+                res.append(Slice(group, varied, held, cols, figs, None, None, why, [],
+                                 _number(figs, varied)))
                 continue
-            sub = Measured(robots, runs, [], m.config_keys)
+            series = None if m.throughput is None else m.throughput.filter(
+                pl.col("path").is_in(runs["path"].implode()))
+            sub = Measured(robots, runs, [], m.config_keys, series)
             summary, tests = compare(sub, [key], metrics=cols, scopes=("robot",))
             summary = summary.filter(pl.col("scope") == "robot", pl.col("metric").is_in(cols))
             tests = tests.filter(pl.col("scope") == "robot", pl.col("metric").is_in(cols))
-            stem = out / f"{group}_vs_{NAMES[varied]}"
-            files = box_plots(sub, [key], stem, metrics=cols)
-            res.append(Slice(group, varied, held, cols, figs, summary, tests, "", files))
+            number = _number(figs, varied)
+            held_text = ", ".join(f"{NAMES[k]} {v}" for k, v in held.items())
+            caption = (f"Thesis figure {number}: {TITLES[group]} against {NAMES[varied]}; held: "
+                       f"{held_text}. Boxes pool robots x seeds ({robots.height} robots of "
+                       f"{runs.height} runs; whiskers 1.5 IQR, outliers not drawn); tests are "
+                       "over runs (report text).")
+            stem = out / f"fig_{number.replace('.', '_')}_{group}_vs_{NAMES[varied]}"
+            files = _draw(group, sub, key, levels, stem, caption)
+            res.append(Slice(group, varied, held, cols, figs, summary, tests, "", files, number,
+                             caption))
     return res
 
 
@@ -99,20 +138,21 @@ def _varied(m: Measured, key: str) -> list[str]:
     return sorted(set(m.runs[col].to_list()), key=level_key) if col in m.runs.columns else []
 
 
-def relay_sections(m: Measured, out: Path) -> list[str]:
+def relay_sections(m: Measured, out: Path) -> list[Block]:
     """The relay funnel against each thesis parameter the runs vary, and the relay-reach
     experiment (range x persistence x strategy) when the runs vary those."""
     from swarmlog.metrics.compare import funnel_plot
     from swarmlog.metrics.funnel_plot import funnel_table
-    md = ["## The relay funnel", "",
-          "What share of the relay requests got how far, pooled over each group's runs (every "
-          "request counts once); the last row is the share of the units that relayers deposited.", ""]
+    doc = [Block("h2", "The relay funnel"),
+           Block("p", "What share of the relay requests got how far, pooled over each group's "
+                      "runs (every request counts once); the last row is the share of the units "
+                      "that relayers deposited.")]
     for name, key in (("strategy", "task.strategy"), ("robots", "robots.count"),
                       ("timeout", "task.timeout"), ("energy", "energy.level")):
         if len(_varied(m, key)) < 2:
             continue
         files = funnel_plot(m, [key], out / f"funnel_vs_{name}", f"relay funnel vs {name}")
-        md += [f"![relay funnel vs {name}]({files[0].relative_to(out)})", ""]
+        doc.append(Block("fig", f"The relay funnel against {name}, all runs of each level.", files))
     if all(len(_varied(m, k)) >= 2 for k in RELAY_KEYS[:2]):
         keys = list(RELAY_KEYS)
         files = funnel_plot(m, keys, out / "relay_reach", "relay reach: range x persistence x strategy")
@@ -121,57 +161,68 @@ def relay_sections(m: Measured, out: Path) -> list[str]:
         table = funnel_table(runs, runs["g"])
         table = table[sorted(range(table.height), key=lambda k: [
             level_key(v) for v in table["group"][k].split(" / ")])]
-        md += ["## Relay reach (comm.range / comm.persist / task.strategy)", "",
-               f"![relay reach]({files[0].relative_to(out)})", "", _md_table(table), ""]
-    return md
+        doc += [Block("h2", "Relay reach (comm.range / comm.persist / task.strategy)"),
+                Block("fig", "The relay funnel of each radio range, persistence and strategy.",
+                      files), Block("table", df=table)]
+    return doc
 
 
-def _md_table(df: pl.DataFrame) -> str:
-    cols = df.columns
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for row in df.iter_rows():
-        lines.append("| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in row) + " |")
-    return "\n".join(lines)
+def run_groups(m: Measured) -> pl.DataFrame:
+    """Every group of runs that differ only by seed: its config hash (the seed left out), the
+    values of the varied parameters, runs, outcomes and the swarmlog version that wrote them."""
+    varied = [c for c in m.runs.columns if c.startswith("cfg:") and c not in
+              ("cfg:run.seed", "cfg:seed") and m.runs[c].n_unique() > 1]
+    cols = ["group_hash", *varied]
+    g = m.runs.group_by(cols, maintain_order=True).agg(
+        pl.len().alias("runs"), (pl.col("outcome") == "completed").sum().alias("completed"),
+        pl.col("swarmlog_version").unique().sort().str.join(", ").alias("swarmlog"))
+    return g.sort(cols).rename({c: c.removeprefix("cfg:") for c in varied})
+
+
+def _slice_blocks(s: Slice) -> list[Block]:
+    held = ", ".join(f"{NAMES[k]} {v}" for k, v in s.held.items())
+    doc = [Block("h2", f"Figure {s.number}: {s.title}"), Block("p", f"Held: {held}.")]
+    if s.missing:
+        return doc + [Block("p", f"Missing slice: {s.missing}.")]
+    tab = s.summary.select("metric", "group", "n", "median", "iqr", "mean")
+    items = []
+    for t in s.tests.iter_rows(named=True):
+        p = t["p_value"]
+        items.append(f"{t['metric']}: {t['test']} over {t['runs']} runs, p = {p:.3g} "
+                     f"(Holm {t['p_holm']:.3g}); shift {t['shift']:.3g} "
+                     f"[{t['ci_low']:.3g}, {t['ci_high']:.3g}]: {t['verdict']}; {t['direction']}"
+                     if p is not None else f"{t['metric']}: no test")
+    return doc + [Block("fig", s.caption, s.files), Block("table", df=tab), Block("list", items=items)]
+
+
+INTRO = ("Every number below is computed from the recordings alone (`swarmlog metrics`). Boxes "
+         "and medians are over robots x seeds, as the thesis's figures pool them. Tests are over "
+         "runs, the replicates: a robot metric is first reduced to its run's median over robots; "
+         "two-sided Mann-Whitney U (2 groups) or Kruskal-Wallis (more), p-values Holm-corrected "
+         "over the metrics of a figure, significant at p < 0.05; the effect is the "
+         "Hodges-Lehmann shift of the highest group over the lowest with its 95% interval, and "
+         "\"no difference found\" when the interval spans zero.")
 
 
 def report(items, out: str | Path, jobs: int = 2, progress=None) -> Path:
+    """report.md and report.html (self-contained) with the thesis's figure set, the relay
+    funnel, the invariants and every run group, from a folder of recordings."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     m = measure(items, jobs=jobs, progress=progress)
-    sl = slices(m, out)
-    md = ["# swarmlog report", "",
-          f"{m.runs.height} recordings; every number below is computed from the recordings alone "
-          "(`swarmlog metrics`). Boxes and medians are over robots x seeds, as the thesis's "
-          "figures pool them. Tests are over runs, the replicates: a robot metric is first "
-          "reduced to its run's median over robots; two-sided Mann-Whitney U (2 groups) or "
-          "Kruskal-Wallis (more), p-values Holm-corrected over the metrics of a slice, "
-          "significant at p < 0.05; the effect is the Hodges-Lehmann shift of the highest "
-          "group over the lowest with its 95% interval, and \"no difference found\" when "
-          "the interval spans zero.", "",
-          "## Invariants over all runs", "", _md_table(invariants(m)), ""]
+    versions = ", ".join(sorted(set(m.runs["swarmlog_version"].to_list())))
+    doc = [Block("h1", "swarmlog report"),
+           Block("p", f"{m.runs.height} recordings, written by swarmlog {versions}. {INTRO}"),
+           Block("h2", "Invariants over all runs"), Block("table", df=invariants(m))]
     if m.errors:
-        md += ["Unreadable files:", ""] + [f"- {p}: {e}" for p, e in m.errors] + [""]
-    for s in sl:
-        held = ", ".join(f"{NAMES[k]}={v}" for k, v in s.held.items())
-        md += [f"## {s.group.replace('_', ' ')} vs {NAMES[s.varied]} (thesis figures {s.figures})", "",
-               f"Held: {held}.", ""]
-        if s.missing:
-            md += [f"**Missing slice**: {s.missing}.", ""]
-            continue
-        for f in s.files:
-            if f.suffix == ".png":
-                md.append(f"![{f.stem}]({f.relative_to(out)})")
-        md.append("")
-        tab = s.summary.select("metric", "group", "n", "median", "iqr", "mean")
-        md += [_md_table(tab), ""]
-        for t in s.tests.iter_rows(named=True):
-            p = t["p_value"]
-            md.append(f"- {t['metric']}: {t['test']} over {t['runs']} runs, p = {p:.3g} "
-                      f"(Holm {t['p_holm']:.3g}); shift {t['shift']:.3g} "
-                      f"[{t['ci_low']:.3g}, {t['ci_high']:.3g}]: {t['verdict']}; {t['direction']}"
-                      if p is not None else f"- {t['metric']}: no test")
-        md.append("")
-    md += relay_sections(m, out)
+        doc.append(Block("list", items=[f"unreadable: {p}: {e}" for p, e in m.errors]))
+    for s in slices(m, out):
+        doc += _slice_blocks(s)
+    doc += relay_sections(m, out)
+    doc += [Block("h2", "Run groups"),
+            Block("p", "Runs that differ only by their seed, with the hash of their config "
+                       "without the seed."), Block("table", df=run_groups(m))]
+    (out / "report.html").write_text(render_html(doc, "swarmlog report"), encoding="utf-8")
     path = out / "report.md"
-    path.write_text("\n".join(md), encoding="utf-8")
+    path.write_text(render_md(doc, out), encoding="utf-8")
     return path

@@ -1,23 +1,13 @@
-"""One legend for every view: colours of FSM states, message types, blobs and roles."""
+"""One legend for every view: colours of FSM states, message types, blobs and roles. A state
+takes its task's colour (swarmlog/palette.py), as the report's figures colour the tasks."""
 
 from __future__ import annotations
 
 import numpy as np
 
-STATE_COLOURS = {
-    "dispatch": (200, 200, 200),
-    "explore": (46, 134, 222),
-    "sense": (84, 160, 255),
-    "recruit": (255, 159, 67),
-    "exchange": (238, 82, 83),
-    "available": (160, 160, 160),
-    "to_exchange": (16, 172, 132),
-    "relay": (29, 209, 161),
-    "deposit": (95, 39, 205),
-    "recharge": (254, 202, 87),
-    "terminate": (87, 101, 116),
-    "dead": (0, 0, 0),
-}
+from swarmlog.palette import TASK_COLOURS, TASK_OF_STATE
+
+STATE_COLOURS = {state: TASK_COLOURS[task] for state, task in TASK_OF_STATE.items()}
 ROLE_OF_STATE = {
     "dispatch": "gatherer", "explore": "gatherer", "sense": "gatherer", "recruit": "gatherer",
     "exchange": "gatherer", "deposit": "gatherer", "available": "idle", "to_exchange": "relayer",

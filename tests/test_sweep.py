@@ -100,9 +100,21 @@ def test_dask_gives_the_same_files(tmp_path, smoke_runs):
 def test_report_has_every_figure_and_equals_compare(smoke_runs, tmp_path):
     path = report([smoke_runs], tmp_path / "rep", jobs=1)
     md = path.read_text()
-    assert md.count("## ") == 2 + 4 * len(FIGURES)  # invariants, every (metric, parameter), funnel
-    assert md.count("**Missing slice**") == 4 * len(FIGURES) - 2  # smoke holds two slices
-    assert (tmp_path / "rep/distance_vs_strategy/robot_distance.png").stat().st_size > 1000
+    page = (tmp_path / "rep/report.html").read_text()
+    # invariants, one section per thesis figure (4.4-4.19), the funnel, the run groups
+    assert md.count("## ") == 3 + 4 * len(FIGURES)
+    assert [f"Figure 4.{k}:" in md for k in range(4, 20)] == [True] * 16
+    assert md.count("Missing slice:") == 4 * len(FIGURES) - 2  # smoke holds two slices
+    drawn = sorted(p.name for p in (tmp_path / "rep").glob("fig_*.svg"))
+    assert drawn == ["fig_4_11_time_per_task_vs_strategy.svg", "fig_4_7_distance_vs_strategy.svg"]
+    assert "Thesis figure 4.7: distance per robot against strategy; held: energy emin, timeout tmin, robots 10" in md
+    # the page is self-contained: every figure inline as SVG, every table, no links out
+    assert page.count("<svg") == len(drawn) + md.count("relay_funnel.png")
+    assert page.count("<table>") == md.count("\n|---")
+    import re
+    refs = re.findall(r'(?:src|href)="([^"]*)"', page)
+    assert all(r.startswith("#") for r in refs), refs[:5]  # only the SVGs' own glyph links
+    assert "group_hash" in page and "0.1.0" in page
     assert "| 8 | 8 | 0 |" in md  # runs, completed, timeouts
     # distance vs strategy at E=emin T=tmin N=10: the numbers of `metrics --compare strategy`
     m = measure([smoke_runs])
@@ -112,8 +124,9 @@ def test_report_has_every_figure_and_equals_compare(smoke_runs, tmp_path):
     dist = summary.filter(pl.col("metric") == "distance")
     for row in dist.iter_rows(named=True):
         assert f"| distance | {row['group']} | {row['n']} | {row['median']:.4g} | {row['iqr']:.4g} |" in md
-    p = tests.filter(pl.col("metric") == "distance")["p_value"][0]
-    assert f"p = {p:.3g}" in md
+        assert f"<td>distance</td><td>{row['group']}</td><td>{row['n']}</td><td>{row['median']:.4g}</td>" in page
+    t = tests.filter(pl.col("metric") == "distance").row(0, named=True)
+    assert f"p = {t['p_value']:.3g}" in md and f"[{t['ci_low']:.3g}, {t['ci_high']:.3g}]" in md
     assert NAMES["S"] == "strategy"
     # the relay funnel against the two parameters the smoke grid varies, from the same runs
     assert (tmp_path / "rep/funnel_vs_strategy/relay_funnel.png").stat().st_size > 1000

@@ -1,0 +1,158 @@
+"""The thesis's figures (4.4-4.19), from measured recordings: one figure per thesis figure,
+captioned with its number and the parameters held, the quantities compared side by side,
+human labels with units, one colour per task and per role (swarmlog/palette.py) in every
+figure. Boxes pool robots x seeds, as the thesis's do (the caption says so); the statistics
+are over runs (metrics/stats.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+
+from swarmlog.palette import ROLE_COLOURS, TASK_COLOURS, TASK_LABELS, mpl
+
+# (column, task) of the time-per-task figure: the thesis's seven, as fractions of the run
+TASK_COLUMNS = (("frac_gatherer", "gatherer"), ("frac_relayer", "relayer"),
+                ("frac_exchange", "exchange"), ("frac_idle", "idle"),
+                ("frac_recharge", "recharge"), ("frac_deposition", "deposition"),
+                ("near_frac", "near half"), ("far_frac", "far half"))
+LEVEL_LABELS = {"task.timeout": "recruitment timeout", "energy.level": "battery capacity",
+                "robots.count": "robots", "task.strategy": "relayer choice"}
+VALUE_LABELS = {"0": "0: max energy", "1": "1: nearest"}
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    plt.rcParams.update({"font.size": 10, "axes.spines.top": False, "axes.spines.right": False,
+                         "svg.hashsalt": "swarmlog"})
+    return plt
+
+
+def _save(fig, path: Path, caption: str) -> list[Path]:
+    fig.text(0.01, 0.005, caption, fontsize=7.5, ha="left", va="bottom", wrap=True)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    out = []
+    for ext in ("svg", "png"):
+        p = path.with_suffix(f".{ext}")
+        fig.savefig(p, dpi=120, metadata={"Date": None} if ext == "svg" else None)
+        out.append(p)
+    _plt().close(fig)
+    return out
+
+
+def _label(key: str, level: str) -> str:
+    return VALUE_LABELS.get(level, level) if key == "task.strategy" else level
+
+
+def _by_level(df: pl.DataFrame, key: str, levels: list[str], col: str) -> list[np.ndarray]:
+    return [df.filter(pl.col(f"cfg:{key}") == v)[col].drop_nulls().cast(pl.Float64).to_numpy()
+            for v in levels]
+
+
+def _boxes(ax, data, positions, colour, width=0.6):
+    b = ax.boxplot(data, positions=positions, widths=width, patch_artist=True, showfliers=False,
+                   medianprops={"color": "black"})
+    for patch in b["boxes"]:
+        patch.set_facecolor(mpl(colour, 0.75))
+    return b
+
+
+def distance(robots: pl.DataFrame, key: str, levels: list[str], path: Path, caption: str):
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    _boxes(ax, _by_level(robots, key, levels, "distance"), range(len(levels)), (120, 120, 120))
+    ax.set_xticks(range(len(levels)), [_label(key, v) for v in levels])
+    ax.set_xlabel(LEVEL_LABELS.get(key, key))
+    ax.set_ylabel("distance travelled per robot (m)")
+    return _save(fig, path, caption)
+
+
+def time_per_task(robots: pl.DataFrame, key: str, levels: list[str], path: Path, caption: str):
+    """The seven task times (and the two zones) side by side at every level, as fractions of
+    the run."""
+    plt = _plt()
+    robots = robots.with_columns((pl.col("near_s") / (pl.col("near_s") + pl.col("far_s"))).alias("near_frac"),
+                                 (pl.col("far_s") / (pl.col("near_s") + pl.col("far_s"))).alias("far_frac"))
+    k = len(TASK_COLUMNS)
+    fig, ax = plt.subplots(figsize=(max(7, 2.6 * len(levels) + 1.5), 4.4))
+    for j, (col, task) in enumerate(TASK_COLUMNS):
+        pos = [i * (k + 1.5) + j for i in range(len(levels))]
+        _boxes(ax, _by_level(robots, key, levels, col), pos, TASK_COLOURS[task], width=0.8)
+        ax.bar([0], [0], color=mpl(TASK_COLOURS[task], 0.75), label=TASK_LABELS[task])
+    ax.set_xticks([i * (k + 1.5) + (k - 1) / 2 for i in range(len(levels))],
+                  [_label(key, v) for v in levels])
+    ax.set_xlabel(LEVEL_LABELS.get(key, key))
+    ax.set_ylabel("share of the run's time")
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=7.5, ncol=4, loc="upper center", bbox_to_anchor=(0.5, 1.16), frameon=False)
+    return _save(fig, path, caption)
+
+
+def throughput(robots: pl.DataFrame, runs: pl.DataFrame, series: pl.DataFrame | None, key: str,
+               levels: list[str], path: Path, caption: str):
+    """The net data deposited at the sink against time, by role: median and interquartile band
+    over the runs of each level (one panel each); and the totals by role side by side."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(levels) + 1, figsize=(3.2 * (len(levels) + 1), 3.6),
+                             gridspec_kw={"width_ratios": [1.3] * len(levels) + [1]})
+    end = float(runs["duration_s"].max()) if runs.height else 1.0
+    grid = np.linspace(0, end, 200)
+    for ax, level in zip(axes[:-1], levels, strict=True):
+        paths = runs.filter(pl.col(f"cfg:{key}") == level)["path"].to_list()
+        for role, colour in ROLE_COLOURS.items():
+            curves = []
+            for p in paths:
+                s = series.filter((pl.col("path") == p) & (pl.col("role") == role)) if series is not None else None
+                if s is None or not s.height:
+                    curves.append(np.zeros_like(grid))
+                    continue
+                idx = np.searchsorted(s["time_s"].to_numpy(), grid, side="right") - 1
+                vals = s["cumulative"].to_numpy()
+                curves.append(np.where(idx >= 0, vals[np.clip(idx, 0, None)], 0))
+            if curves:
+                q1, med, q3 = np.percentile(np.array(curves, float), [25, 50, 75], axis=0)
+                ax.plot(grid, med, color=mpl(colour), label=f"by {role}s")
+                ax.fill_between(grid, q1, q3, color=mpl(colour, 0.25), linewidth=0)
+        ax.set_title(f"{LEVEL_LABELS.get(key, key)} {_label(key, level)}", fontsize=9)
+        ax.set_xlabel("simulated time (s)")
+    axes[0].set_ylabel("data deposited at the sink (units)")
+    axes[0].legend(fontsize=8, frameon=False)
+    ax = axes[-1]
+    for j, (role, colour) in enumerate(ROLE_COLOURS.items()):
+        pos = [i * 3 + j for i in range(len(levels))]
+        _boxes(ax, _by_level(runs, key, levels, f"deposits_{role}"), pos, colour, width=0.8)
+    ax.set_xticks([i * 3 + 0.5 for i in range(len(levels))], [_label(key, v) for v in levels],
+                  fontsize=8)
+    ax.set_title("total per run, by role", fontsize=9)
+    ax.set_ylabel("units deposited")
+    return _save(fig, path, caption)
+
+
+def recharges(robots: pl.DataFrame, key: str, levels: list[str], path: Path, caption: str):
+    """Dock visits per robot, and the share of robots that never recharged, per level."""
+    plt = _plt()
+    data = _by_level(robots, key, levels, "recharges")
+    fig, ax = plt.subplots(figsize=(6, 4))
+    _boxes(ax, data, range(len(levels)), TASK_COLOURS["recharge"])
+    rng = np.random.default_rng(0)  # counts are whole numbers: show every robot, jittered
+    for i, d in enumerate(data):
+        ax.scatter(i + rng.uniform(-0.25, 0.25, len(d)), d + rng.uniform(-0.12, 0.12, len(d)),
+                   s=4, color=mpl((90, 90, 90), 0.35), linewidths=0)
+        if len(d):
+            ax.plot([i - 0.3, i + 0.3], [d.mean()] * 2, color=mpl((200, 30, 30)), linewidth=1)
+    ax.plot([], [], color=mpl((200, 30, 30)), label="mean")
+    ax.legend(fontsize=8, frameon=False, loc="upper right")
+    top = max((float(d.max()) for d in data if len(d)), default=1.0)
+    for i, d in enumerate(data):
+        if len(d):
+            ax.text(i, top * 1.08 + 0.2, f"{100 * np.mean(d == 0):.0f}% never", ha="center", fontsize=8)
+    ax.set_ylim(-0.3, top * 1.2 + 0.6)
+    ax.set_xticks(range(len(levels)), [_label(key, v) for v in levels])
+    ax.set_xlabel(LEVEL_LABELS.get(key, key))
+    ax.set_ylabel("recharges per robot (dock visits)")
+    return _save(fig, path, caption)
