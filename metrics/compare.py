@@ -131,6 +131,26 @@ def funnel_plot(m: Measured, keys: list[str], out: Path, title: str = "relay fun
                          "Pooled over each group's runs: every request counts once.")
 
 
+def thesis_figures(m: Measured, keys: list[str], out: Path) -> list[Path]:
+    """The report's four thesis figures (metrics/figures.py) with the compared groups as the
+    levels: distance, time per task, throughput by role over time, recharges."""
+    from swarmlog.metrics import figures
+    robots = m.robots.with_columns(_group_label(m.robots, keys).alias("cfg:group"))
+    runs = m.runs.with_columns(_group_label(m.runs, keys).alias("cfg:group"))
+    groups = sorted(runs["cfg:group"].unique().to_list(), key=_sort_key)
+    what = ", ".join(keys)
+    note = (f"Groups by {what}; boxes pool robots x seeds ({robots.height} robots of "
+            f"{runs.height} runs); tests are over runs (the comparison table).")
+    out.mkdir(parents=True, exist_ok=True)
+    return [*figures.distance(robots, "group", groups, out / "distance", f"Distance per robot. {note}"),
+            *figures.time_per_task(robots, "group", groups, out / "time_per_task",
+                                   f"Time per task, as shares of the run. {note}"),
+            *figures.throughput(robots, runs, m.throughput, "group", groups, out / "throughput",
+                                f"Data deposited at the sink by role, median and IQR over runs. {note}"),
+            *figures.recharges(robots, "group", groups, out / "recharges",
+                               f"Recharges per robot. {note}")]
+
+
 def box_plots(m: Measured, keys: list[str], out: Path,
               metrics: tuple[str, ...] | None = None) -> list[Path]:
     """One box plot per metric, one box per group (PNG and SVG), like the thesis's figures."""

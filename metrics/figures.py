@@ -19,7 +19,7 @@ TASK_COLUMNS = (("frac_gatherer", "gatherer"), ("frac_relayer", "relayer"),
                 ("frac_recharge", "recharge"), ("frac_deposition", "deposition"),
                 ("near_frac", "near half"), ("far_frac", "far half"))
 LEVEL_LABELS = {"task.timeout": "recruitment timeout", "energy.level": "battery capacity",
-                "robots.count": "robots", "task.strategy": "relayer choice"}
+                "robots.count": "robots", "task.strategy": "relayer choice", "group": "group"}
 VALUE_LABELS = {"0": "0: max energy", "1": "1: nearest"}
 
 
@@ -126,8 +126,9 @@ def throughput(robots: pl.DataFrame, runs: pl.DataFrame, series: pl.DataFrame | 
     for j, (role, colour) in enumerate(ROLE_COLOURS.items()):
         pos = [i * 3 + j for i in range(len(levels))]
         _boxes(ax, _by_level(runs, key, levels, f"deposits_{role}"), pos, colour, width=0.8)
+    long = max((len(_label(key, v)) for v in levels), default=0) > 8
     ax.set_xticks([i * 3 + 0.5 for i in range(len(levels))], [_label(key, v) for v in levels],
-                  fontsize=8)
+                  fontsize=8, rotation=30 if long else 0, ha="right" if long else "center")
     ax.set_title("total per run, by role", fontsize=9)
     ax.set_ylabel("units deposited")
     return _save(fig, path, caption)

@@ -172,8 +172,9 @@ def metrics(
             if out:
                 _write_frame(summary.join(tests.drop("groups"), on=["scope", "metric"], how="left"), out)
             if plot:
-                from swarmlog.metrics.compare import funnel_plot
-                written = box_plots(m, keys, plot) + funnel_plot(m, keys, plot)
+                from swarmlog.metrics.compare import funnel_plot, thesis_figures
+                written = (thesis_figures(m, keys, plot) + funnel_plot(m, keys, plot)
+                           + box_plots(m, keys, plot / "every_metric"))
                 typer.echo(f"{len(written)} plot files -> {plot}")
         else:
             df = m.runs if per == "run" else m.robots

@@ -228,3 +228,15 @@ def test_a_real_shift_is_found_at_the_run_level_too():
     # Holm over the two metrics: each p is at least its raw value and at most twice it
     for t in by.values():
         assert t["p_value"] <= t["p_holm"] <= min(1.0, 2 * t["p_value"])
+
+
+def test_compare_plots_are_the_reports_figures(two_groups, tmp_path):
+    r = subprocess.run([sys.executable, "-m", "swarmlog.cli", "metrics", str(two_groups),
+                        "--compare", "strategy", "--plot", str(tmp_path / "p")],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    for name in ("distance", "time_per_task", "throughput", "recharges", "relay_funnel"):
+        svg = (tmp_path / "p" / f"{name}.svg").read_text()
+        assert "<svg" in svg and "strategy=0" in svg and "strategy=1" in svg, name
+    assert "simulated time (s)" in (tmp_path / "p" / "throughput.svg").read_text()
+    assert (tmp_path / "p" / "every_metric" / "robot_distance.png").stat().st_size > 1000
