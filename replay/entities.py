@@ -66,11 +66,20 @@ class Playback:
     end: float | None = None    # blueprint setting for the playhead itself)
 
 
-def blueprint(pb: Playback | None = None, follow: int | None = None) -> rrb.Blueprint:
+def blueprint(pb: Playback | None = None, follow: int | None = None,
+              side: float | None = None) -> rrb.Blueprint:
     """The default layout; with `follow`, a second arena view centred on that robot
-    (ReplayOptions.follow sends the /world/follow frame it needs)."""
+    (ReplayOptions.follow sends the /world/follow frame it needs); with `side` (m), the arena
+    view opens framed on the whole arena."""
     pb = pb or Playback()
-    arena = [rrb.Spatial2DView(origin="/world", name="arena")]
+    # Rerun's 2D views draw +y down and ignore ViewCoordinates (rerun-io/rerun#1387), so
+    # /world carries a static y-flip (send_static) and the arena is viewed from the root:
+    # north is up, and a hover position reads (x, -y).
+    bounds = {}
+    if side is not None:
+        m = 0.03 * side + 0.3
+        bounds["visual_bounds"] = rrb.VisualBounds2D(x_range=[-m, side + m], y_range=[-side - m, m])
+    arena = [rrb.Spatial2DView(origin="/", contents="/world/**", name="arena", **bounds)]
     if follow is not None:
         arena.append(rrb.Spatial2DView(origin="/world/follow", contents="/world/**",
                                        name=f"following robot {follow}"))
@@ -103,6 +112,7 @@ def blueprint(pb: Playback | None = None, follow: int | None = None) -> rrb.Blue
 
 def send_static(stream: rr.RecordingStream, world: dict) -> None:
     s, g, c = world["side"], world["grid"], world["cell"]
+    stream.log("/world", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
     corners = np.array([[0, 0], [s, 0], [s, s], [0, s], [0, 0]], dtype=np.float32)
     stream.log("/world/walls", rr.LineStrips2D([corners], colors=[(30, 30, 30)], radii=0.03),
                static=True)
@@ -253,7 +263,9 @@ class Drawer:
             if not 0 <= f < self.n:
                 raise ValueError(f"--follow: ids go from 0 to {self.n - 1}")
             xyz = np.stack([a["x"][:, f], a["y"][:, f], np.zeros(len(ticks), np.float32)], 1)
-            st.send_columns("/world/follow", indexes=times, columns=rr.Transform3D.columns(translation=xyz))
+            flip = np.tile(np.array([1.0, -1.0, 1.0], np.float32), (len(ticks), 1))  # undo /world's
+            st.send_columns("/world/follow", indexes=times,                          # y-flip: north up
+                            columns=rr.Transform3D.columns(translation=xyz, scale=flip))
         # (robots, ticks, 2) positions and heading vectors, computed once for all robots
         xy_all = np.ascontiguousarray(np.stack([a["x"].T, a["y"].T], 2), dtype=np.float32)
         th = a["theta"].T

@@ -79,11 +79,11 @@ class LiveObserver:
 
 
 def live_stream(recording_id: str, save=None, serve: bool = False, connect: str | None = None,
-                memory: bool = False, on_serving=None) -> rr.RecordingStream:
+                memory: bool = False, on_serving=None, side: float | None = None) -> rr.RecordingStream:
     """A Rerun stream for live viewing (see replay.sink.open_stream)."""
     from swarmlog import SwarmlogError
     try:
-        return open_stream(recording_id, blueprint(), save=save, serve=serve, connect=connect,
+        return open_stream(recording_id, blueprint(side=side), save=save, serve=serve, connect=connect,
                            memory=memory, on_serving=on_serving)
     except SwarmlogError as e:
         raise SwarmlogError(f"--live: {e}") from None

@@ -20,7 +20,7 @@ def replay(path: str | Path, save: str | Path | None = None, serve: bool = False
     pb = playback or Playback()
     if pb.start is not None and pb.end is None:
         pb = dataclasses.replace(pb, end=rec.duration)
-    bp = blueprint(pb, follow=opts.follow)
+    bp = blueprint(pb, follow=opts.follow, side=float(rec.world["side"]))
     stream = open_stream(f"{rec.config_record['config_hash']}-s{rec.seed}", bp, save=save,
                          serve=serve, connect=connect, on_serving=on_serving)
     try:

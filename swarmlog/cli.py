@@ -66,6 +66,7 @@ def record(
         if live:
             from swarmlog.replay.live import LiveObserver, live_stream
             stream = live_stream(f"{config_hash(cfg)}-s{cfg.run.seed}", serve=serve, connect=connect,
+                                 side=float(cfg.arena.side),
                                  on_serving=lambda url: typer.echo(f"serving: open http://localhost:9090/?url={url}"))
             attach.append(lambda writer: LiveObserver(stream, writer))
         with _progress("recording", sim_time=cfg.run.dt, quiet=quiet) as progress:

@@ -92,3 +92,5 @@ def test_blueprint_carries_playback_settings(tmp_path):
     (ticks, xyz), = [v for k, v in follow.items() if "translation" in k]
     robot2 = read_rrd(tmp_path / "b.rrd")["/world/robots/2"]["Points2D:positions"]
     assert sorted(ticks) == sorted(robot2[0])
+    (_, scale), = [v for k, v in follow.items() if "scale" in k]
+    assert all(s == [[1.0, -1.0, 1.0]] for s in scale)  # undoes /world's flip: north up

@@ -131,6 +131,30 @@ def test_rrd_carries_the_default_blueprint(mcap, tmp_path):
     assert sorted(classes) == ["2D", "StateTimeline", "TextLog", "TimeSeries", "TimeSeries", "TimeSeries"]
 
 
+def test_arena_is_drawn_north_up_and_framed(mcap, tmp_path):
+    """Rerun's 2D views draw +y down: /world carries a static y-flip and the arena view is
+    rooted above it, framed on the whole arena (in the flipped frame: y from -side to 0)."""
+    rrd = tmp_path / "n.rrd"
+    replay(mcap, save=rrd, opts=ReplayOptions(messages=False, trails=False))
+    side = open_recording(mcap).world["side"]
+    reader = rrc.RrdReader(rrd)
+    scale = [ch.to_record_batch().column("Transform3D:scale").to_pylist()
+             for ch in reader.stream().to_chunks()
+             if ch.is_static and ch.entity_path == "/world"]
+    assert scale == [[[[1.0, -1.0, 1.0]]]]
+    origins, bounds = [], []
+    for ch in reader.stream(store=reader.blueprints()[0]).to_chunks():
+        rb = ch.to_record_batch()
+        if "ViewBlueprint:space_origin" in rb.schema.names:
+            origins += [v[0] for v in rb.column("ViewBlueprint:space_origin").to_pylist()]
+        if "VisualBounds2D:range" in rb.schema.names:
+            bounds += [v[0] for v in rb.column("VisualBounds2D:range").to_pylist()]
+    assert "/" in origins and "/world" not in origins
+    (b,) = bounds
+    assert b["x_range"][0] < 0 < side < b["x_range"][1]
+    assert b["y_range"][0] < -side < 0 < b["y_range"][1]
+
+
 def test_from_window_starts_with_what_was_visited_and_sensed_before(mcap, tmp_path):
     rrd = tmp_path / "late.rrd"
     replay(mcap, save=rrd, opts=ReplayOptions(start=60.0, messages=False, trails=False))
