@@ -154,9 +154,8 @@ def thesis_figures(m: Measured, keys: list[str], out: Path) -> list[Path]:
 def box_plots(m: Measured, keys: list[str], out: Path,
               metrics: tuple[str, ...] | None = None) -> list[Path]:
     """One box plot per metric, one box per group (PNG and SVG), like the thesis's figures."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from swarmlog.metrics.figures import plt_agg, save_figure
+    plt = plt_agg()
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for scope, metric, groups, data in _samples(m, keys, metrics):
@@ -165,10 +164,5 @@ def box_plots(m: Measured, keys: list[str], out: Path,
         ax.set_title(f"{metric} per {scope}" + (" (robots x seeds)" if scope == "robot" else " (seeds)"))
         ax.set_ylabel(metric)
         ax.tick_params(axis="x", labelrotation=20)
-        fig.tight_layout()
-        for ext in ("png", "svg"):
-            p = out / f"{scope}_{metric}.{ext}"
-            fig.savefig(p, dpi=110, metadata={"Date": None} if ext == "svg" else None)
-            written.append(p)
-        plt.close(fig)
+        written += save_figure(fig, out / f"{scope}_{metric}")
     return written

@@ -23,7 +23,7 @@ LEVEL_LABELS = {"task.timeout": "recruitment timeout", "energy.level": "battery 
 VALUE_LABELS = {"0": "0: max energy", "1": "1: nearest"}
 
 
-def _plt():
+def plt_agg():
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -32,16 +32,18 @@ def _plt():
     return plt
 
 
-def _save(fig, path: Path, caption: str) -> list[Path]:
-    fig.text(0.01, 0.005, caption, fontsize=7.5, ha="left", va="bottom", wrap=True)
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
+def save_figure(fig, path: Path, caption: str = "") -> list[Path]:
+    """`path` as SVG (no date: same data, same bytes) and PNG, the caption under the axes."""
+    if caption:
+        fig.text(0.01, 0.005, caption, fontsize=7.5, ha="left", va="bottom", wrap=True)
+    fig.tight_layout(rect=(0, 0.07 if caption else 0, 1, 1))
     path.parent.mkdir(parents=True, exist_ok=True)
     out = []
     for ext in ("svg", "png"):
-        p = path.with_suffix(f".{ext}")
+        p = path.with_name(f"{path.name}.{ext}")  # the name may hold dots (metric names)
         fig.savefig(p, dpi=120, metadata={"Date": None} if ext == "svg" else None)
         out.append(p)
-    _plt().close(fig)
+    plt_agg().close(fig)
     return out
 
 
@@ -63,19 +65,19 @@ def _boxes(ax, data, positions, colour, width=0.6):
 
 
 def distance(robots: pl.DataFrame, key: str, levels: list[str], path: Path, caption: str):
-    plt = _plt()
+    plt = plt_agg()
     fig, ax = plt.subplots(figsize=(6, 4))
     _boxes(ax, _by_level(robots, key, levels, "distance"), range(len(levels)), (120, 120, 120))
     ax.set_xticks(range(len(levels)), [_label(key, v) for v in levels])
     ax.set_xlabel(LEVEL_LABELS.get(key, key))
     ax.set_ylabel("distance travelled per robot (m)")
-    return _save(fig, path, caption)
+    return save_figure(fig, path, caption)
 
 
 def time_per_task(robots: pl.DataFrame, key: str, levels: list[str], path: Path, caption: str):
     """The seven task times (and the two zones) side by side at every level, as fractions of
     the run."""
-    plt = _plt()
+    plt = plt_agg()
     robots = robots.with_columns((pl.col("near_s") / (pl.col("near_s") + pl.col("far_s"))).alias("near_frac"),
                                  (pl.col("far_s") / (pl.col("near_s") + pl.col("far_s"))).alias("far_frac"))
     k = len(TASK_COLUMNS)
@@ -90,14 +92,14 @@ def time_per_task(robots: pl.DataFrame, key: str, levels: list[str], path: Path,
     ax.set_ylabel("share of the run's time")
     ax.set_ylim(0, 1)
     ax.legend(fontsize=7.5, ncol=4, loc="upper center", bbox_to_anchor=(0.5, 1.16), frameon=False)
-    return _save(fig, path, caption)
+    return save_figure(fig, path, caption)
 
 
 def throughput(robots: pl.DataFrame, runs: pl.DataFrame, series: pl.DataFrame | None, key: str,
                levels: list[str], path: Path, caption: str):
     """The net data deposited at the sink against time, by role: median and interquartile band
     over the runs of each level (one panel each); and the totals by role side by side."""
-    plt = _plt()
+    plt = plt_agg()
     fig, axes = plt.subplots(1, len(levels) + 1, figsize=(3.2 * (len(levels) + 1), 3.6),
                              gridspec_kw={"width_ratios": [1.3] * len(levels) + [1]})
     end = float(runs["duration_s"].max()) if runs.height else 1.0
@@ -131,12 +133,12 @@ def throughput(robots: pl.DataFrame, runs: pl.DataFrame, series: pl.DataFrame | 
                   fontsize=8, rotation=30 if long else 0, ha="right" if long else "center")
     ax.set_title("total per run, by role", fontsize=9)
     ax.set_ylabel("units deposited")
-    return _save(fig, path, caption)
+    return save_figure(fig, path, caption)
 
 
 def recharges(robots: pl.DataFrame, key: str, levels: list[str], path: Path, caption: str):
     """Dock visits per robot, and the share of robots that never recharged, per level."""
-    plt = _plt()
+    plt = plt_agg()
     data = _by_level(robots, key, levels, "recharges")
     fig, ax = plt.subplots(figsize=(6, 4))
     _boxes(ax, data, range(len(levels)), TASK_COLOURS["recharge"])
@@ -156,4 +158,4 @@ def recharges(robots: pl.DataFrame, key: str, levels: list[str], path: Path, cap
     ax.set_xticks(range(len(levels)), [_label(key, v) for v in levels])
     ax.set_xlabel(LEVEL_LABELS.get(key, key))
     ax.set_ylabel("recharges per robot (dock visits)")
-    return _save(fig, path, caption)
+    return save_figure(fig, path, caption)

@@ -40,9 +40,8 @@ def funnel_table(runs: pl.DataFrame, group: pl.Series) -> pl.DataFrame:
 
 def funnel_figure(table: pl.DataFrame, out: Path, title: str, caption: str = "") -> list[Path]:
     """Grouped horizontal bars: one row per stage, one bar per group. PNG and SVG."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from swarmlog.metrics.figures import plt_agg, save_figure
+    plt = plt_agg()
     labels = [s for s, _ in STAGES] + ["relayer share of deposits"]
     groups = table["group"].to_list()
     k = len(groups)
@@ -60,14 +59,4 @@ def funnel_figure(table: pl.DataFrame, out: Path, title: str, caption: str = "")
     ax.set_xlabel("share of the relay requests (first row: of the other robots; last: of the units)")
     ax.set_title(title)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    if caption:
-        fig.text(0.01, 0.01, caption, fontsize=7, ha="left", va="bottom", wrap=True)
-    fig.tight_layout(rect=(0, 0.05 if caption else 0, 1, 1))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    written = []
-    for ext in ("png", "svg"):
-        p = out.with_suffix(f".{ext}")
-        fig.savefig(p, dpi=110, metadata={"Date": None} if ext == "svg" else None)
-        written.append(p)
-    plt.close(fig)
-    return written
+    return save_figure(fig, out, caption)

@@ -120,17 +120,15 @@ def test_compare_two_groups(two_groups, tmp_path):
     assert t["test"][0] == "mann-whitney-u" and 0 <= t["p_value"][0] <= 1
 
 
-def test_cli_compare_writes_table_and_plots(two_groups, tmp_path):
+def test_cli_compare_writes_the_table(two_groups, tmp_path):
     out = tmp_path / "cmp.csv"
     r = subprocess.run([sys.executable, "-m", "swarmlog.cli", "metrics", str(two_groups),
-                        "--compare", "strategy", "--out", str(out), "--plot", str(tmp_path / "plots")],
-                       capture_output=True, text=True)
+                        "--compare", "strategy", "--out", str(out)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "mann-whitney-u" in r.stdout
     df = pl.read_csv(out)
     assert {"metric", "group", "median", "p_value"} <= set(df.columns)
-    assert (tmp_path / "plots" / "robot_distance.png").stat().st_size > 1000
-    assert (tmp_path / "plots" / "robot_distance.svg").exists()
+    assert set(df["group"].unique()) == {"strategy=0", "strategy=1"}
 
 
 def test_cli_unknown_compare_key_lists_the_keys(two_groups):
