@@ -31,6 +31,11 @@ TASKS: dict[str, tuple[str, ...]] = {
 }
 ROLES = ("gatherer", "relayer")
 
+# the thesis's future work (docs/future-work.md): what each extension changes
+FUTURE_RUN = ("units_per_handoff", "units_per_deposit_gatherer", "units_per_deposit_relayer",
+              "units_recovered", "recovery_time_s", "notice_time_s")
+
+
 # metrics compared per robot (pooled over robots x seeds) and per run (over seeds)
 ROBOT_METRICS = ("distance", *(f"time_{t}_s" for t in TASKS), *(f"frac_{t}" for t in TASKS),
                  "near_s", "far_s", "deposits_gatherer", "deposits_relayer", "deposits_total",
@@ -39,7 +44,7 @@ RUN_METRICS = ("completion_time_s", "duration_s", "units_sensed", "units_deposit
                "deposits_gatherer", "deposits_relayer", "units_lost", "dead_robots", "stuck_events",
                "stuck_per_robot_hour",
                "recharges", "min_battery", "coverage", "messages_sent", "messages_delivered",
-               "messages_dropped", *FUNNEL_RUN)
+               "messages_dropped", *FUNNEL_RUN, *FUTURE_RUN)
 
 
 @dataclass
@@ -90,7 +95,8 @@ class _Run:
     distance, state ticks, near-half ticks, minimum battery; the events and message counts
     the metrics use. Nothing else of a batch is kept, so a run of any length fits."""
 
-    EVENT_KINDS = ("deposit", "recharge", "cell_visited", "data_transferred", "run_end")
+    EVENT_KINDS = ("deposit", "recharge", "cell_visited", "data_transferred", "run_end",
+                   "data_lost", "loss_noticed")
     COUNTED = ("blob_sensed", "data_lost", "robot_dead", "stuck")
 
     def __init__(self, rec: Recording):
@@ -140,6 +146,32 @@ def _deposits(acc: _Run) -> tuple[np.ndarray, list[tuple[int, str, int]], np.nda
     for _, r, _ in acc.events["recharge"]:
         rech[r] += 1
     return dep, rows, rech
+
+
+def _mean(values: list[float]) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
+def _future(acc: _Run, dt: float) -> dict:
+    """Units per hand-off and per deposit trip by role (buffers); units lost and then
+    recovered, with the median time from the loss to the swarm noticing it and to the unit's
+    deposit (data-loss handling). Every unit is one cell's reading: a cell names it."""
+    per_trip = {role: [int(d["units"]) for _, _, d in acc.events["deposit"] if d["role"] == role]
+                for role in ROLES}
+    lost = {int(d["cell"]): t for t, _, d in acc.events["data_lost"]}
+    noticed = {int(d["cell"]): t for t, _, d in acc.events["loss_noticed"]}
+    deposited = {int(c): t for t, _, d in acc.events["deposit"]
+                 for c in str(d["cells"]).split(",") if c != ""}
+    back = [deposited[c] - t for c, t in lost.items() if c in deposited and deposited[c] > t]
+    seen = [noticed[c] - t for c, t in lost.items() if c in noticed]
+    return {
+        "units_per_handoff": _mean([int(d["units"]) for _, _, d in acc.events["data_transferred"]]),
+        "units_per_deposit_gatherer": _mean(per_trip["gatherer"]),
+        "units_per_deposit_relayer": _mean(per_trip["relayer"]),
+        "units_recovered": len(back),
+        "recovery_time_s": float(np.median(back)) * dt if back else None,
+        "notice_time_s": float(np.median(seen)) * dt if seen else None,
+    }
 
 
 def _per_robot(rec: Recording, acc: _Run, dep: np.ndarray, rech: np.ndarray) -> pl.DataFrame:
@@ -214,6 +246,7 @@ def compute(rec: Recording) -> RunMetrics:
         "messages_dropped": status_total["dropped"],
     }
     per_run.update(relay_run)
+    per_run.update(_future(acc, dt))
     mcount = _message_counts(acc.pairs)
     for t, s, c in mcount.iter_rows():
         per_run[f"msg_{t}_{s}"] = int(c)

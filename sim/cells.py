@@ -28,6 +28,9 @@ class CellTable:
         self.nfree = n
         self.nvisited = 0
         ids = np.arange(n)
+        self.cell = world.cell
+        self.stations = np.vstack([world.sinks, world.docks]).astype(np.float64)
+        self.homes = np.asarray(world.home_slots, dtype=np.float64).reshape(-1, 2)
         self.cx = (ids % g + 0.5) * world.cell
         self.cy = (ids // g + 0.5) * world.cell
         nb = -(-g // block)
@@ -124,6 +127,49 @@ class CellTable:
         colour = int(self.blob[cell])
         self.blob[cell] = -1
         return colour
+
+    def revisit(self, cell: int, colour: int) -> None:
+        """A unit read from this cell was lost: the cell is to be visited again, its blob (the
+        physical thing the data was read from) sensed again (recovery.enabled)."""
+        if self.visited[cell]:
+            self.visited[cell] = False
+            self.nvisited -= 1
+        self.blob[cell] = colour
+        self._set_free(cell, True)
+
+    def handoff_cell(self, x: float, y: float, avoid: tuple[tuple[float, float], ...] = ()) -> int:
+        """The cell nearest (x, y) (ties: lowest id) that suits a hand-off (task.exchange =
+        dynamic): at least HANDOFF_STATION_CLEARANCE from every sink and dock, HANDOFF_SPACING
+        from every home slot (parked robots) and from each point in `avoid` (other hand-offs);
+        searched in a window around the point, -1 if none qualifies there."""
+        g, c = self.grid, self.cell
+        col, row = min(max(int(x // c), 0), g - 1), min(max(int(y // c), 0), g - 1)
+        for w in HANDOFF_WINDOWS:
+            cols = np.arange(max(col - w, 0), min(col + w, g - 1) + 1)
+            rows = np.arange(max(row - w, 0), min(row + w, g - 1) + 1)
+            ids = (rows[:, None] * g + cols[None, :]).ravel()
+            cx, cy = self.cx[ids], self.cy[ids]
+            ok = _clear(cx, cy, self.stations, HANDOFF_STATION_CLEARANCE)
+            ok &= _clear(cx, cy, self.homes, HANDOFF_SPACING)
+            if avoid:
+                ok &= _clear(cx, cy, np.asarray(avoid, dtype=np.float64), HANDOFF_SPACING)
+            if ok.any():
+                ids, d2 = ids[ok], (cx[ok] - x) ** 2 + (cy[ok] - y) ** 2
+                return int(ids[np.lexsort((ids, d2))[0]])
+        return -1
+
+
+HANDOFF_STATION_CLEARANCE = 2.5  # m: a hand-off point keeps clear of the stations' approaches
+HANDOFF_SPACING = 1.0  # m from a home slot or another open hand-off point
+HANDOFF_WINDOWS = (2, 6)  # cells either side of the wanted point searched, then a wider window
+
+
+def _clear(x: np.ndarray, y: np.ndarray, pts: np.ndarray, r: float) -> np.ndarray:
+    """Which of the points (x, y) lie at least r from every one of pts."""
+    if not len(pts):
+        return np.ones(len(x), dtype=bool)
+    d2 = (pts[:, 0][None, :] - x[:, None]) ** 2 + (pts[:, 1][None, :] - y[:, None]) ** 2
+    return ~np.any(d2 < r * r, axis=1)
 
 
 class HomeSlots:

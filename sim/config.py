@@ -160,6 +160,9 @@ class TaskCfg(_Section):
     confirm_timeout: Pos
     standby: NonNeg
     idle_recheck: Pos
+    multi_collect: bool  # future work: a relayer may collect from several gatherers (room allowing)
+    exchange: Literal["fixed", "dynamic"]  # future work: dynamic = the gatherer picks the point
+    exchange_fraction: Annotated[float, Field(gt=0, lt=1)]
 
     @field_validator("strategy")
     @classmethod
@@ -173,6 +176,27 @@ class TaskCfg(_Section):
     @classmethod
     def _timeout(cls, v: str | float) -> str | float:
         return _named_or_number(v, TIMEOUT_LEVELS, "seconds >= 0", lambda x: x >= 0)
+
+
+class RecoveryCfg(_Section):
+    """Future work: data-loss handling. A robot's holdings in the shared table lapse `lease`
+    s after it stops refreshing them (it died); their cells are then visited again."""
+
+    enabled: bool
+    lease: Pos
+
+
+class ChargersCfg(_Section):
+    """Future work, Task C: energy robots (sim/energy.py)."""
+
+    count: Annotated[int, Field(ge=0)]  # sections, one energy robot each; 0: none
+    mode: Literal["fixed", "dynamic"]
+    store: Pos  # the store, in full batteries (E)
+    rate: Pos  # energy units per second transferred
+    range: Pos  # m from the robot it charges
+    wait: Pos  # s a robot low on energy waits for an offer before driving to the dock
+    serve_timeout: Pos  # s an accepted energy robot has to arrive
+    refill_below: Annotated[float, Field(ge=0, lt=1)]  # share of the store: refill at the dock
 
 
 class TerminateCfg(_Section):
@@ -205,6 +229,8 @@ class Config(_Section):
     comm: CommCfg
     task: TaskCfg
     terminate: TerminateCfg
+    recovery: RecoveryCfg
+    chargers: ChargersCfg
     faults: list[FaultCfg]
 
     @model_validator(mode="after")
@@ -293,6 +319,9 @@ def _check_world(cfg: Config) -> None:
     for f in cfg.faults:
         if f.robot >= cfg.robots.count:
             raise ConfigError(f"faults.robot: robot {f.robot} does not exist (robots.count = {cfg.robots.count})")
+    if cfg.chargers.count >= cfg.robots.count and cfg.chargers.mode == "fixed":
+        raise ConfigError(f"chargers.count: {cfg.chargers.count} energy robots leave no robot to "
+                          f"gather (robots.count = {cfg.robots.count})")
     if 2 * cfg.robots.radius >= side:
         raise ConfigError("robots.radius: robots do not fit in the arena")
 

@@ -37,7 +37,8 @@ from swarmlog.sim.world import World, build_world
 
 N_STATES = len(State)
 _PERSIST_ADDRESSED = frozenset({Msg.AVAILABLE_RESPONSE, Msg.RELAY_ACCEPT, Msg.RELAY_CONFIRM,
-                                Msg.RELAY_DECLINE, Msg.RELAY_WITHDRAW, Msg.RELAY_RELEASE})
+                                Msg.RELAY_DECLINE, Msg.RELAY_WITHDRAW, Msg.RELAY_RELEASE,
+                                Msg.ENERGY_OFFER, Msg.ENERGY_ACCEPT, Msg.ENERGY_RELEASE})
 _DISPATCH, _SENSE = int(State.DISPATCH), int(State.SENSE)
 _CHECKED = np.zeros(N_STATES, dtype=bool)
 _CHECKED[[s.value for s in fsm.MOVING_CHECKED]] = True
@@ -85,6 +86,7 @@ class Notes:
     handoff: str = ""  # "ok" / "failed" (gatherer), "in" (relayer)
     handoff_units: tuple[tuple[int, int], ...] = ()
     make_way: tuple[float, float] | None = None  # parked: a stuck robot next to it is here
+    charged: bool = False  # an energy robot has topped its battery up
 
 
 _NO_NOTES = Notes()
@@ -102,7 +104,7 @@ class Tick:
 
 
 def fsm_params(cfg: Config) -> FsmParams:
-    dt = cfg.run.dt
+    dt, ch = cfg.run.dt, cfg.chargers
     return FsmParams(
         capacity=energy_capacity(cfg), lam=cfg.energy.lambda_, margin=cfg.energy.margin,
         reserve=cfg.energy.reserve, buffer_capacity=cfg.robots.buffer_capacity,
@@ -117,7 +119,21 @@ def fsm_params(cfg: Config) -> FsmParams:
         confirm_ticks=ticks_of(cfg.task.confirm_timeout, dt),
         standby_ticks=ticks_of(cfg.task.standby, dt), idle_ticks=max(1, ticks_of(cfg.task.idle_recheck, dt)),
         charge_ticks=ticks_of(cfg.energy.charge_time, dt),
+        multi_collect=cfg.task.multi_collect, exchange_dynamic=cfg.task.exchange == "dynamic",
+        exchange_fraction=cfg.task.exchange_fraction,
+        chargers=ch.count, chargers_dynamic=ch.mode == "dynamic", sections=sections(cfg),
+        store_capacity=ch.store * energy_capacity(cfg), refill_below=ch.refill_below,
+        energy_rate=ch.rate, energy_range=ch.range, energy_wait_ticks=ticks_of(ch.wait, dt),
+        energy_serve_ticks=ticks_of(ch.serve_timeout, dt), dt=dt,
     )
+
+
+def sections(cfg: Config) -> tuple:
+    """Energy robots' sections: the arena in chargers.count strips west to east, each
+    patrolled along its middle between 30% and 80% of the side (clear of the stations)."""
+    k, side = cfg.chargers.count, float(cfg.arena.side)
+    return tuple(((side * (j + 0.5) / k, side * 0.3), (side * (j + 0.5) / k, side * 0.8))
+                 for j in range(k))
 
 
 class Simulation:
@@ -144,6 +160,15 @@ class Simulation:
         self.persist = cfg.comm.persist
         self.mems = [Mem(id=i, slot=(float(s[0]), float(s[1])), reach=cfg.nav.reach)
                      for i, s in enumerate(self.world.slots)]
+        # energy robots (Task C): who serves each section, -1 nobody; fixed: the last robots
+        self.section_of = np.full(cfg.chargers.count, -1, np.int64)
+        if cfg.chargers.mode == "fixed":
+            for j in range(cfg.chargers.count):
+                i = n - cfg.chargers.count + j
+                self.mems[i] = fsm.replace(self.mems[i], section=j,
+                                           store=self.params.store_capacity)
+                self.section_of[j] = i
+        self.counters_energy = 0.0  # energy transferred by energy robots
         self.robots = RobotArrays.create(n, cfg.nav.reach)
         self.monitor = ProgressMonitor(cfg, n, np.vstack([self.world.sinks, self.world.docks]),
                                        rng_tie)
@@ -170,6 +195,10 @@ class Simulation:
         self.w_turn = cfg.nav.turn_speed * 2 * self.vmax / cfg.robots.wheel_base
         self.faults = sorted(cfg.faults, key=lambda f: (f.start, f.robot))
         self._faults_applied = 0
+        # recovery.enabled: (tick the lease lapses, holder, its units) of robots that died
+        self.recovery = cfg.recovery.enabled
+        self.lease_ticks = ticks_of(cfg.recovery.lease, self.dt)
+        self.lapsing: list[tuple[int, int, tuple[tuple[int, int], ...]]] = []
 
     @property
     def state(self) -> np.ndarray:
@@ -184,6 +213,8 @@ class Simulation:
         pos, theta = self.physics.read()
         pos32 = pos.astype(np.float32)
         self._apply_faults(tk)
+        if self.lapsing:
+            self._notice_losses(tk)
         self._odometry(pos32.astype(np.float64), theta.astype(np.float32).astype(np.float64), tk)
         inbox = self._radio(pos, tk)
         for i, o in self._observations(pos, inbox):
@@ -220,6 +251,8 @@ class Simulation:
             return
         for i in np.flatnonzero(self.alive & (self.battery <= 0.0)).tolist():
             self.battery[i] = 0.0
+            if self.recovery and self.mems[i].buffer:
+                self.lapsing.append((tk.t + self.lease_ticks, i, self.mems[i].buffer))
             mem, fx = fsm.kill(self.mems[i], tk.t)
             self._apply(i, mem, fx, p64, tk)
             self.alive[i] = False
@@ -257,6 +290,11 @@ class Simulation:
         woken = np.flatnonzero(wake).tolist()
         if inbox or self.notes:
             woken = sorted(set(woken) | set(inbox) | set(self.notes))
+        free_section, active = -1, 0
+        if len(self.section_of):
+            free = np.flatnonzero(self.section_of < 0)
+            free_section = int(free[0]) if len(free) else -1
+            active = len(self.section_of) - len(free)
         for i in woken:
             if not self.alive[i]:
                 self.notes.pop(i, None)
@@ -267,7 +305,8 @@ class Simulation:
                          arrived=bool(arrived[i]) or note.arrived, battery_low=bool(low[i]),
                          inbox=tuple(inbox.get(i, ())), partner_dist=pd.get(i, math.inf),
                          handoff=note.handoff, handoff_units=note.handoff_units,
-                         stuck_giveup=note.giveup, make_way=note.make_way)
+                         stuck_giveup=note.giveup, make_way=note.make_way, charged=note.charged,
+                         free_section=free_section, chargers_active=active)
 
     # ---------------------------------------------------------------- effects
     def _note(self, i: int) -> Notes:
@@ -296,6 +335,12 @@ class Simulation:
             self.counters.recharges[i] += 1
         if fx.retire:
             self.radio.retire(i, Msg.RELAY_REQUEST)
+        if fx.section_release >= 0:
+            self.section_of[fx.section_release] = -1
+        if fx.section_claim >= 0:
+            self.section_of[fx.section_claim] = i
+        if fx.give is not None:
+            self._give_energy(i, *fx.give, pos, tk)
         for type_, addressee, payload in fx.send:
             tk.messages.append(self.radio.send(type_, i, addressee, t, payload,
                                                transmit=bool(self.can_hear[i]),
@@ -305,6 +350,18 @@ class Simulation:
         if fx.handoff >= 0:
             self._hand_over(i, fx.handoff, pos, tk)
 
+    def _give_energy(self, i: int, client: int, amount: float, pos: np.ndarray, tk: Tick) -> None:
+        """Energy robot i tops client's battery up (no more than fits); both hear of it."""
+        if not self.alive[client]:
+            return
+        moved = float(min(amount, self.params.capacity - self.battery[client]))
+        self.battery[client] += moved
+        self.counters_energy += moved
+        tk.events.append(Event("energy_transferred", i, (
+            ("to", client), ("energy", moved), ("x", float(pos[i, 0])), ("y", float(pos[i, 1])),
+            ("to_x", float(pos[client, 0])), ("to_y", float(pos[client, 1])))))
+        self._note(client).charged = True
+
     def _persist_until(self, type_: Msg, payload: tuple, t: int) -> int:
         """With comm.persist, relay-protocol messages stay in the swarm (virtual stigmergy): an
         open request until its slot closes, an addressed one until its addressee has it or the
@@ -313,6 +370,8 @@ class Simulation:
             return -1
         if type_ == Msg.RELAY_REQUEST:
             return int(lookup(payload, "closes", -1))
+        if type_ == Msg.ENERGY_REQUEST:
+            return int(lookup(payload, "until", -1))
         if type_ in _PERSIST_ADDRESSED:
             return t + self.params.confirm_ticks
         return -1
@@ -362,6 +421,16 @@ class Simulation:
         else:
             tk.events.append(Event("handoff_failed", g, (("to", r),)))
             self._note(g).handoff = "failed"
+
+    def _notice_losses(self, tk: Tick) -> None:
+        """recovery.enabled: a robot refreshes its entries in the shared table (the units it
+        holds, written when it sensed or received them) while it lives; once a dead robot's
+        lease lapses, the swarm reads its units as lost and their cells are visited again."""
+        while self.lapsing and self.lapsing[0][0] <= tk.t:
+            _, holder, units = self.lapsing.pop(0)
+            for colour, cell in units:
+                self.cells.revisit(cell, colour)
+                tk.events.append(Event("loss_noticed", holder, (("cell", cell), ("colour", colour))))
 
     def _apply_faults(self, tk: Tick) -> None:
         while self._faults_applied < len(self.faults):

@@ -9,7 +9,7 @@ relay protocol between gatherers and relayers is sim/relay.py.
 
 from __future__ import annotations
 
-from swarmlog.sim import relay
+from swarmlog.sim import energy, relay
 from swarmlog.sim.memory import (  # noqa: F401 - re-exported: the FSM's vocabulary
     Applicant,
     CellQuery,
@@ -24,7 +24,7 @@ from swarmlog.sim.memory import (  # noqa: F401 - re-exported: the FSM's vocabul
     needed_energy,
     replace,
 )
-from swarmlog.sim.types import Event, State
+from swarmlog.sim.types import Event, Msg, State
 
 IDLE_TOP_UP = 0.5  # a robot with nothing to do recharges first when below this share of E
 # a robot keeps its home slot while it waits or parks there (and while it dispatches)
@@ -61,10 +61,18 @@ def go_recharge(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
     return enter(m, fx, State.RECHARGE, cause, goal=d, reach=p.area_radius, tail=0.0)
 
 
+def run_low(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
+    """Too little energy for the next goal: ask for an energy robot where some serve (Task C),
+    else drive to the dock."""
+    if o.chargers_active > 0 and m.section < 0:
+        return energy.ask_for_energy(m, o, p, fx, "battery_low")
+    return go_recharge(m, o, p, fx, "battery_low")
+
+
 def go_sink(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
     s = p.sinks[nearest(p.sinks, (o.x, o.y))[0]]
     if not energy_ok(m, o, p, fx, s, dock_tail(p, s)):
-        return go_recharge(m, o, p, fx, "battery_low")
+        return run_low(m, o, p, fx)
     state = State.RELAY if m.relayed else State.DEPOSIT
     return enter(m, fx, state, cause, goal=s, reach=p.area_radius, tail=dock_tail(p, s))
 
@@ -73,19 +81,27 @@ def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
     """Choose the next task, in the priority order of SPEC section 5."""
     if m.state != State.DISPATCH:
         m = enter(m, fx, State.DISPATCH, cause)
+    if m.section >= 0:  # an energy robot (Task C) does its own task
+        return energy.start_patrol(m, o, p, fx, cause)
     pos = (o.x, o.y)
     held = len(m.buffer)
     free = o.cells.free_count()
     m = replace(m, heard=relay.still_open(m, o.tick), answered=())
     if held >= p.buffer_capacity or (held > 0 and free == 0):
         if not m.relayed:
-            _, ds = nearest(p.sinks, pos)
-            xi, dx = nearest(p.xps, pos)
-            xp = p.xps[xi]
+            si, ds = nearest(p.sinks, pos)
+            if p.exchange_dynamic:
+                xi, xp = -1, _handoff_point(m, o, p, p.sinks[si])
+                dx = dist(pos, xp) if xp is not None else ds
+            else:
+                xi, dx = nearest(p.xps, pos)
+                xp = p.xps[xi]
             if ds >= p.far_threshold and dx < ds and \
                     o.battery >= needed_energy(p, pos, xp, dock_tail(p, xp)):
-                return relay.start_recruit(m, o, p, fx, xi)
+                return relay.start_recruit(m, o, p, fx, xi, xp if xi < 0 else None)
         return go_sink(m, o, p, fx, "buffer_full" if held >= p.buffer_capacity else "no_cells_left")
+    if m.relayed and held > 0:  # relayed data goes to the sink (a collecting relayer, released)
+        return go_sink(m, o, p, fx, "relaying")
     if held == 0 and relay.can_serve(m, o, p):
         return relay.start_available(m, o, p, fx, "relay_request_heard")
     cell = o.cells.nearest(o.x, o.y, m.avoid_cell)
@@ -93,7 +109,7 @@ def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
     if cell >= 0:
         c = o.cells.centre(cell)
         if not energy_ok(m, o, p, fx, c, dock_tail(p, c)):
-            return go_recharge(m, o, p, fx, "battery_low")
+            return run_low(m, o, p, fx)
         fx.claim = cell
         return enter(m, fx, State.EXPLORE, "nearest_cell", goal=c, reach=p.reach,
                      tail=dock_tail(p, c), cell=cell)
@@ -103,10 +119,21 @@ def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
         if o.battery < IDLE_TOP_UP * p.capacity:  # time to spare: top up first
             return go_recharge(m, o, p, fx, "idle_top_up")
         return relay.start_available(m, o, p, fx, "no_free_cell")
-    return _go_home(m, o, p, fx)
+    return go_home(m, o, p, fx)
 
 
-def _go_home(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
+def _handoff_point(m: Mem, o: Obs, p: FsmParams, sink: Point) -> Point | None:
+    """A dynamic exchange point (task.exchange = dynamic): the centre of the hand-off cell
+    nearest the point exchange_fraction of the way from here to the sink, avoiding the points
+    of the other open requests this robot has heard; None if no cell qualifies."""
+    f = p.exchange_fraction
+    x, y = o.x + f * (sink[0] - o.x), o.y + f * (sink[1] - o.y)
+    taken = tuple(r.at for r in m.heard if r.at is not None)
+    cell = o.cells.handoff_cell(x, y, taken)
+    return o.cells.centre(cell) if cell >= 0 else None
+
+
+def go_home(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     """Terminate: park at the home slot the shared table gives (its own start slot without one).
     Nothing is left to do, so the battery need only reach the slot, not a dock after it: a
     robot low on energy parks rather than fighting the end-of-run crowd to the dock."""
@@ -128,6 +155,7 @@ def kill(m: Mem, tick: int) -> tuple[Mem, Effects]:
     fx = Effects()
     if m.cell >= 0 and m.state == State.EXPLORE:
         fx.release = m.cell
+    m = energy.kill_section(m, fx)
     fx.events.append(Event("robot_dead", m.id, (("units_lost", len(m.buffer)),)))
     for colour, cell in m.buffer:
         fx.events.append(Event("data_lost", m.id, (("cell", cell), ("colour", colour))))
@@ -149,7 +177,7 @@ def decide(m: Mem, o: Obs, p: FsmParams) -> tuple[Mem, Effects]:
     if m.state == State.DISPATCH:
         return dispatch(m, o, p, fx, "start"), fx
     for msg in o.inbox:
-        m = relay.on_message(m, o, p, fx, msg)
+        m = _on_message(m, o, p, fx, msg)
     if fx.transitions:
         return m, fx  # a message changed the task: the rest of obs was about the old goal
     if o.battery_low and m.state in MOVING_CHECKED:
@@ -160,16 +188,30 @@ def decide(m: Mem, o: Obs, p: FsmParams) -> tuple[Mem, Effects]:
     return m, fx
 
 
+_ENERGY_MSGS = frozenset({Msg.ENERGY_REQUEST, Msg.ENERGY_OFFER, Msg.ENERGY_ACCEPT, Msg.ENERGY_RELEASE})
+
+
+def _on_message(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg) -> Mem:
+    if msg.type not in _ENERGY_MSGS:
+        return relay.on_message(m, o, p, fx, msg)
+    if msg.type == Msg.ENERGY_REQUEST:
+        return energy.on_request(m, o, p, fx, msg) if m.section >= 0 else m
+    if msg.addressee != m.id:
+        return m
+    return energy.ON_ADDRESSED[msg.type](m, o, p, fx, msg)
+
+
 def _on_battery_low(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     if m.state == State.TERMINATE and nearest(p.sinks + p.docks, (o.x, o.y))[1] >= p.keepout:
         # nothing left to do: park here rather than spend the rest on the way to a dock
         fx.events.append(Event("parked_low_battery", m.id, (("battery", float(o.battery)),)))
         return replace(m, phase="parked", goal=None)
+    if m.section >= 0:
+        return energy.on_battery_low(m, o, p, fx)
     if m.state == State.EXPLORE and m.cell >= 0:
         fx.release = m.cell
         m = replace(m, cell=-1)
-    m = relay.abandon(m, fx)
-    return go_recharge(m, o, p, fx, "battery_low")
+    return run_low(relay.abandon(m, fx), o, p, fx)
 
 
 def _explore(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
@@ -219,6 +261,9 @@ def _recharge(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
         o = replace(o, battery=p.capacity)
         if m.buffer:
             return go_sink(m, o, p, fx, "recharged")
+        became = energy.take_section(m, o, p, fx)  # chargers.mode = dynamic
+        if became is not None:
+            return became
         return dispatch(m, o, p, fx, "recharged")
     return m
 
@@ -259,8 +304,10 @@ _HANDLERS = {
     State.DEPOSIT: _at_sink,
     State.RECHARGE: _recharge,
     State.TERMINATE: _terminate,
+    **energy.HANDLERS,
 }
 
 # states in which the battery is checked every tick while the robot moves (not recharge itself)
 MOVING_CHECKED = frozenset({State.EXPLORE, State.RECRUIT, State.EXCHANGE, State.TO_EXCHANGE,
-                            State.RELAY, State.DEPOSIT, State.TERMINATE, State.AVAILABLE})
+                            State.RELAY, State.DEPOSIT, State.TERMINATE, State.AVAILABLE,
+                            State.PATROL, State.SERVE})

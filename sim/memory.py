@@ -39,6 +39,20 @@ class FsmParams:
     standby_ticks: int  # after the slot closes, how long applicants wait to be chosen
     idle_ticks: int  # an idle robot with nothing to do looks again this often
     charge_ticks: int
+    # the thesis's future work (section 5.3), each off in the thesis default
+    multi_collect: bool = False  # a relayer may collect from several gatherers if its room allows
+    exchange_dynamic: bool = False  # the gatherer picks the hand-off point (task.exchange)
+    exchange_fraction: float = 0.5  # of the way from the gatherer to its sink
+    chargers: int = 0  # energy robots (Task C, sim/energy.py): sections of the arena
+    chargers_dynamic: bool = False  # a recharged robot takes a free section (else fixed robots)
+    sections: tuple[tuple[Point, Point], ...] = ()  # each section's patrol waypoints
+    store_capacity: float = 0.0  # an energy robot's store, in energy units
+    refill_below: float = 0.25  # share of the store under which it refills at the dock
+    energy_rate: float = 5.0  # energy units per second transferred
+    energy_range: float = 0.6  # m from the robot it charges
+    energy_wait_ticks: int = 100  # a robot low on energy waits this long for an offer
+    energy_serve_ticks: int = 600  # an accepted energy robot must arrive within this
+    dt: float = 0.1
 
 
 class CellQuery(Protocol):
@@ -50,6 +64,7 @@ class CellQuery(Protocol):
     def all_visited(self) -> bool: ...
     def unvisited(self) -> int: ...
     def blob_at(self, cell: int) -> int: ...
+    def handoff_cell(self, x: float, y: float, avoid: tuple[Point, ...]) -> int: ...
 
 
 class HomeQuery(Protocol):
@@ -68,6 +83,8 @@ class Request:
     xp: int
     closes: int  # tick its recruitment slot closes: volunteers apply before it
     expires: int  # tick after which its applicants stop waiting to be chosen
+    units: int = 0  # the gatherer's units (sent with task.multi_collect: a relayer needs the room)
+    at: Point | None = None  # the hand-off point the gatherer picked (task.exchange = dynamic)
 
 
 @dataclass(frozen=True)
@@ -75,6 +92,7 @@ class Applicant:
     robot: int
     energy: float
     dist: float
+    room: int = 1 << 30  # units it can still take (sent only by a relayer already holding data)
 
 
 @dataclass(frozen=True)
@@ -97,12 +115,17 @@ class Mem:
     phase: str = ""
     deadline: int = -1
     xp: int = -1
+    xp_at: Point | None = None  # a dynamic hand-off point (task.exchange = dynamic), else None
     request: int = -1
     requests_made: int = 0
     applicants: tuple[Applicant, ...] = ()  # a recruiting gatherer's applicants not yet tried
     partner: int = -1
     heard: tuple[Request, ...] = ()  # relay requests heard and still open
     answered: tuple[int, ...] = ()  # ids of the requests this robot applied to
+    section: int = -1  # an energy robot's section (Task C), -1: not one
+    store: float = 0.0  # an energy robot's stored energy
+    give: float = 0.0  # energy it has offered to its client
+    client_at: Point | None = None  # where that client waits
 
 
 @dataclass(frozen=True)
@@ -121,6 +144,9 @@ class Obs:
     handoff_units: tuple[tuple[int, int], ...] = ()  # with "in": what the world moved to us
     stuck_giveup: bool = False
     make_way: Point | None = None  # parked: step aside for the stuck robot standing here
+    charged: bool = False  # an energy robot has topped this robot's battery up
+    free_section: int = -1  # a section no energy robot serves (chargers.mode = dynamic)
+    chargers_active: int = 0  # sections served: is asking for energy worth it
 
 
 @dataclass
@@ -139,6 +165,9 @@ class Effects:
     retire: bool = False  # the robot's own relay request is served or given up: stop spreading it
     home_claim: int = -1  # take this home slot to park at
     home_release: int = -1  # give this home slot back
+    give: tuple[int, float] | None = None  # energy robot: (robot, energy) to transfer
+    section_claim: int = -1  # become the energy robot of this section
+    section_release: int = -1
     events: list[Event] = field(default_factory=list)
     transitions: list[tuple[State, State, str]] = field(default_factory=list)
 
@@ -170,6 +199,11 @@ def nearest(points: tuple[Point, ...], p: Point) -> tuple[int, float]:
         if d < bd:
             best, bd = i, d
     return best, bd
+
+
+def exchange_point(p: FsmParams, m: Mem) -> Point:
+    """Where robot m's hand-off takes place: its dynamic point, else the fixed grid m.xp."""
+    return m.xp_at if m.xp_at is not None else p.xps[m.xp]
 
 
 def needed_energy(p: FsmParams, pos: Point, goal: Point, tail: float) -> float:

@@ -21,7 +21,7 @@ from swarmlog.sim.types import Event, State
 
 _TERMINATE, _EXPLORE = int(State.TERMINATE), int(State.EXPLORE)
 _AT_STATION = np.zeros(len(State), bool)
-_AT_STATION[[int(State.DEPOSIT), int(State.RELAY), int(State.RECHARGE)]] = True
+_AT_STATION[[int(State.DEPOSIT), int(State.RELAY), int(State.RECHARGE), int(State.REFILL)]] = True
 MAKE_WAY_RADIUS = 0.45  # m centre to centre: waiting robots this close to a stuck one move
 
 

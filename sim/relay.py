@@ -28,11 +28,12 @@ from swarmlog.sim.memory import (
     Point,
     Request,
     dist,
+    exchange_point,
     nearest,
     needed_energy,
     replace,
 )
-from swarmlog.sim.types import Message, Msg, State
+from swarmlog.sim.types import Event, Message, Msg, State
 
 RECRUITING, CONFIRMING = "", "confirm"  # the gatherer's phases in `recruit`
 
@@ -44,16 +45,22 @@ def still_open(m: Mem, tick: int) -> tuple[Request, ...]:
 
 def _relay_trip(p: FsmParams, r: Request) -> tuple[Point, float]:
     """The exchange point and the rest of a relay trip from it: to its sink, then a dock."""
-    xp = p.xps[r.xp]
+    xp = r.at if r.at is not None else p.xps[r.xp]
     sink = p.sinks[nearest(p.sinks, xp)[0]]
     return xp, dist(xp, sink) + fsm.dock_tail(p, sink)
 
 
+def room(m: Mem, p: FsmParams) -> int:
+    """Units robot m's buffer can still take."""
+    return p.buffer_capacity - len(m.buffer)
+
+
 def _servable(m: Mem, o: Obs, p: FsmParams) -> list[Request]:
-    """Requests still recruiting that this robot has the energy to relay for."""
+    """Requests still recruiting that this robot has the energy and the room to relay for."""
     out = []
+    free = room(m, p)
     for r in m.heard:
-        if r.closes > o.tick and r.gatherer != m.id:
+        if r.closes > o.tick and r.gatherer != m.id and r.units <= free:
             xp, tail = _relay_trip(p, r)
             if o.battery >= needed_energy(p, (o.x, o.y), xp, tail):
                 out.append(r)
@@ -75,9 +82,11 @@ def _answer(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     answered = set(m.answered)
     for r in _servable(m, o, p):
         if r.id not in answered:
-            fx.send.append((Msg.AVAILABLE_RESPONSE, r.gatherer,
-                            (("request", r.id), ("energy", float(o.battery)),
-                             ("dist", dist((o.x, o.y), p.xps[r.xp])))))
+            payload = (("request", r.id), ("energy", float(o.battery)),
+                       ("dist", dist((o.x, o.y), _relay_trip(p, r)[0])))
+            if m.buffer:  # a relayer already holding data says how much more it can take
+                payload += (("room", room(m, p)),)
+            fx.send.append((Msg.AVAILABLE_RESPONSE, r.gatherer, payload))
             answered.add(r.id)
     return replace(m, answered=tuple(sorted(answered)))
 
@@ -121,6 +130,10 @@ def available(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
         m = replace(m, goal=None, phase="")
     if _standby(m, o.tick):
         return _wait(m, o, p)
+    if m.buffer:  # a relayer collecting from several gatherers (task.multi_collect)
+        if can_serve(m, o, p):
+            return _wait(m, o, p)
+        return fsm.go_sink(m, o, p, fx, "collected")
     if o.cells.free_count() > 0 or o.cells.all_visited():
         return fsm.dispatch(m, o, p, fx, "requests_expired" if m.answered else "work_appeared")
     return _wait(m, o, p)
@@ -137,9 +150,12 @@ def _on_accept(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
     for r in others:  # committed: the other gatherers must not count on us
         fx.send.append((Msg.RELAY_WITHDRAW, r.gatherer, (("request", r.id),)))
     gone = {rid} | {r.id for r in others}
+    if msg.get("xp_x", None) is not None:  # the gatherer tells where the hand-off takes place
+        req = replace(req, at=(float(msg.get("xp_x")), float(msg.get("xp_y"))))
     xp, tail = _relay_trip(p, req)
     return fsm.enter(m, fx, State.TO_EXCHANGE, "relay_accepted", goal=xp, reach=p.area_radius,
-                     tail=tail, follow=msg.sender, partner=msg.sender, xp=req.xp, request=rid,
+                     tail=tail, follow=msg.sender, partner=msg.sender, xp=req.xp, xp_at=req.at,
+                     request=rid,
                      deadline=o.tick + p.rendezvous_ticks, wake=o.tick + p.rendezvous_ticks,
                      heard=tuple(r for r in m.heard if r.id not in gone), answered=())
 
@@ -149,6 +165,8 @@ def to_exchange(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
         fx.send.append((Msg.TRANSFER_ACK, m.partner, (("request", m.request),
                                                       ("units", len(o.handoff_units)))))
         m = replace(m, relayed=True, partner=-1)
+        if p.multi_collect and room(m, p) > 0 and can_serve(m, o, p):
+            return start_available(m, o, p, fx, "collect_more")  # room left: serve another
         return fsm.go_sink(m, o, p, fx, "data_received")
     if o.arrived and m.phase == "":  # wait here, but close in on the gatherer when it comes near
         m = replace(m, goal=None)
@@ -160,15 +178,23 @@ def to_exchange(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
 
 
 # -- gatherer side -----------------------------------------------------------------------------
-def start_recruit(m: Mem, o: Obs, p: FsmParams, fx: Effects, xi: int) -> Mem:
+def start_recruit(m: Mem, o: Obs, p: FsmParams, fx: Effects, xi: int,
+                  at: Point | None = None) -> Mem:
     """Broadcast a request and open the recruitment slot, here: applicants answer a gatherer
-    that stays within their reach (docs/decisions.md, "Recruiting in place")."""
+    that stays within their reach (docs/decisions.md, "Recruiting in place"). `at`: the
+    hand-off point the gatherer picked (task.exchange = dynamic; xi is then -1)."""
     rid = m.id * 1_000_000 + m.requests_made
     closes = o.tick + p.timeout_ticks
     expires = closes + p.standby_ticks
-    fx.send.append((Msg.RELAY_REQUEST, -1, (("request", rid), ("xp", xi), ("closes", closes),
-                                             ("expires", expires))))
-    return fsm.enter(m, fx, State.RECRUIT, "far_and_full", goal=None, xp=xi, request=rid,
+    payload = (("request", rid), ("xp", xi), ("closes", closes), ("expires", expires))
+    if p.multi_collect:
+        payload += (("units", len(m.buffer)),)
+    if at is not None:
+        payload += (("xp_x", at[0]), ("xp_y", at[1]))
+        fx.events.append(Event("exchange_point", m.id, (("request", rid), ("x", at[0]),
+                                                         ("y", at[1]))))
+    fx.send.append((Msg.RELAY_REQUEST, -1, payload))
+    return fsm.enter(m, fx, State.RECRUIT, "far_and_full", goal=None, xp=xi, xp_at=at, request=rid,
                      requests_made=m.requests_made + 1, applicants=(), partner=-1,
                      deadline=expires, wake=closes, phase=RECRUITING)
 
@@ -190,7 +216,10 @@ def _next_applicant(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Me
     the data ourselves."""
     if m.applicants and o.tick < m.deadline:
         nxt, rest = m.applicants[0], m.applicants[1:]
-        fx.send.append((Msg.RELAY_ACCEPT, nxt.robot, (("request", m.request), ("xp", m.xp))))
+        payload = (("request", m.request), ("xp", m.xp))
+        if m.xp_at is not None:
+            payload += (("xp_x", m.xp_at[0]), ("xp_y", m.xp_at[1]))
+        fx.send.append((Msg.RELAY_ACCEPT, nxt.robot, payload))
         return replace(m, phase=CONFIRMING, partner=nxt.robot, applicants=rest,
                        wake=o.tick + p.confirm_ticks)
     _release_all(m, fx, [a.robot for a in m.applicants])
@@ -200,7 +229,12 @@ def _next_applicant(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Me
 
 def recruit(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     if m.phase == RECRUITING and o.tick >= m.wake:  # the slot closes
-        m = replace(m, applicants=_choose(m.applicants, p.strategy))
+        units = len(m.buffer)  # only a relayer that can carry all of it (thesis 3.3.2)
+        short = [a.robot for a in m.applicants if a.room < units]
+        if short:
+            _release_all(m, fx, short)
+        fits = tuple(a for a in m.applicants if a.room >= units)
+        m = replace(m, applicants=_choose(fits, p.strategy))
         return _next_applicant(m, o, p, fx, "no_applicant")
     if m.phase == CONFIRMING and o.tick >= m.wake:  # the chosen one never confirmed
         _release_all(m, fx, [m.partner])  # in case it did commit and only its answer was lost
@@ -214,7 +248,7 @@ def _on_confirm(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
         return m
     _release_all(m, fx, [a.robot for a in m.applicants])
     fx.retire = True
-    xp = p.xps[m.xp]
+    xp = exchange_point(p, m)
     return fsm.enter(m, fx, State.EXCHANGE, "relayer_confirmed", goal=xp, reach=p.area_radius,
                      tail=fsm.dock_tail(p, xp), applicants=(),
                      deadline=o.tick + p.rendezvous_ticks, wake=o.tick + p.rendezvous_ticks)
@@ -254,8 +288,11 @@ def _on_request(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
     rid = int(msg.get("request"))
     if msg.sender == m.id or any(r.id == rid for r in m.heard):
         return m
+    at = None
+    if msg.get("xp_x", None) is not None:
+        at = (float(msg.get("xp_x")), float(msg.get("xp_y")))
     req = Request(rid, msg.sender, int(msg.get("xp")), int(msg.get("closes")),
-                  int(msg.get("expires")))
+                  int(msg.get("expires")), int(msg.get("units", 0)), at)
     m = replace(m, heard=tuple(sorted(m.heard + (req,), key=lambda r: r.id)))
     if m.state == State.AVAILABLE:
         return _wait(_answer(m, o, p, fx), o, p)
@@ -268,6 +305,8 @@ def _on_response(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem
     rid = int(msg.get("request"))
     if m.state == State.RECRUIT and rid == m.request and m.phase == RECRUITING:
         app = Applicant(msg.sender, float(msg.get("energy")), float(msg.get("dist")))
+        if msg.get("room", None) is not None:  # a relayer already holding data
+            app = replace(app, room=int(msg.get("room")))
         rest = tuple(a for a in m.applicants if a.robot != msg.sender)
         return replace(m, applicants=rest + (app,))
     _release_all(replace(m, request=rid), fx, [msg.sender])  # too late: do not keep it waiting

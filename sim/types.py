@@ -21,6 +21,12 @@ class State(IntEnum):
     RECHARGE = 9
     TERMINATE = 10
     DEAD = 11
+    # Task C, energy robots (future work; sim/energy.py)
+    PATROL = 12  # an energy robot patrolling its section
+    SERVE = 13  # driving to a robot that asked for energy
+    GIVE_ENERGY = 14  # transferring energy to it
+    REFILL = 15  # to the dock: its store (and battery) filled
+    WAIT_ENERGY = 16  # a robot low on energy waiting for an energy robot
 
 
 class Msg(IntEnum):
@@ -33,6 +39,10 @@ class Msg(IntEnum):
     TRANSFER_ACK = 6
     RELAY_CONFIRM = 7  # the chosen relayer acknowledges the accept
     RELAY_WITHDRAW = 8  # an applicant that committed elsewhere withdraws its application
+    ENERGY_REQUEST = 9  # a robot low on energy asks for an energy robot (broadcast)
+    ENERGY_OFFER = 10  # an energy robot offers to come
+    ENERGY_ACCEPT = 11  # the robot takes the offer
+    ENERGY_RELEASE = 12  # either side drops the deal
 
 
 STATE_NAMES = tuple(s.name.lower() for s in State)
@@ -43,6 +53,8 @@ EVENT_KINDS = (
     "cell_claimed", "cell_released", "cell_visited", "blob_sensed", "data_transferred",
     "handoff_failed", "deposit", "recharge", "robot_dead", "data_lost", "stuck",
     "energy_insufficient", "fault", "run_end", "parked_low_battery",
+    "exchange_point", "loss_noticed",  # future work: dynamic exchange points, data-loss handling
+    "energy_transferred", "energy_robot",  # future work: energy robots
 )
 
 # message delivery status

@@ -7,7 +7,7 @@ import hashlib
 import numpy as np
 
 from swarmlog.sim import Simulation, load_config
-from swarmlog.sim.types import TickOutput
+from swarmlog.sim.types import State, TickOutput
 
 
 def tick_bytes(out: TickOutput) -> bytes:
@@ -48,3 +48,34 @@ def ros2_file(path):
             w.write_message("/chatter", schema, {"data": f"hi {i}"}, log_time=i)
         w.finish()
     return path
+
+
+def check_invariants(sim, outs):
+    """What every run must satisfy, from its own output: no overflow, every unit deposited
+    exactly once, or lost with a robot (the log says so) and, with recovery on, noticed and
+    then deposited again from a revisit; a completed run covered every cell and parked."""
+    cap = sim.cfg.robots.buffer_capacity
+    assert max(int(o.buffer.max()) for o in outs) <= cap, "buffer overflow"
+    assert outs[-1].events[-1].kind == "run_end"
+    assert sim.outcome in ("completed", "timeout", "all_dead")
+    deposited = {d.cell: d.tick for d in sim.deposited}
+    assert len(deposited) == len(sim.deposited), "a unit was deposited twice"
+    events = [(o.tick, e) for o in outs for e in o.events]
+    sensed = [e.get("cell") for _, e in events if e.kind == "blob_sensed"]
+    lost = {e.get("cell"): t for t, e in events if e.kind == "data_lost"}
+    noticed = {e.get("cell"): t for t, e in events if e.kind == "loss_noticed"}
+    assert len(lost) == sum(1 for _, e in events if e.kind == "data_lost"), "a unit lost twice"
+    assert set(noticed) <= set(lost), "a loss noticed that did not happen"
+    for cell in set(deposited) & set(lost):  # lost, then recovered: noticed, then deposited again
+        assert cell in noticed and lost[cell] <= noticed[cell] < deposited[cell]
+    assert set(deposited) | set(lost) <= set(sensed)
+    if sim.outcome == "completed":
+        assert sim.cells.all_visited(), "completed without covering every cell"
+        blobs = {int(c) for c in sim.world.blob_cells}
+        assert set(deposited) | set(lost) == blobs == set(sensed)
+        # sensed once, and once more per recovered unit
+        assert len(sensed) == len(blobs) + len(set(deposited) & set(lost))
+        if sim.cfg.recovery.enabled:
+            assert set(lost) <= set(deposited), "a lost unit was never recovered"
+        alive = sim.state != State.DEAD
+        assert np.all(sim.state[alive] == State.TERMINATE)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import run_all, run_digests
+from helpers import check_invariants, run_all, run_digests
 from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
@@ -53,26 +53,6 @@ def test_loss_stream_does_not_move_the_world():
     a = Simulation(load_config(None, ["comm.loss=0.0"], seed=3)).world
     b = Simulation(load_config(None, ["comm.loss=0.3"], seed=3)).world
     assert np.array_equal(a.blob_xy, b.blob_xy) and np.array_equal(a.blob_colour, b.blob_colour)
-
-
-def check_invariants(sim, outs):
-    """What every run must satisfy, from its own output."""
-    cap = sim.cfg.robots.buffer_capacity
-    assert max(int(o.buffer.max()) for o in outs) <= cap, "buffer overflow"
-    assert outs[-1].events[-1].kind == "run_end"
-    assert sim.outcome in ("completed", "timeout", "all_dead")
-    deposited = [cell for cell, *_ in sim.deposited]
-    assert len(deposited) == len(set(deposited)), "a unit was deposited twice"
-    sensed = sorted(e.get("cell") for o in outs for e in o.events if e.kind == "blob_sensed")
-    lost = sorted(e.get("cell") for o in outs for e in o.events if e.kind == "data_lost")
-    assert sorted(deposited + lost) == sorted(set(deposited) | set(lost))
-    assert set(deposited) | set(lost) <= set(sensed)
-    if sim.outcome == "completed":
-        assert sim.cells.all_visited(), "completed without covering every cell"
-        # every unit reached the sink, or was lost with a robot (and the log says so)
-        assert sorted(deposited + lost) == sorted(int(c) for c in sim.world.blob_cells) == sensed
-        alive = sim.state != State.DEAD
-        assert np.all(sim.state[alive] == State.TERMINATE)
 
 
 @settings(max_examples=14, deadline=None, suppress_health_check=[HealthCheck.too_slow],
