@@ -24,22 +24,26 @@ TASKS: dict[str, tuple[str, ...]] = {
     "relayer": ("to_exchange", "relay"),
     "exchange": ("recruit", "exchange"),
     "idle": ("available",),
-    "recharge": ("recharge",),
+    "recharge": ("recharge", "wait_energy"),  # waiting for an energy robot (Task C) counts here
     "deposition": ("deposit",),
     "terminate": ("terminate",),
     "dead": ("dead",),
+    "energy": ("patrol", "serve", "give_energy", "refill"),  # an energy robot's task (Task C)
 }
 ROLES = ("gatherer", "relayer")
 
 # the thesis's future work (docs/future-work.md): what each extension changes
 FUTURE_RUN = ("units_per_handoff", "units_per_deposit_gatherer", "units_per_deposit_relayer",
-              "units_recovered", "recovery_time_s", "notice_time_s")
+              "units_recovered", "recovery_time_s", "notice_time_s", "energy_robots",
+              "energy_delivered", "energy_transfers", "dock_visits_energy_robots",
+              "dock_visits_others", "recharge_time_others_s", "refill_time_energy_robots_s")
+FUTURE_ROBOT = ("energy_given", "energy_received")
 
 
 # metrics compared per robot (pooled over robots x seeds) and per run (over seeds)
 ROBOT_METRICS = ("distance", *(f"time_{t}_s" for t in TASKS), *(f"frac_{t}" for t in TASKS),
                  "near_s", "far_s", "deposits_gatherer", "deposits_relayer", "deposits_total",
-                 "recharges", "min_battery", *FUNNEL_ROBOT)
+                 "recharges", "min_battery", *FUNNEL_ROBOT, *FUTURE_ROBOT)
 RUN_METRICS = ("completion_time_s", "duration_s", "units_sensed", "units_deposited",
                "deposits_gatherer", "deposits_relayer", "units_lost", "dead_robots", "stuck_events",
                "stuck_per_robot_hour",
@@ -96,7 +100,7 @@ class _Run:
     the metrics use. Nothing else of a batch is kept, so a run of any length fits."""
 
     EVENT_KINDS = ("deposit", "recharge", "cell_visited", "data_transferred", "run_end",
-                   "data_lost", "loss_noticed")
+                   "data_lost", "loss_noticed", "energy_transferred")
     COUNTED = ("blob_sensed", "data_lost", "robot_dead", "stuck")
 
     def __init__(self, rec: Recording):
@@ -174,12 +178,28 @@ def _future(acc: _Run, dt: float) -> dict:
     }
 
 
+def _energy_roles(robots: pl.DataFrame, transfers: int) -> dict:
+    """Task C by role: energy robots against the others (dock visits; time recharging or
+    waiting for energy; an energy robot's time driving to the dock to refill)."""
+    er = robots.filter(pl.col("energy_robot"))
+    others = robots.filter(~pl.col("energy_robot"))
+    return {
+        "energy_robots": er.height,
+        "energy_delivered": float(robots["energy_given"].sum()),
+        "energy_transfers": transfers,
+        "dock_visits_energy_robots": int(er["recharges"].sum()),
+        "dock_visits_others": int(others["recharges"].sum()),
+        "recharge_time_others_s": float(others["time_recharge_s"].mean()) if others.height else None,
+        "refill_time_energy_robots_s": float(er["time_refill_s"].mean()) if er.height else None,
+    }
+
+
 def _per_robot(rec: Recording, acc: _Run, dep: np.ndarray, rech: np.ndarray) -> pl.DataFrame:
     dt, n, ticks = rec.dt, acc.n, acc.ticks
     col = {s: i for i, s in enumerate(rec.state_names)}
     robot = {"robot": np.arange(n, dtype=np.int32), "distance": acc.dist}
-    for task, states in TASKS.items():
-        tk = sum(acc.counts[:, col[s]] for s in states)
+    for task, states in TASKS.items():  # (states a recording's vocabulary lacks: 0 ticks)
+        tk = sum((acc.counts[:, col[s]] for s in states if s in col), np.zeros(n, np.int64))
         robot[f"time_{task}_s"] = tk * dt
         robot[f"frac_{task}"] = tk / ticks if ticks else np.zeros(n)
     robot["near_s"] = acc.near * dt
@@ -189,6 +209,14 @@ def _per_robot(rec: Recording, acc: _Run, dep: np.ndarray, rech: np.ndarray) -> 
     robot["deposits_total"] = dep.sum(axis=1)
     robot["recharges"] = rech
     robot["min_battery"] = acc.min_battery.astype(np.float64) if ticks else np.full(n, np.nan)
+    given, received = np.zeros(n), np.zeros(n)
+    for _, r, d in acc.events["energy_transferred"]:
+        given[r] += float(d["energy"])
+        received[int(d["to"])] += float(d["energy"])
+    robot["energy_given"], robot["energy_received"] = given, received
+    robot["energy_robot"] = robot["time_energy_s"] > 0
+    robot["time_refill_s"] = (acc.counts[:, col["refill"]] * dt if "refill" in col
+                              else np.zeros(n))
     return pl.DataFrame(robot)
 
 
@@ -247,6 +275,7 @@ def compute(rec: Recording) -> RunMetrics:
     }
     per_run.update(relay_run)
     per_run.update(_future(acc, dt))
+    per_run.update(_energy_roles(per_robot, len(acc.events["energy_transferred"])))
     mcount = _message_counts(acc.pairs)
     for t, s, c in mcount.iter_rows():
         per_run[f"msg_{t}_{s}"] = int(c)

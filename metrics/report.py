@@ -11,6 +11,7 @@ from swarmlog.metrics import figures
 from swarmlog.metrics.api import Measured, measure
 from swarmlog.metrics.compare import compare, level_key
 from swarmlog.metrics.report_doc import Block, render_html, render_md
+from swarmlog.metrics.report_future import future_sections
 
 PARAMS = {"T": "task.timeout", "E": "energy.level", "N": "robots.count", "S": "task.strategy"}
 NAMES = {"T": "timeout", "E": "energy", "N": "robots", "S": "strategy"}
@@ -219,6 +220,7 @@ def report(items, out: str | Path, jobs: int = 2, progress=None) -> Path:
     for s in slices(m, out):
         doc += _slice_blocks(s)
     doc += relay_sections(m, out)
+    doc += future_sections(m, out)
     doc += [Block("h2", "Run groups"),
             Block("p", "Runs that differ only by their seed, with the hash of their config "
                        "without the seed."), Block("table", df=run_groups(m))]

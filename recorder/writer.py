@@ -74,6 +74,7 @@ def world_record(world: World, cfg: Config) -> dict:
         "robot_radius": cfg.robots.radius,
         "sinks": world.sinks.tolist(), "docks": world.docks.tolist(),
         "exchange_points": world.exchange_points.tolist(), "slots": world.slots.tolist(),
+        "exchange": cfg.task.exchange,  # "dynamic": the gatherers pick the points (events)
         "blobs": [{"cell": int(c), "x": float(p[0]), "y": float(p[1]), "colour": world.colours[k]}
                   for c, p, k in zip(world.blob_cells, world.blob_xy, world.blob_colour, strict=True)],
         "vocabulary": VOCABULARY,

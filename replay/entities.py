@@ -37,6 +37,8 @@ from swarmlog.replay.style import (
 
 TRAIL_SECONDS = 30.0
 VISITED_RGBA = 0xB4DCF03C  # packed RGBA of a visited cell's box
+XP_RGBA = 0xEE5253C8  # a dynamic exchange point (the fixed ones' red, more opaque)
+ENERGY_RGBA = 0xE84393FF  # an energy transfer (the energy robots' task colour)
 
 
 @dataclass(frozen=True)
@@ -120,8 +122,10 @@ def send_static(stream: rr.RecordingStream, world: dict) -> None:
     lines += [[[0, k * c], [g * c, k * c]] for k in range(g + 1)]
     stream.log("/world/grid", rr.LineStrips2D(lines, colors=[(220, 220, 220)], radii=0.005),
                static=True)
-    for name, key, colour in (("sinks", "sinks", (95, 39, 205)), ("docks", "docks", (254, 202, 87)),
-                              ("exchange_points", "exchange_points", (238, 82, 83))):
+    fixed = [("sinks", "sinks", (95, 39, 205)), ("docks", "docks", (254, 202, 87))]
+    if world.get("exchange", "fixed") == "fixed":  # dynamic ones come with their events
+        fixed.append(("exchange_points", "exchange_points", (238, 82, 83)))
+    for name, key, colour in fixed:
         pts = np.array(world[key], dtype=np.float32)
         stream.log(f"/world/{name}", rr.Points2D(pts, radii=0.5 if name != "exchange_points" else 0.3,
                                                  colors=[(*colour, 90)],
@@ -162,6 +166,7 @@ class Drawer:
         self.blob_rgba = pack_rgba(np.array([(*BLOB_COLOURS.get(b["colour"], FALLBACK), 255)
                                              for b in blobs], np.uint8).reshape(-1, 4))
         self.blob_alive = np.ones(len(blobs), bool)
+        self.dynamic_xps: list[tuple[float, float]] = []  # exchange points the gatherers chose
         self.blobs_sent = False
         self.deposits = {"gatherer": 0, "relayer": 0}
         self.last_state = np.full(n_robots, -1, np.int16)
@@ -193,6 +198,7 @@ class Drawer:
         self._catch_up(b.events.filter(pl.col("tick") < lo), lo)
         ev = b.events.filter((pl.col("tick") >= lo) & (pl.col("tick") <= hi))
         self._world_changes(ev, lo)
+        self._future_work(ev)
         if len(rows):
             self._robots(b.ticks[rows], {key: v[rows] for key, v in b.arrays.items()})
             self.ticks_sent += len(rows)
@@ -208,8 +214,11 @@ class Drawer:
         for kind, d in zip(before["kind"].to_list(), before["data"].to_list(), strict=True):
             if kind == "cell_visited":
                 self.visited.append(json.loads(d)["cell"])
-            elif kind == "blob_sensed":
-                self.blob_alive[self.blob_index[json.loads(d)["cell"]]] = False
+            elif kind in ("blob_sensed", "loss_noticed"):  # a lost unit's blob is there again
+                self.blob_alive[self.blob_index[json.loads(d)["cell"]]] = kind == "loss_noticed"
+            elif kind == "exchange_point":
+                info = json.loads(d)
+                self.dynamic_xps.append((info["x"], info["y"]))
             elif kind == "deposit":
                 info = json.loads(d)
                 self.deposits[info["role"]] += int(info["units"])
@@ -240,8 +249,10 @@ class Drawer:
             snap_t.append(first_tick)
             idx.append(np.flatnonzero(self.blob_alive))
             self.blobs_sent = True
-        for t, _, d in event_rows(ev, "blob_sensed"):
-            self.blob_alive[self.blob_index[d["cell"]]] = False
+        blob_ev = ev.filter(pl.col("kind").is_in(["blob_sensed", "loss_noticed"]))
+        for t, kind, d in zip(blob_ev["tick"].to_list(), blob_ev["kind"].to_list(),
+                              blob_ev["data"].to_list(), strict=True):
+            self.blob_alive[self.blob_index[json.loads(d)["cell"]]] = kind == "loss_noticed"
             _snapshot(snap_t, idx, t, np.flatnonzero(self.blob_alive))
         if snap_t:
             sel = np.concatenate(idx).astype(np.int64)
@@ -249,6 +260,33 @@ class Drawer:
                             columns=rr.Points2D.columns(
                                 positions=self.blob_xy[sel], radii=np.full(len(sel), 0.12, np.float32),
                                 colors=self.blob_rgba[sel]).partition([len(i) for i in idx]))
+
+    def _future_work(self, ev: pl.DataFrame) -> None:
+        """Dynamic exchange points (every point chosen so far, from its request on) and energy
+        transfers (an arrow from the energy robot to the robot it charged, at the transfer)."""
+        st, dt = self.stream, self.dt
+        snap_t, snaps = [], []
+        for t, _, d in event_rows(ev, "exchange_point"):
+            self.dynamic_xps.append((d["x"], d["y"]))
+            _snapshot(snap_t, snaps, t, np.array(self.dynamic_xps, np.float32))
+        if snap_t:
+            st.send_columns("/world/exchange_points", indexes=_times(np.array(snap_t), dt),
+                            columns=rr.Points2D.columns(
+                                positions=np.concatenate(snaps),
+                                radii=np.full(sum(len(s) for s in snaps), 0.2, np.float32),
+                                colors=np.full(sum(len(s) for s in snaps), XP_RGBA, np.uint32),
+                            ).partition([len(s) for s in snaps]))
+        rows = event_rows(ev, "energy_transferred")
+        if rows:
+            o = np.array([[d["x"], d["y"]] for _, _, d in rows], np.float32)
+            v = np.array([[d["to_x"], d["to_y"]] for _, _, d in rows], np.float32) - o
+            labels = [f"{r} -> {d['to']}: {d['energy']:.1f}" for _, r, d in rows]
+            uniq, counts = np.unique(np.array([t for t, _, _ in rows]), return_counts=True)
+            st.send_columns("/world/energy_transfers", indexes=_times(uniq, dt),
+                            columns=rr.Arrows2D.columns(
+                                origins=o, vectors=v, labels=labels,
+                                colors=np.full(len(rows), ENERGY_RGBA, np.uint32),
+                                radii=np.full(len(rows), 0.04, np.float32)).partition(counts))
 
     def _robots(self, ticks: np.ndarray, a: dict) -> None:
         st, dt, names, radius = self.stream, self.dt, self.names, self.radius

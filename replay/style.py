@@ -12,6 +12,8 @@ ROLE_OF_STATE = {
     "dispatch": "gatherer", "explore": "gatherer", "sense": "gatherer", "recruit": "gatherer",
     "exchange": "gatherer", "deposit": "gatherer", "available": "idle", "to_exchange": "relayer",
     "relay": "relayer", "recharge": "recharge", "terminate": "done", "dead": "dead",
+    "patrol": "energy robot", "serve": "energy robot", "give_energy": "energy robot",
+    "refill": "energy robot", "wait_energy": "waits for energy",
 }
 MESSAGE_COLOURS = {
     "relay_request": (255, 159, 67),
@@ -23,6 +25,10 @@ MESSAGE_COLOURS = {
     "transfer_ack": (150, 110, 230),
     "relay_confirm": (10, 120, 90),
     "relay_withdraw": (180, 120, 60),
+    "energy_request": (240, 180, 40),
+    "energy_offer": (232, 67, 147),
+    "energy_accept": (200, 40, 120),
+    "energy_release": (120, 30, 80),
 }
 BLOB_COLOURS = {"red": (230, 57, 70), "green": (42, 157, 143), "blue": (69, 123, 157)}
 FALLBACK = (255, 0, 255)

@@ -82,12 +82,14 @@ def record(
 def scenarios() -> None:
     """List the bundled scenarios and experiments (use their names where a file is asked for)."""
     from swarmlog.sim.config import bundled
-    for kind in ("scenarios", "experiments"):
+    found = {kind: bundled(kind) for kind in ("scenarios", "experiments")}
+    width = max(len(n) for files in found.values() for n in files)
+    for kind, files in found.items():
         typer.echo(f"{kind}:")
-        for name, path in bundled(kind).items():
+        for name, path in files.items():
             first = next((ln.lstrip("# ").strip() for ln in path.read_text().splitlines()
                           if ln.startswith("#")), "")
-            typer.echo(f"  {name:<12} {first}")
+            typer.echo(f"  {name:<{width}}  {first}")
 
 
 @app.command()
@@ -246,7 +248,7 @@ def replay(
 
 @app.command()
 def sweep(
-    experiment: Annotated[Path, typer.Argument(help="Experiment TOML, or a bundled experiment's name (thesis, smoke, relay_reach).")],
+    experiment: Annotated[Path, typer.Argument(help="Experiment TOML, or a bundled experiment's name (see `swarmlog scenarios`: thesis, smoke, relay_reach, future_*).")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Folder for the recordings and index.parquet.")],
     jobs: Annotated[int, typer.Option("-j", "--jobs", min=1, help="Local worker processes.")] = 2,
     dask: Annotated[str | None, typer.Option("--dask", help="Run on a Dask cluster: tcp://scheduler:8786 (workers write to -o).")] = None,

@@ -13,13 +13,15 @@ TASK_COLOURS: dict[str, tuple[int, int, int]] = {
     "deposition": (95, 39, 205),   # deposit
     "terminate": (87, 101, 116),
     "dead": (0, 0, 0),
+    "energy": (232, 67, 147),      # patrol, serve, give_energy, refill (energy robots, Task C)
     "near half": (230, 126, 34),   # the sink side of the exchange line
     "far half": (44, 62, 80),
 }
 TASK_LABELS = {
     "gatherer": "gathering", "relayer": "relaying", "exchange": "exchange", "idle": "idle",
     "recharge": "recharging", "deposition": "depositing", "terminate": "terminated",
-    "dead": "dead", "near half": "near half (sink side)", "far half": "far half",
+    "dead": "dead", "energy": "energy robot", "near half": "near half (sink side)",
+    "far half": "far half",
 }
 # the two roles a deposit is made in
 ROLE_COLOURS = {"gatherer": TASK_COLOURS["gatherer"], "relayer": TASK_COLOURS["relayer"]}
@@ -28,6 +30,8 @@ TASK_OF_STATE = {
     "dispatch": "idle", "explore": "gatherer", "sense": "gatherer", "recruit": "exchange",
     "exchange": "exchange", "available": "idle", "to_exchange": "relayer", "relay": "relayer",
     "deposit": "deposition", "recharge": "recharge", "terminate": "terminate", "dead": "dead",
+    "patrol": "energy", "serve": "energy", "give_energy": "energy", "refill": "energy",
+    "wait_energy": "recharge",
 }
 
 

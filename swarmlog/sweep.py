@@ -11,6 +11,7 @@ process pool by default, or a Dask cluster's executor (`--dask ADDR`), the same 
 from __future__ import annotations
 
 import itertools
+import json
 import multiprocessing
 import signal
 import time
@@ -60,7 +61,16 @@ class Experiment:
 
 
 def _toml_value(v) -> str:
-    return f"'{v}'" if isinstance(v, str) else str(v).lower() if isinstance(v, bool) else repr(v)
+    """A value as a TOML override's right-hand side (tables and arrays inline: faults)."""
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, str):  # a literal string; a basic one when it holds a quote
+        return f"'{v}'" if "'" not in v else json.dumps(v)
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + "}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(v)
 
 
 def load_experiment(path: str | Path) -> Experiment:

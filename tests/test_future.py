@@ -232,3 +232,108 @@ def test_each_extension_keeps_the_run_invariants(ext, n, energy, strategy, seed)
     check_invariants(sim, outs)
     assert sim.outcome == "completed", f"ended as {sim.outcome}"
     assert sim.counters.dead == (3 if ext == "recovery" else 0)
+
+
+# -- the replay shows them ---------------------------------------------------------------------
+def test_the_replay_draws_energy_robots_transfers_dynamic_points_and_recovered_blobs(tmp_path):
+    from test_replay import read_rrd
+
+    from swarmlog.palette import TASK_COLOURS
+    from swarmlog.recorder.reader import event_rows, open_recording
+    from swarmlog.replay import replay
+    from swarmlog.session import record
+
+    path = tmp_path / "future.mcap"
+    record(load_config(None, ["energy.level='emin'", "chargers.count=2", "task.exchange='dynamic'",
+                              "recovery.enabled=true", DRAINS], seed=0), path)
+    rec = open_recording(path)
+    ev = rec.events()
+    xps = event_rows(ev, "exchange_point")
+    given = event_rows(ev, "energy_transferred")
+    noticed = event_rows(ev, "loss_noticed")
+    assert xps and given and noticed
+    replay(path, save=tmp_path / "future.rrd")
+    rrd = read_rrd(tmp_path / "future.rrd")
+    assert "/world/exchange_points" not in static_entities(tmp_path / "future.rrd")  # no fixed ones
+    # every chosen point, from its request on; the last snapshot holds them all
+    ticks, snaps = rrd["/world/exchange_points"]["Points2D:positions"]
+    assert sorted(ticks) == sorted({t for t, _, _ in xps})
+    last = snaps[int(np.argmax(ticks))]
+    assert sorted(map(tuple, np.round(last, 4).tolist())) == sorted(
+        (round(d["x"], 4), round(d["y"], 4)) for _, _, d in xps)
+    # one arrow per transfer, from the energy robot to the robot it charged
+    t_arrows, origins = rrd["/world/energy_transfers"]["Arrows2D:origins"]
+    _, vectors = rrd["/world/energy_transfers"]["Arrows2D:vectors"]
+    flat = [(t, o, v) for t, os_, vs in zip(t_arrows, origins, vectors, strict=True)
+            for o, v in zip(os_, vs, strict=True)]
+    assert [t for t, _, _ in flat] == [t for t, _, _ in given]
+    for (_, _, d), (_, o, v) in zip(given, flat, strict=True):
+        assert np.allclose(o, (d["x"], d["y"]), atol=1e-5)
+        assert np.allclose(np.add(o, v), (d["to_x"], d["to_y"]), atol=1e-4)
+    # the energy robots (the last two) are drawn in the energy task's colour while patrolling
+    a = rec.robot_arrays()
+    patrol = rec.state_names.index("patrol")
+    rows = np.flatnonzero(a["state"][:, 19] == patrol)
+    t_col, colours = rrd["/world/robots/19"]["Points2D:colors"]
+    by_tick = {t: c[0] for t, c in zip(t_col, colours, strict=True)}
+    want = pack_rgba_one(TASK_COLOURS["energy"])
+    assert rows.size and all(by_tick[int(a["tick"][r])] == want for r in rows)
+    # a lost unit's blob is drawn again once the loss is noticed
+    t_blobs, blob_snaps = rrd["/world/blobs"]["Points2D:positions"]
+    count = dict(zip(t_blobs, (len(b) for b in blob_snaps), strict=True))
+    for t, _, _ in noticed:
+        before = max(u for u in count if u < t)
+        assert count[t] == count[before] + 1
+
+
+def static_entities(path) -> set[str]:
+    import rerun.chunk as rrc
+    return {ch.entity_path for ch in rrc.RrdReader(path).stream().to_chunks() if ch.is_static}
+
+
+def pack_rgba_one(rgb) -> int:
+    return (rgb[0] << 24) | (rgb[1] << 16) | (rgb[2] << 8) | 255
+
+
+# -- the metrics of each extension, from the log alone ------------------------------------------
+def test_future_work_metrics_from_the_log_agree_with_the_simulator(tmp_path):
+    from swarmlog.metrics import compute
+    from swarmlog.recorder.reader import open_recording
+    from swarmlog.session import record
+
+    cfg = load_config(None, ["energy.level='emin'", "chargers.count=2", "recovery.enabled=true",
+                             DRAINS, "robots.buffer_capacity=2", "task.multi_collect=true"], seed=0)
+    path = tmp_path / "m.mcap"
+    record(cfg, path)
+    sim = Simulation(cfg)
+    outs = list(sim.run())
+    m = compute(open_recording(path))
+    r, robots = m.per_run, m.per_robot
+    events = [(o.tick, e) for o in outs for e in o.events]
+    lost = [e for _, e in events if e.kind == "data_lost"]
+    assert lost and r["units_lost"] == len(lost) == r["units_recovered"]
+    assert r["notice_time_s"] == cfg.recovery.lease
+    assert r["energy_transfers"] == sum(1 for _, e in events if e.kind == "energy_transferred") > 0
+    assert r["energy_delivered"] == pytest.approx(sim.counters_energy, rel=1e-9)
+    assert robots["energy_given"].sum() == pytest.approx(robots["energy_received"].sum())
+    assert r["energy_robots"] == 2 and robots["energy_robot"].to_list()[-2:] == [True, True]
+    assert r["dock_visits_energy_robots"] + r["dock_visits_others"] == int(sim.counters.recharges.sum())
+    moved = [e.get("units") for _, e in events if e.kind == "data_transferred"]
+    assert r["units_per_handoff"] == pytest.approx(np.mean(moved))
+    trips = [e.get("units") for _, e in events if e.kind == "deposit" and e.get("role") == "relayer"]
+    assert r["units_per_deposit_relayer"] == pytest.approx(np.mean(trips))
+
+
+def test_energy_release_from_either_side_undoes_the_deal():
+    rel = msg(Msg.ENERGY_RELEASE, 19, 3, request=3_000_000)
+    waiting = mem(State.WAIT_ENERGY, request=3_000_000, partner=19, phase="serving", wake=600)
+    out, _ = decide(waiting, obs(tick=50, inbox=(rel,)), PC)
+    assert out.state == State.WAIT_ENERGY and out.partner == -1  # may take another offer
+    offer = msg(Msg.ENERGY_OFFER, 18, 3, request=3_000_000, dist=1.0)
+    assert decide(out, obs(tick=51, inbox=(offer,)), PC)[0].partner == 18
+    going = mem(State.SERVE, id=19, section=0, store=100.0, partner=3, request=7,
+                goal=(7.5, 10.0), wake=600)
+    back, _ = decide(going, obs(tick=60, x=7.5, y=8.0, inbox=(msg(Msg.ENERGY_RELEASE, 3, 19, request=7),)), PC)
+    assert back.state == State.PATROL and back.partner == -1
+    other = msg(Msg.ENERGY_RELEASE, 4, 19, request=8)  # not its client: ignored
+    assert decide(going, obs(tick=60, x=7.5, y=8.0, inbox=(other,)), PC)[0].state == State.SERVE

@@ -143,3 +143,55 @@ def test_bad_experiment_file_is_one_line(tmp_path):
     r = subprocess.run([sys.executable, "-m", "swarmlog.cli", "sweep", str(bad), "-o", str(tmp_path / "o")],
                        capture_output=True, text=True)
     assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1 and "robots" in r.stderr
+
+
+FUTURE = {"future_buffers": 60, "future_energy_robots": 80, "future_exchange": 20, "future_recovery": 20}
+
+
+def test_future_work_experiments_are_bundled_with_ten_seeds_each():
+    from dataclasses import replace
+    for name, runs in FUTURE.items():
+        exp = load_experiment(name)  # by its bundled name
+        assert exp.seeds == list(range(10)) and len(exp.jobs()) == runs
+        assert len(replace(exp, seeds=[0]).jobs()) == runs // 10
+    faults = load_experiment("future_recovery").fixed["faults"]
+    assert [f["robot"] for f in faults] == [3, 7, 11]  # losses need deaths: drained batteries
+
+
+@pytest.fixture(scope="module")
+def future_runs(tmp_path_factory):
+    from dataclasses import replace
+    out = tmp_path_factory.mktemp("future")
+    for name in ("future_exchange", "future_recovery"):
+        res = sweep(replace(load_experiment(name), seeds=[0, 1, 2]), out / name, jobs=2)
+        assert res.done == 6 and res.failed == 0
+    return out
+
+
+def test_report_compares_each_future_work_experiment_it_finds(future_runs, smoke_runs, tmp_path):
+    from swarmlog.metrics.report_future import EXTENSIONS, experiment_runs
+    # the smoke grid varies no extension: no future-work section
+    assert "Future work" not in report([smoke_runs], tmp_path / "plain", jobs=1).read_text()
+    path = report([future_runs / "future_exchange", future_runs / "future_recovery", smoke_runs],
+                  tmp_path / "rep", jobs=1)
+    md, page = path.read_text(), (tmp_path / "rep/report.html").read_text()
+    assert "## Future work: Dynamic exchange points" in md and "## Future work: Data-loss handling" in md
+    assert "Bigger buffers" not in md and "Energy robots" not in md
+    for stem in ("future_dynamic_exchange_points", "future_data_loss_handling"):
+        assert (tmp_path / f"rep/{stem}.svg").stat().st_size > 1000
+        assert f"{stem}.png" in md
+    # each comparison holds its own experiment's runs only, every (config, seed) once
+    m = measure([future_runs / "future_exchange", future_runs / "future_recovery", smoke_runs])
+    exp = experiment_runs(m, next(e for e in EXTENSIONS if e.name == "Data-loss handling"))
+    assert exp.runs.height == 6 and set(exp.runs["cfg:recovery.enabled"]) == {"False", "True"}
+    assert set(exp.runs["cfg:robots.count"]) == {"20"}  # not the smoke grid's
+    summary, tests = compare(exp, ["recovery.enabled"], metrics=("units_recovered",), scopes=("run",))
+    for row in summary.iter_rows(named=True):
+        assert (f"| units_recovered | run | {row['group']} | {row['n']} | {row['median']:.4g} |"
+                in md)
+        assert f"<td>units_recovered</td><td>run</td><td>{row['group']}</td>" in page
+    t = tests.row(0, named=True)
+    assert f"units_recovered (run): {t['test']} over 6 runs, p = {t['p_value']:.3g}" in md
+    lost = exp.runs.filter(pl.col("cfg:recovery.enabled") == "True")
+    assert lost["units_recovered"].to_list() == lost["units_lost"].to_list()
+    assert page.count("<svg") == md.count(".png)")
