@@ -337,3 +337,13 @@ def test_energy_release_from_either_side_undoes_the_deal():
     assert back.state == State.PATROL and back.partner == -1
     other = msg(Msg.ENERGY_RELEASE, 4, 19, request=8)  # not its client: ignored
     assert decide(going, obs(tick=60, x=7.5, y=8.0, inbox=(other,)), PC)[0].state == State.SERVE
+
+
+def test_an_extension_that_cannot_act_changes_nothing():
+    from helpers import run_digests
+    base = run_digests([], seed=4)
+    # no energy robot to become one; a buffer of 1 leaves a relayer no room to collect more
+    assert run_digests(["chargers.mode='dynamic'"], seed=4) == base
+    assert run_digests(["task.multi_collect=true"], seed=4) == base
+    assert run_digests(["recovery.enabled=true"], seed=4) == base  # nobody dies: nothing lapses
+    assert run_digests(["task.exchange='dynamic'"], seed=4) != base  # this one does act
