@@ -339,11 +339,24 @@ def test_energy_release_from_either_side_undoes_the_deal():
     assert decide(going, obs(tick=60, x=7.5, y=8.0, inbox=(other,)), PC)[0].state == State.SERVE
 
 
+def _behaviour(overrides: list[str], seed: int) -> list[str]:
+    """Per tick: poses, battery, buffers, states, transitions and events (not message payloads:
+    multi_collect's requests carry the units even where nobody can use them)."""
+    import hashlib
+
+    from helpers import tick_bytes
+    sim = Simulation(load_config(None, overrides, seed=seed))
+    out = []
+    for o in sim.run():
+        o = replace(o, messages=())
+        out.append(hashlib.sha256(tick_bytes(o)).hexdigest())
+    return out
+
+
 def test_an_extension_that_cannot_act_changes_nothing():
-    from helpers import run_digests
-    base = run_digests([], seed=4)
+    base = _behaviour([], seed=4)
     # no energy robot to become one; a buffer of 1 leaves a relayer no room to collect more
-    assert run_digests(["chargers.mode='dynamic'"], seed=4) == base
-    assert run_digests(["task.multi_collect=true"], seed=4) == base
-    assert run_digests(["recovery.enabled=true"], seed=4) == base  # nobody dies: nothing lapses
-    assert run_digests(["task.exchange='dynamic'"], seed=4) != base  # this one does act
+    assert _behaviour(["chargers.mode='dynamic'"], seed=4) == base
+    assert _behaviour(["task.multi_collect=true"], seed=4) == base
+    assert _behaviour(["recovery.enabled=true"], seed=4) == base  # nobody dies: nothing lapses
+    assert _behaviour(["task.exchange='dynamic'"], seed=4) != base  # this one does act
