@@ -26,6 +26,7 @@ def summarize(rec: Recording) -> dict:
         "energy": rec.config["energy"]["level"],
         "timeout": rec.config["task"]["timeout"],
         "strategy": rec.derived.get("strategy_name"),
+        "future_work": future_work(rec.config),
         "ticks": n_ticks,
         "duration_s": round(n_ticks * dt, 3),
         "outcome": rec.outcome,
@@ -36,6 +37,24 @@ def summarize(rec: Recording) -> dict:
     }
 
 
+def future_work(cfg: dict) -> list[str]:
+    """The thesis's future-work extensions this run has on (docs/future-work.md); older
+    recordings have none."""
+    task, robots = cfg.get("task", {}), cfg.get("robots", {})
+    on = []
+    if robots.get("buffer_capacity", 1) != 1 or task.get("multi_collect"):
+        on.append(f"buffer {robots.get('buffer_capacity')}"
+                  + (" with multi_collect" if task.get("multi_collect") else ""))
+    ch = cfg.get("chargers", {})
+    if ch.get("count", 0):
+        on.append(f"{ch['count']} energy robots ({ch.get('mode')})")
+    if task.get("exchange", "fixed") != "fixed":
+        on.append(f"{task['exchange']} exchange points")
+    if cfg.get("recovery", {}).get("enabled"):
+        on.append(f"data-loss recovery (lease {cfg['recovery'].get('lease')} s)")
+    return on
+
+
 def render(s: dict) -> str:
     state = "complete" if s["complete"] else f"INCOMPLETE: {s['problem']}"
     lines = [
@@ -44,6 +63,7 @@ def render(s: dict) -> str:
         f"written by:  {s['library']} (schema v{s['schema_version']})",
         f"robots:      {s['robots']}   energy {s['energy']}   timeout {s['timeout']}"
         f"   strategy {s['strategy']}",
+        *([f"extensions:  {', '.join(s['future_work'])}"] if s.get("future_work") else []),
         f"duration:    {s['duration_s']:.1f} s simulated ({s['ticks']} ticks)",
         f"outcome:     {s['outcome']}",
         f"file:        {s['size_bytes']:,} bytes, {state}",

@@ -360,3 +360,18 @@ def test_an_extension_that_cannot_act_changes_nothing():
     assert _behaviour(["task.multi_collect=true"], seed=4) == base
     assert _behaviour(["recovery.enabled=true"], seed=4) == base  # nobody dies: nothing lapses
     assert _behaviour(["task.exchange='dynamic'"], seed=4) != base  # this one does act
+
+
+def test_info_names_the_extensions_a_recording_has_on(tmp_path):
+    from swarmlog.recorder.info import render, summarize
+    from swarmlog.recorder.reader import open_recording
+    from swarmlog.session import record
+    on, off = tmp_path / "on.mcap", tmp_path / "off.mcap"
+    record(load_config(None, ["robots.count=6", "robots.buffer_capacity=2", "chargers.count=1",
+                              "task.exchange='dynamic'", "run.time_limit=20.0"], seed=0), on)
+    record(load_config(None, ["robots.count=6", "run.time_limit=20.0"], seed=0), off)
+    s = summarize(open_recording(on))
+    assert s["future_work"] == ["buffer 2", "1 energy robots (fixed)", "dynamic exchange points"]
+    assert "extensions:  buffer 2, 1 energy robots (fixed), dynamic exchange points" in render(s)
+    s_off = summarize(open_recording(off))
+    assert s_off["future_work"] == [] and "extensions:" not in render(s_off)
