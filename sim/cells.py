@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from swarmlog.sim import kernels
 from swarmlog.sim.world import World
 
 BRUTE_FORCE_CELLS = 4096  # below this a scan of the free cells is cheaper than the block index
@@ -79,25 +80,10 @@ class CellTable:
         return self._nearest_blocks(x, y, exclude)
 
     def _nearest_blocks(self, x: float, y: float, exclude: int) -> int:
-        cand = np.flatnonzero(self.block_free > 0)
-        dx = np.maximum(np.maximum(self.bxmin[cand] - x, 0.0), x - self.bxmax[cand])
-        dy = np.maximum(np.maximum(self.bymin[cand] - y, 0.0), y - self.bymax[cand])
-        lb = dx * dx + dy * dy
-        order = np.argsort(lb, kind="stable")
-        best_d, best_id = np.inf, -1
-        for k in order:
-            if lb[k] > best_d:
-                break
-            b = cand[k]
-            ids = self.by_block[self.block_start[b]:self.block_start[b + 1]]
-            ids = ids[self.free[ids] & (ids != exclude)]
-            if not len(ids):  # the excluded cell was the block's only free one
-                continue
-            d2 = (self.cx[ids] - x) ** 2 + (self.cy[ids] - y) ** 2
-            j = int(np.argmin(d2))
-            if d2[j] < best_d or (d2[j] == best_d and ids[j] < best_id):
-                best_d, best_id = float(d2[j]), int(ids[j])
-        return best_id
+        return kernels.nearest_free_block(float(x), float(y), int(exclude), self.free, self.cx,
+                                          self.cy, self.by_block, self.block_start,
+                                          self.block_free, self.bxmin, self.bxmax, self.bymin,
+                                          self.bymax)
 
     # -- updates (applied by the engine in robot-id order) --
     def _set_free(self, cell: int, value: bool) -> None:

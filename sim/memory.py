@@ -8,6 +8,9 @@ from dataclasses import dataclass, field
 from dataclasses import replace as _dc_replace
 from typing import Protocol
 
+import numpy as np
+
+from swarmlog.sim import kernels
 from swarmlog.sim.types import Event, Message, Msg, State
 
 Point = tuple[float, float]
@@ -191,11 +194,27 @@ def dist(a: Point, b: Point) -> float:
     return math.hypot(a[0] - b[0], a[1] - b[1])
 
 
+_MANY = 16  # stations: above this many, numpy narrows the candidates first
+_STATION_ARRAYS: dict[int, tuple[tuple, np.ndarray]] = {}
+
+
+def _as_array(points: tuple[Point, ...]) -> np.ndarray:
+    hit = _STATION_ARRAYS.get(id(points))
+    if hit is None or hit[0] is not points:
+        hit = _STATION_ARRAYS[id(points)] = (points, np.asarray(points, dtype=np.float64))
+    return hit[1]
+
+
 def nearest(points: tuple[Point, ...], p: Point) -> tuple[int, float]:
-    """Index of the nearest point (ties: lowest index) and its distance."""
+    """Index of the nearest point (ties: lowest index) and its distance. In a tiled world's
+    many stations numpy first keeps the points within a hair of the nearest, and the exact
+    scan below runs over those alone (same answer, to the bit, as the scan over all)."""
+    cand: range | np.ndarray = range(len(points))
+    if len(points) > _MANY:
+        cand = kernels.near_candidates(_as_array(points), float(p[0]), float(p[1])).tolist()
     best, bd = 0, math.inf
-    for i, q in enumerate(points):
-        d = dist(p, q)
+    for i in cand:
+        d = dist(p, points[i])
         if d < bd:
             best, bd = i, d
     return best, bd

@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from swarmlog.sim import kernels
 
@@ -49,3 +51,29 @@ def test_radio_pairs_match_brute_force(n, side, r):
     for i in range(n):
         want = [j for j in range(n) if j != i and math.dist(pos[i], pos[j]) <= r]
         assert idx[indptr[i]:indptr[i + 1]].tolist() == want
+
+
+def _scan(points, p):
+    """The plain scan the FSM's nearest() must equal: first strictly nearer point wins."""
+    best, bd = 0, math.inf
+    for i, q in enumerate(points):
+        d = math.hypot(p[0] - q[0], p[1] - q[1])
+        if d < bd:
+            best, bd = i, d
+    return best, bd
+
+
+@settings(max_examples=300, deadline=None)
+@given(k=st.integers(1, 200), seed=st.integers(0, 2**16), grid=st.booleans())
+def test_nearest_station_equals_the_plain_scan_ties_included(k, seed, grid):
+    from swarmlog.sim.memory import nearest
+    rng = np.random.default_rng(seed)
+    if grid:  # tiled stations: exact ties between tiles are common
+        pts = tuple((15.0 * (i % 7) + 8.5, 15.0 * (i // 7) + 0.5) for i in range(k))
+        queries = [(15.0 * rng.integers(0, 7) + 16.0, 15.0 * rng.integers(0, 7) + 0.5)
+                   for _ in range(20)]
+    else:
+        pts = tuple(map(tuple, rng.uniform(0, 100, (k, 2)).tolist()))
+        queries = [tuple(q) for q in rng.uniform(-5, 105, (20, 2)).tolist()]
+    for q in queries:
+        assert nearest(pts, q) == _scan(pts, q)
