@@ -202,7 +202,7 @@ def _on_message(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg) -> Mem:
 
 
 def _on_battery_low(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
-    if m.state == State.TERMINATE and nearest(p.sinks + p.docks, (o.x, o.y))[1] >= p.keepout:
+    if m.state == State.TERMINATE and nearest(p.stations, (o.x, o.y))[1] >= p.keepout:
         # nothing left to do: park here rather than spend the rest on the way to a dock
         fx.events.append(Event("parked_low_battery", m.id, (("battery", float(o.battery)),)))
         return replace(m, phase="parked", goal=None)

@@ -3,6 +3,7 @@ the effects of a decision, and the geometry helpers the decisions use."""
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from dataclasses import replace as _dc_replace
@@ -56,6 +57,11 @@ class FsmParams:
     energy_wait_ticks: int = 100  # a robot low on energy waits this long for an offer
     energy_serve_ticks: int = 600  # an accepted energy robot must arrive within this
     dt: float = 0.1
+
+    @functools.cached_property
+    def stations(self) -> tuple[Point, ...]:
+        """Sinks, then docks: the places nobody parks or waits in the way of."""
+        return self.sinks + self.docks
 
 
 class CellQuery(Protocol):
@@ -199,8 +205,12 @@ _STATION_ARRAYS: dict[int, tuple[tuple, np.ndarray]] = {}
 
 
 def _as_array(points: tuple[Point, ...]) -> np.ndarray:
+    """The points as an array, kept for the station tuples a run asks about over and over
+    (the entry holds the tuple, so its id cannot be reused while cached; bounded all the same)."""
     hit = _STATION_ARRAYS.get(id(points))
     if hit is None or hit[0] is not points:
+        if len(_STATION_ARRAYS) >= 64:
+            _STATION_ARRAYS.clear()
         hit = _STATION_ARRAYS[id(points)] = (points, np.asarray(points, dtype=np.float64))
     return hit[1]
 

@@ -105,7 +105,7 @@ def start_available(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Me
     robot idle there waits at a home slot instead (where parked robots are out of the way),
     still available."""
     m = fsm.enter(m, fx, State.AVAILABLE, cause, answered=())
-    near = nearest(p.sinks + p.docks, (o.x, o.y))[1] < STATION_CLEARANCE
+    near = nearest(p.stations, (o.x, o.y))[1] < STATION_CLEARANCE
     if (near or m.home >= 0) and o.home is not None:
         home = m.home if m.home >= 0 else o.home.choose(o.x, o.y)
         if home >= 0:
