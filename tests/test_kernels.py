@@ -77,3 +77,11 @@ def test_nearest_station_equals_the_plain_scan_ties_included(k, seed, grid):
         queries = [tuple(q) for q in rng.uniform(-5, 105, (20, 2)).tolist()]
     for q in queries:
         assert nearest(pts, q) == _scan(pts, q)
+
+
+def test_nearest_keeps_no_array_per_throwaway_tuple():
+    # a fresh tuple of stations per call must not pile up arrays (it did: 6.5 GB at N=10,000)
+    from swarmlog.sim import memory
+    for k in range(500):
+        memory.nearest(tuple((float(i + k), 0.0) for i in range(20)), (0.0, 0.0))
+    assert len(memory._STATION_ARRAYS) <= 64
