@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarmlog.sim import kernels
+from swarmlog.sim import search
 from swarmlog.sim.world import World
 
 BRUTE_FORCE_CELLS = 4096  # below this a scan of the free cells is cheaper than the block index
@@ -80,7 +80,7 @@ class CellTable:
         return self._nearest_blocks(x, y, exclude)
 
     def _nearest_blocks(self, x: float, y: float, exclude: int) -> int:
-        return kernels.nearest_free_block(float(x), float(y), int(exclude), self.free, self.cx,
+        return search.nearest_free_block(float(x), float(y), int(exclude), self.free, self.cx,
                                           self.cy, self.by_block, self.block_start,
                                           self.block_free, self.bxmin, self.bxmax, self.bymin,
                                           self.bymax)

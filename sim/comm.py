@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmlog.sim import kernels
+from swarmlog.sim import search
 from swarmlog.sim.sensing import radio_neighbours
 from swarmlog.sim.types import DELIVERED, DROPPED, SENT, Message, MessageRecord, Msg
 
@@ -139,7 +139,7 @@ class Radio:
             return True  # nobody new to offer it this tick
         offer = np.flatnonzero(f.seen) if full else f.frontier
         if self.loss == 0:  # the common case, in one compiled pass
-            got = kernels.persist_spread(indptr, indices, offer, f.seen, f.hops, can_hear,
+            got = search.persist_spread(indptr, indices, offer, f.seen, f.hops, can_hear,
                                          self.hop_limit)
             missed = got[:0]
         else:

@@ -11,7 +11,7 @@ from typing import Protocol
 
 import numpy as np
 
-from swarmlog.sim import kernels
+from swarmlog.sim import search
 from swarmlog.sim.types import Event, Message, Msg, State
 
 Point = tuple[float, float]
@@ -221,7 +221,7 @@ def nearest(points: tuple[Point, ...], p: Point) -> tuple[int, float]:
     scan below runs over those alone (same answer, to the bit, as the scan over all)."""
     cand: range | np.ndarray = range(len(points))
     if len(points) > _MANY:
-        cand = kernels.near_candidates(_as_array(points), float(p[0]), float(p[1])).tolist()
+        cand = search.near_candidates(_as_array(points), float(p[0]), float(p[1])).tolist()
     best, bd = 0, math.inf
     for i in cand:
         d = dist(p, points[i])

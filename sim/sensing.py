@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmlog.sim import kernels
+from swarmlog.sim import kernels, search
 
 
 @dataclass
@@ -36,4 +36,4 @@ class ProximitySensors:
 
 def radio_neighbours(pos: np.ndarray, comm_range: float, side: float):
     """CSR adjacency (indptr, indices) of robots within radio range, neighbours sorted by id."""
-    return kernels.radio_pairs(pos, comm_range, side)
+    return search.radio_pairs(pos, comm_range, side)

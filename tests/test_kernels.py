@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarmlog.sim import kernels
+from swarmlog.sim import kernels, search
 
 
 def ref_proximity(pos, theta, r, rng, side, n_s, front_half):
@@ -47,7 +47,7 @@ def test_proximity_matches_the_reference(n, side, seed):
 @pytest.mark.parametrize("n, side, r", [(1, 15.0, 3.0), (30, 15.0, 3.0), (500, 60.0, 3.0), (40, 10.0, 30.0)])
 def test_radio_pairs_match_brute_force(n, side, r):
     pos = np.random.default_rng(n).uniform(0, side, (n, 2))
-    indptr, idx = kernels.radio_pairs(pos, r, side)
+    indptr, idx = search.radio_pairs(pos, r, side)
     for i in range(n):
         want = [j for j in range(n) if j != i and math.dist(pos[i], pos[j]) <= r]
         assert idx[indptr[i]:indptr[i + 1]].tolist() == want

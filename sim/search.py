@@ -1,0 +1,157 @@
+"""Compiled searches (numba): the radio's neighbourhoods and the spread of a persistent
+message through them, the nearest free cell through the cell table's blocks, and the stations
+nearest a point. Split from sim/kernels.py, whose cell list they walk."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from swarmlog.sim.kernels import _block, cell_list
+
+
+@njit(cache=True)
+def radio_pairs(pos, comm_range, side):
+    """CSR adjacency (indptr, indices) of robots within radio range, neighbours sorted by id,
+    through a cell list of cells no smaller than the range."""
+    n = pos.shape[0]
+    r2 = comm_range * comm_range
+    ncell, cx, cy, counts, order = cell_list(pos, side, comm_range)
+    cells = np.empty(9, np.int64)
+    degree = np.zeros(n + 1, np.int64)
+    for pass_ in range(2):
+        if pass_ == 1:
+            for i in range(n):
+                degree[i + 1] += degree[i]
+            indices = np.empty(degree[n], np.int64)
+            cursor = degree[:n].copy()
+        for i in range(n):  # each pair once (j > i), both ends recorded
+            for q in range(_block(cx[i], cy[i], ncell, cells)):
+                c = cells[q]
+                for k in range(counts[c], counts[c + 1]):
+                    j = order[k]
+                    if j <= i:
+                        continue
+                    dx = pos[j, 0] - pos[i, 0]
+                    dy = pos[j, 1] - pos[i, 1]
+                    if dx * dx + dy * dy <= r2:
+                        if pass_ == 0:
+                            degree[i + 1] += 1
+                            degree[j + 1] += 1
+                        else:
+                            indices[cursor[i]] = j
+                            cursor[i] += 1
+                            indices[cursor[j]] = i
+                            cursor[j] += 1
+    for i in range(n):  # neighbours by id, as the radio's deterministic order wants
+        _insertion_sort(indices, degree[i], degree[i + 1])
+    return degree, indices
+
+
+@njit(cache=True, inline="always")
+def _insertion_sort(a, lo, hi):
+    """Sort a[lo:hi] in place: a robot's few neighbours, where a call to sort per robot cost
+    more than the sorting (distinct ids: the order is the same as any sort's)."""
+    for k in range(lo + 1, hi):
+        v = a[k]
+        m = k - 1
+        while m >= lo and a[m] > v:
+            a[m + 1] = a[m]
+            m -= 1
+        a[m + 1] = v
+
+
+@njit(cache=True)
+def persist_spread(indptr, indices, offer, seen, hops, can_hear, hop_limit):
+    """One tick of a persistent message without loss: every robot in `offer` (ids of holders
+    that transmit this tick) below the hop limit offers it to its neighbours that can hear and
+    lack it. Marks them in `seen`, sets their hop (one more than the lowest-hop holder that
+    reached them); returns them by id."""
+    n = seen.shape[0]
+    best = np.full(n, -1, np.int64)
+    count = 0
+    for i in offer:
+        if not can_hear[i] or hops[i] >= hop_limit:
+            continue
+        for k in range(indptr[i], indptr[i + 1]):
+            j = indices[k]
+            if seen[j] or not can_hear[j]:
+                continue
+            if best[j] < 0:
+                count += 1
+                best[j] = hops[i] + 1
+            elif hops[i] + 1 < best[j]:
+                best[j] = hops[i] + 1
+    got = np.empty(count, np.int64)
+    m = 0
+    for j in range(n):
+        if best[j] >= 0:
+            got[m] = j
+            m += 1
+            seen[j] = True
+            hops[j] = best[j]
+    return got
+
+
+@njit(cache=True)
+def nearest_free_block(x, y, exclude, free, cx, cy, by_block, block_start, block_free, bxmin,
+                       bxmax, bymin, bymax):
+    """The free cell nearest (x, y) other than `exclude` (ties: lowest id), or -1, through
+    blocks of cells (sim/cells.py CellTable): blocks in order of their lower bound on the
+    distance, stopping once the bound exceeds the best found."""
+    cand = np.flatnonzero(block_free > 0)
+    m = cand.shape[0]
+    lb = np.empty(m)
+    for k in range(m):
+        b = cand[k]
+        dx = max(max(bxmin[b] - x, 0.0), x - bxmax[b])
+        dy = max(max(bymin[b] - y, 0.0), y - bymax[b])
+        lb[k] = dx * dx + dy * dy
+    order = np.argsort(lb, kind="mergesort")  # stable, as the numpy version's
+    best_d = np.inf
+    best_id = -1
+    for k in order:
+        if lb[k] > best_d:
+            break
+        b = cand[k]
+        local_d = np.inf
+        local_id = -1
+        for q in range(block_start[b], block_start[b + 1]):
+            c = by_block[q]
+            if not free[c] or c == exclude:
+                continue
+            ddx = cx[c] - x
+            ddy = cy[c] - y
+            d2 = ddx * ddx + ddy * ddy
+            if d2 < local_d:  # the first of equal minima, as argmin
+                local_d = d2
+                local_id = c
+        if local_id < 0:  # the excluded cell was the block's only free one
+            continue
+        if local_d < best_d or (local_d == best_d and local_id < best_id):
+            best_d = local_d
+            best_id = local_id
+    return best_id
+
+
+@njit(cache=True)
+def near_candidates(xy, x, y):
+    """Indices (ascending) of the points of xy (k, 2) within a hair of the nearest to (x, y),
+    by squared distance: the exact scan (sim/memory.py nearest) then runs over these alone."""
+    k = xy.shape[0]
+    d2 = np.empty(k)
+    lo = np.inf
+    for i in range(k):
+        dx = xy[i, 0] - x
+        dy = xy[i, 1] - y
+        d2[i] = dx * dx + dy * dy
+        if d2[i] < lo:
+            lo = d2[i]
+    cut = lo * (1 + 1e-9) + 1e-12
+    out = np.empty(k, np.int64)
+    m = 0
+    for i in range(k):
+        if d2[i] <= cut:
+            out[m] = i
+            m += 1
+    return out[:m]
