@@ -2,8 +2,9 @@
 
 An energy robot carries a store of energy (`chargers.store` full batteries) and patrols its
 section of the arena (`patrol`: back and forth along the section's middle). A robot that runs
-low (the Alg. 6 check fails on its way) stops and broadcasts `energy_request` (where it is,
-what it needs) and waits (`wait_energy`) instead of driving to the dock. An energy robot that
+low (the Alg. 6 check fails on its way) at least 5 m from a dock and clear of the stations'
+approaches stops and broadcasts `energy_request` (where it is, what it needs) and waits
+(`wait_energy`) instead of driving to the dock. An energy robot that
 hears it, has energy in its store and the battery for the trip, answers `energy_offer`; the
 first offer is taken (`energy_accept`); the energy robot drives to it (`serve`), transfers
 (`give_energy`, at `chargers.rate`; the world moves the energy and logs `energy_transferred`)
@@ -36,6 +37,17 @@ def is_charger(m: Mem) -> bool:
 
 
 # -- the robot that runs low -------------------------------------------------------------------
+ASK_CLEARANCE = 2.5  # m: nobody waits for energy this close to a sink or dock (their approach)
+ASK_DOCK_DISTANCE = 5.0  # m: nearer a dock than this, driving there beats waiting
+
+
+def worth_asking(p: FsmParams, pos: tuple[float, float]) -> bool:
+    """Waiting for an energy robot pays only away from the dock, and a robot that stops to
+    wait must not stand in a station's approach (it walled the docks off at scale)."""
+    return (nearest(p.docks, pos)[1] >= ASK_DOCK_DISTANCE
+            and nearest(p.stations, pos)[1] >= ASK_CLEARANCE)
+
+
 def ask_for_energy(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
     """Stop and ask for an energy robot (chargers on); the battery still reaches a dock from
     here (the check that failed counted the goal and a dock after it)."""

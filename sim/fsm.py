@@ -62,9 +62,9 @@ def go_recharge(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
 
 
 def run_low(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
-    """Too little energy for the next goal: ask for an energy robot where some serve (Task C),
-    else drive to the dock."""
-    if o.chargers_active > 0 and m.section < 0:
+    """Too little energy for the next goal: ask for an energy robot where some serve (Task C)
+    and the dock is far (energy.worth_asking), else drive to the dock."""
+    if o.chargers_active > 0 and m.section < 0 and energy.worth_asking(p, (o.x, o.y)):
         return energy.ask_for_energy(m, o, p, fx, "battery_low")
     return go_recharge(m, o, p, fx, "battery_low")
 

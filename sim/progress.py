@@ -22,6 +22,9 @@ from swarmlog.sim.types import Event, State
 _TERMINATE, _EXPLORE = int(State.TERMINATE), int(State.EXPLORE)
 _AT_STATION = np.zeros(len(State), bool)
 _AT_STATION[[int(State.DEPOSIT), int(State.RELAY), int(State.RECHARGE), int(State.REFILL)]] = True
+_RECHARGING = np.zeros(len(State), bool)
+_RECHARGING[[int(State.RECHARGE), int(State.REFILL)]] = True
+RECHARGE_CROWD = 4  # x area_radius: a robot bound for the dock stuck this close is recharged
 MAKE_WAY_RADIUS = 0.45  # m centre to centre: waiting robots this close to a stuck one move
 
 
@@ -126,6 +129,8 @@ class ProgressMonitor:
         giveup = self.stuck_count[i] >= self.give_up
         resolution = "escape"
         crowd = 2 * self.area if self.stuck_count[i] < self.give_up else 3 * self.area
+        if _RECHARGING[r.state[i]]:  # an escape costs the energy it came for: served here
+            crowd = max(crowd, RECHARGE_CROWD * self.area)
         if r.reach[i] >= self.area and d <= crowd:
             resolution = "arrived_crowded"  # a crowd at a sink, dock or exchange point
         elif giveup and r.state[i] == _EXPLORE:

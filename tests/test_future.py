@@ -3,6 +3,7 @@ buffers with multi-gatherer collection, dynamic exchange points, data-loss recov
 tables first (pure decisions), then whole runs."""
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from swarmlog.sim.fsm import Applicant, Request, decide, dispatch
 from swarmlog.sim.fsm import Effects as Fx
 from swarmlog.sim.types import Msg, State
 
+ROOT = Path(__file__).resolve().parents[1]
 P4 = replace(P, buffer_capacity=4)
 PM = replace(P4, multi_collect=True)
 THREE = ((0, 200), (1, 201), (2, 202))
@@ -154,6 +156,9 @@ def test_a_robot_running_low_asks_for_energy_where_energy_robots_serve_else_goes
     out, fx = decide(m, replace(low, chargers_active=1), PC)
     assert out.state == State.WAIT_ENERGY and out.goal is None and out.wake == 100
     assert fx.release == 217  # its cell goes back to the table
+    # near the dock (under 5 m), or in a station's approach, it drives to the dock instead
+    near = replace(low, chargers_active=1, x=8.5, y=4.0)
+    assert decide(replace(m, goal=(8.5, 9.0)), near, PC)[0].state == State.RECHARGE
     assert fx.send[0][0] == Msg.ENERGY_REQUEST and dict(fx.send[0][2]) == {
         "request": 3_000_000, "x": 7.5, "y": 10.0, "need": PC.capacity - 20.0, "until": 100}
     # the first offer is taken, a second released; no offer in time: the dock
@@ -375,3 +380,12 @@ def test_info_names_the_extensions_a_recording_has_on(tmp_path):
     assert "extensions:  buffer 2, 1 energy robots (fixed), dynamic exchange points" in render(s)
     s_off = summarize(open_recording(off))
     assert s_off["future_work"] == [] and "extensions:" not in render(s_off)
+
+
+def test_energy_robots_at_scale_lose_nobody_in_the_dock_crowds():
+    # robots that ran low after a deposit stopped to wait in the sink's approach and walled the
+    # dock off; two died there (scaled world, N = 238, E_min) before worth_asking
+    sim, outs = run_all(["robots.count=238", "energy.level='emin'", "task.strategy=1",
+                         "chargers.count=4"], seed=653, path=ROOT / "data/scenarios/scaled.toml")
+    check_invariants(sim, outs)
+    assert sim.outcome == "completed" and sim.counters.dead == 0

@@ -168,6 +168,7 @@ MAX_STUCK_DETECTIONS = 24  # 24 x the 5 s window: nobody is without progress on 
 @given(n=st.integers(20, 400), energy=st.sampled_from(["emin", "2emin", "emax"]),
        strategy=st.sampled_from([0, 1]), seed=st.integers(0, 2**16))
 @example(n=400, energy="emin", strategy=1, seed=0)
+@example(n=386, energy="emin", strategy=0, seed=402)  # died 1.25 m from a crowded dock, before
 def test_scaled_worlds_complete_without_jams(n, energy, strategy, seed):
     sim, outs = run_all([f"robots.count={n}", f"energy.level='{energy}'",
                          f"task.strategy={strategy}"], seed=seed,
