@@ -48,6 +48,14 @@ def level_key(value: str) -> tuple:
         return (1, LEVEL_ORDER.get(value, 99), value)
 
 
+def levels(m: Measured, key: str) -> list[str]:
+    """The values a config key takes over the runs, in level order ([] if no run has it)."""
+    col = f"cfg:{key}"
+    if col not in m.runs.columns:
+        return []
+    return sorted(set(m.runs[col].drop_nulls().to_list()), key=level_key)
+
+
 def _sort_key(label: str) -> list[tuple]:
     return [level_key(part.split("=", 1)[-1]) for part in label.split(" ")]
 

@@ -9,7 +9,7 @@ import polars as pl
 
 from swarmlog.metrics import figures
 from swarmlog.metrics.api import Measured, measure
-from swarmlog.metrics.compare import compare, level_key
+from swarmlog.metrics.compare import compare, level_key, levels
 from swarmlog.metrics.report_doc import Block, render_html, render_md
 from swarmlog.metrics.report_future import future_sections
 
@@ -134,11 +134,6 @@ def invariants(m: Measured) -> pl.DataFrame:
 RELAY_KEYS = ("comm.range", "comm.persist", "task.strategy")
 
 
-def _varied(m: Measured, key: str) -> list[str]:
-    col = f"cfg:{key}"
-    return sorted(set(m.runs[col].to_list()), key=level_key) if col in m.runs.columns else []
-
-
 def relay_sections(m: Measured, out: Path) -> list[Block]:
     """The relay funnel against each thesis parameter the runs vary, and the relay-reach
     experiment (range x persistence x strategy) when the runs vary those."""
@@ -150,11 +145,11 @@ def relay_sections(m: Measured, out: Path) -> list[Block]:
                       "that relayers deposited.")]
     for name, key in (("strategy", "task.strategy"), ("robots", "robots.count"),
                       ("timeout", "task.timeout"), ("energy", "energy.level")):
-        if len(_varied(m, key)) < 2:
+        if len(levels(m, key)) < 2:
             continue
         files = funnel_plot(m, [key], out / f"funnel_vs_{name}", f"relay funnel vs {name}")
         doc.append(Block("fig", f"The relay funnel against {name}, all runs of each level.", files))
-    if all(len(_varied(m, k)) >= 2 for k in RELAY_KEYS[:2]):
+    if all(len(levels(m, k)) >= 2 for k in RELAY_KEYS[:2]):
         keys = list(RELAY_KEYS)
         files = funnel_plot(m, keys, out / "relay_reach", "relay reach: range x persistence x strategy")
         runs = m.runs.with_columns(pl.concat_str([pl.col(f"cfg:{k}") for k in keys],

@@ -13,7 +13,7 @@ import polars as pl
 
 from swarmlog.metrics import stats
 from swarmlog.metrics.api import Measured
-from swarmlog.metrics.compare import _group_label, _sort_key, compare
+from swarmlog.metrics.compare import _group_label, _sort_key, compare, levels
 from swarmlog.metrics.figures import _boxes, plt_agg, save_figure
 from swarmlog.metrics.report_doc import Block
 from swarmlog.palette import TASK_COLOURS
@@ -63,11 +63,6 @@ EXTENSIONS = (
         "Three robots' batteries drain 40x (faults). With recovery a dead robot's holdings lapse "
         "from the shared table after the lease and their cells are visited again."),
 )
-
-
-def _varied(m: Measured, key: str) -> list[str]:
-    col = f"cfg:{key}"
-    return sorted(set(m.runs[col].to_list())) if col in m.runs.columns else []
 
 
 @functools.cache
@@ -173,13 +168,13 @@ def future_sections(m: Measured, out: Path) -> list[Block]:
         exp = experiment_runs(m, ext)
         if exp is None:
             continue
-        keys = [k for k in ext.keys if len(_varied(exp, k)) >= 2]
+        keys = [k for k in ext.keys if len(levels(exp, k)) >= 2]
         if not keys:
             continue
-        splits = [k for k in ext.split if len(_varied(exp, k)) >= 2]
-        levels = [{}] if not splits else [{splits[0]: v} for v in _varied(exp, splits[0])]
+        splits = [k for k in ext.split if len(levels(exp, k)) >= 2]
+        held_at = [{}] if not splits else [{splits[0]: v} for v in levels(exp, splits[0])]
         doc += [Block("h2", f"Future work: {ext.name}"), Block("p", ext.about)]
-        for held in levels:
+        for held in held_at:
             sub = _subset(exp, held)
             wanted = tuple(c for _, c, _ in ext.metrics)
             summary, tests = compare(sub, keys, metrics=wanted)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from swarmlog.sim import search
+from swarmlog.sim.memory import STATION_CLEARANCE
 from swarmlog.sim.world import World
 
 BRUTE_FORCE_CELLS = 4096  # below this a scan of the free cells is cheaper than the block index
@@ -30,7 +31,7 @@ class CellTable:
         self.nvisited = 0
         ids = np.arange(n)
         self.cell = world.cell
-        self.stations = np.vstack([world.sinks, world.docks]).astype(np.float64)
+        self.stations = world.stations
         self.homes = np.asarray(world.home_slots, dtype=np.float64).reshape(-1, 2)
         self.cx = (ids % g + 0.5) * world.cell
         self.cy = (ids // g + 0.5) * world.cell
@@ -125,7 +126,7 @@ class CellTable:
 
     def handoff_cell(self, x: float, y: float, avoid: tuple[tuple[float, float], ...] = ()) -> int:
         """The cell nearest (x, y) (ties: lowest id) that suits a hand-off (task.exchange =
-        dynamic): at least HANDOFF_STATION_CLEARANCE from every sink and dock, HANDOFF_SPACING
+        dynamic): at least STATION_CLEARANCE from every sink and dock, HANDOFF_SPACING
         from every home slot (parked robots) and from each point in `avoid` (other hand-offs);
         searched in a window around the point, -1 if none qualifies there."""
         g, c = self.grid, self.cell
@@ -135,7 +136,7 @@ class CellTable:
             rows = np.arange(max(row - w, 0), min(row + w, g - 1) + 1)
             ids = (rows[:, None] * g + cols[None, :]).ravel()
             cx, cy = self.cx[ids], self.cy[ids]
-            ok = _clear(cx, cy, self.stations, HANDOFF_STATION_CLEARANCE)
+            ok = _clear(cx, cy, self.stations, STATION_CLEARANCE)
             ok &= _clear(cx, cy, self.homes, HANDOFF_SPACING)
             if avoid:
                 ok &= _clear(cx, cy, np.asarray(avoid, dtype=np.float64), HANDOFF_SPACING)
@@ -145,7 +146,6 @@ class CellTable:
         return -1
 
 
-HANDOFF_STATION_CLEARANCE = 2.5  # m: a hand-off point keeps clear of the stations' approaches
 HANDOFF_SPACING = 1.0  # m from a home slot or another open hand-off point
 HANDOFF_WINDOWS = (2, 6)  # cells either side of the wanted point searched, then a wider window
 

@@ -25,27 +25,30 @@ from __future__ import annotations
 import math
 
 from swarmlog.sim import fsm
-from swarmlog.sim.memory import Effects, FsmParams, Mem, Obs, dist, nearest, needed_energy, replace
+from swarmlog.sim.memory import (
+    Effects,
+    FsmParams,
+    Mem,
+    Obs,
+    dist,
+    in_station_approach,
+    nearest,
+    needed_energy,
+    replace,
+)
 from swarmlog.sim.types import Event, Message, Msg, State
 
-CHARGER_STATES = frozenset({State.PATROL, State.SERVE, State.GIVE_ENERGY, State.REFILL})
-OFFERING, SERVING = "offer", "serving"  # a patrolling energy robot's phase / the client's phase
-
-
-def is_charger(m: Mem) -> bool:
-    return m.section >= 0
+OFFERING = "offer"  # a patrolling energy robot that has offered to come
 
 
 # -- the robot that runs low -------------------------------------------------------------------
-ASK_CLEARANCE = 2.5  # m: nobody waits for energy this close to a sink or dock (their approach)
 ASK_DOCK_DISTANCE = 5.0  # m: nearer a dock than this, driving there beats waiting
 
 
 def worth_asking(p: FsmParams, pos: tuple[float, float]) -> bool:
     """Waiting for an energy robot pays only away from the dock, and a robot that stops to
     wait must not stand in a station's approach (it walled the docks off at scale)."""
-    return (nearest(p.docks, pos)[1] >= ASK_DOCK_DISTANCE
-            and nearest(p.stations, pos)[1] >= ASK_CLEARANCE)
+    return nearest(p.docks, pos)[1] >= ASK_DOCK_DISTANCE and not in_station_approach(p, pos)
 
 
 def ask_for_energy(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
@@ -77,17 +80,13 @@ def _on_offer(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
     rid = int(msg.get("request"))
     if m.state == State.WAIT_ENERGY and m.partner < 0 and rid == m.request:
         fx.send.append((Msg.ENERGY_ACCEPT, msg.sender, (("request", rid),)))
-        return replace(m, partner=msg.sender, phase=SERVING, wake=o.tick + p.energy_serve_ticks)
+        return replace(m, partner=msg.sender, wake=o.tick + p.energy_serve_ticks)
     # a later offer, or one for a request we no longer wait on: the energy robot goes back
     fx.send.append((Msg.ENERGY_RELEASE, msg.sender, (("request", rid),)))
     return m
 
 
 # -- the energy robot --------------------------------------------------------------------------
-def _waypoints(p: FsmParams, section: int) -> tuple[tuple[float, float], tuple[float, float]]:
-    return p.sections[section]
-
-
 def start_refill(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
     d = p.docks[nearest(p.docks, (o.x, o.y))[0]]
     return fsm.enter(m, fx, State.REFILL, cause, goal=d, reach=p.area_radius, tail=0.0,
@@ -98,7 +97,7 @@ def start_patrol(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
     if o.cells.all_visited():  # the swarm's work is done: park, and give the section back
         fx.section_release = m.section
         return fsm.go_home(replace(m, section=-1, store=0.0), o, p, fx)
-    a, b = _waypoints(p, m.section)
+    a, b = p.sections[m.section]
     goal = a if dist((o.x, o.y), a) >= dist((o.x, o.y), b) else b  # the far end first
     if not fsm.energy_ok(m, o, p, fx, goal, fsm.dock_tail(p, goal)):
         return start_refill(m, o, p, fx, "battery_low")

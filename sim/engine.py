@@ -19,6 +19,7 @@ from swarmlog.sim.cells import CellTable, HomeSlots
 from swarmlog.sim.comm import Radio
 from swarmlog.sim.config import Config, comm_range, energy_capacity, timeout_seconds
 from swarmlog.sim.fsm import Effects, FsmParams, Mem, Obs
+from swarmlog.sim.memory import Points
 from swarmlog.sim.physics import Physics
 from swarmlog.sim.progress import ProgressMonitor, ticks_of
 from swarmlog.sim.robots import RobotArrays
@@ -68,6 +69,7 @@ class Counters:
     dead: int = 0
     stuck: int = 0
     messages_sent: int = 0
+    energy_given: float = 0.0  # by energy robots (Task C)
 
     @property
     def deposits(self) -> dict[str, int]:
@@ -108,8 +110,8 @@ def fsm_params(cfg: Config) -> FsmParams:
     return FsmParams(
         capacity=energy_capacity(cfg), lam=cfg.energy.lambda_, margin=cfg.energy.margin,
         reserve=cfg.energy.reserve, buffer_capacity=cfg.robots.buffer_capacity,
-        sinks=tuple(tuple(p) for p in cfg.world.sinks), docks=tuple(tuple(p) for p in cfg.world.docks),
-        xps=tuple(tuple(p) for p in cfg.world.exchange_points), strategy=int(cfg.task.strategy),
+        sinks=Points(tuple(p) for p in cfg.world.sinks), docks=Points(tuple(p) for p in cfg.world.docks),
+        xps=Points(tuple(p) for p in cfg.world.exchange_points), strategy=int(cfg.task.strategy),
         far_threshold=float(cfg.task.far_threshold), area_radius=cfg.world.area_radius,
         reach=cfg.nav.reach, term_reach=cfg.terminate.reach, side=float(cfg.arena.side),
         keepout=cfg.robots.slot_keepout,
@@ -168,10 +170,8 @@ class Simulation:
                 self.mems[i] = fsm.replace(self.mems[i], section=j,
                                            store=self.params.store_capacity)
                 self.section_of[j] = i
-        self.counters_energy = 0.0  # energy transferred by energy robots
         self.robots = RobotArrays.create(n, cfg.nav.reach)
-        self.monitor = ProgressMonitor(cfg, n, np.vstack([self.world.sinks, self.world.docks]),
-                                       rng_tie)
+        self.monitor = ProgressMonitor(cfg, n, self.world.stations, rng_tie)
         cap = self.params.capacity
         # physical state the world owns (the FSM reads it through Obs)
         self.battery = np.full(n, cap, dtype=np.float64)
@@ -356,7 +356,7 @@ class Simulation:
             return
         moved = float(min(amount, self.params.capacity - self.battery[client]))
         self.battery[client] += moved
-        self.counters_energy += moved
+        self.counters.energy_given += moved
         tk.events.append(Event("energy_transferred", i, (
             ("to", client), ("energy", moved), ("x", float(pos[i, 0])), ("y", float(pos[i, 1])),
             ("to_x", float(pos[client, 0])), ("to_y", float(pos[client, 1])))))

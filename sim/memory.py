@@ -61,7 +61,7 @@ class FsmParams:
     @functools.cached_property
     def stations(self) -> tuple[Point, ...]:
         """Sinks, then docks: the places nobody parks or waits in the way of."""
-        return self.sinks + self.docks
+        return Points(self.sinks + self.docks)
 
 
 class CellQuery(Protocol):
@@ -200,19 +200,16 @@ def dist(a: Point, b: Point) -> float:
     return math.hypot(a[0] - b[0], a[1] - b[1])
 
 
-_MANY = 16  # stations: above this many, numpy narrows the candidates first
-_STATION_ARRAYS: dict[int, tuple[tuple, np.ndarray]] = {}
+_MANY = 16  # stations: above this many, a compiled pass narrows the candidates first
 
 
-def _as_array(points: tuple[Point, ...]) -> np.ndarray:
-    """The points as an array, kept for the station tuples a run asks about over and over
-    (the entry holds the tuple, so its id cannot be reused while cached; bounded all the same)."""
-    hit = _STATION_ARRAYS.get(id(points))
-    if hit is None or hit[0] is not points:
-        if len(_STATION_ARRAYS) >= 64:
-            _STATION_ARRAYS.clear()
-        hit = _STATION_ARRAYS[id(points)] = (points, np.asarray(points, dtype=np.float64))
-    return hit[1]
+class Points(tuple):
+    """A fixed set of points (a world's sinks, docks, exchange points), a tuple that keeps its
+    own (k, 2) array for the compiled narrowing in `nearest`."""
+
+    @functools.cached_property
+    def xy(self) -> np.ndarray:
+        return np.asarray(self, dtype=np.float64).reshape(-1, 2)
 
 
 def nearest(points: tuple[Point, ...], p: Point) -> tuple[int, float]:
@@ -221,7 +218,8 @@ def nearest(points: tuple[Point, ...], p: Point) -> tuple[int, float]:
     scan below runs over those alone (same answer, to the bit, as the scan over all)."""
     cand: range | np.ndarray = range(len(points))
     if len(points) > _MANY:
-        cand = search.near_candidates(_as_array(points), float(p[0]), float(p[1])).tolist()
+        xy = points.xy if isinstance(points, Points) else np.asarray(points, dtype=np.float64)
+        cand = search.near_candidates(xy, float(p[0]), float(p[1])).tolist()
     best, bd = 0, math.inf
     for i in cand:
         d = dist(p, points[i])
@@ -233,6 +231,15 @@ def nearest(points: tuple[Point, ...], p: Point) -> tuple[int, float]:
 def exchange_point(p: FsmParams, m: Mem) -> Point:
     """Where robot m's hand-off takes place: its dynamic point, else the fixed grid m.xp."""
     return m.xp_at if m.xp_at is not None else p.xps[m.xp]
+
+
+STATION_CLEARANCE = 2.5  # m: the approach to a sink or dock, where nobody waits or hands off
+
+
+def in_station_approach(p: FsmParams, pos: Point) -> bool:
+    """Within STATION_CLEARANCE of a sink or dock: no place to stop and wait (idle, waiting
+    for energy) nor to hand data over."""
+    return nearest(p.stations, pos)[1] < STATION_CLEARANCE
 
 
 def needed_energy(p: FsmParams, pos: Point, goal: Point, tail: float) -> float:

@@ -29,6 +29,7 @@ from swarmlog.sim.memory import (
     Request,
     dist,
     exchange_point,
+    in_station_approach,
     nearest,
     needed_energy,
     replace,
@@ -97,16 +98,12 @@ def _wait(m: Mem, o: Obs, p: FsmParams) -> Mem:
     return replace(m, wake=min([o.tick + p.idle_ticks, *ends]))
 
 
-STATION_CLEARANCE = 2.5  # m: an idle robot does not wait closer than this to a sink or dock
-
-
 def start_available(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
     """Stop and wait (the thesis's idle state); but not in the approach to a sink or dock: a
     robot idle there waits at a home slot instead (where parked robots are out of the way),
     still available."""
     m = fsm.enter(m, fx, State.AVAILABLE, cause, answered=())
-    near = nearest(p.stations, (o.x, o.y))[1] < STATION_CLEARANCE
-    if (near or m.home >= 0) and o.home is not None:
+    if (in_station_approach(p, (o.x, o.y)) or m.home >= 0) and o.home is not None:
         home = m.home if m.home >= 0 else o.home.choose(o.x, o.y)
         if home >= 0:
             slot = o.home.position(home)

@@ -30,6 +30,11 @@ class World:
     def n_cells(self) -> int:
         return self.grid * self.grid
 
+    @property
+    def stations(self) -> np.ndarray:
+        """Sinks, then docks, (k, 2) float64."""
+        return np.vstack([self.sinks, self.docks]).astype(np.float64)
+
 
 def _tile_slots(cfg: Config, side: float, stations: np.ndarray, count: int) -> np.ndarray:
     """`count` slots of one (tile of the) arena in its own coordinates: rows along its south

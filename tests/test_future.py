@@ -319,7 +319,7 @@ def test_future_work_metrics_from_the_log_agree_with_the_simulator(tmp_path):
     assert lost and r["units_lost"] == len(lost) == r["units_recovered"]
     assert r["notice_time_s"] == cfg.recovery.lease
     assert r["energy_transfers"] == sum(1 for _, e in events if e.kind == "energy_transferred") > 0
-    assert r["energy_delivered"] == pytest.approx(sim.counters_energy, rel=1e-9)
+    assert r["energy_delivered"] == pytest.approx(sim.counters.energy_given, rel=1e-9)
     assert robots["energy_given"].sum() == pytest.approx(robots["energy_received"].sum())
     assert r["energy_robots"] == 2 and robots["energy_robot"].to_list()[-2:] == [True, True]
     assert r["dock_visits_energy_robots"] + r["dock_visits_others"] == int(sim.counters.recharges.sum())
