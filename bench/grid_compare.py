@@ -5,7 +5,7 @@ Usage: python bench/grid_compare.py runs/before runs/after [--markdown out.md]
 Prints, for each folder: outcomes (completed / timeout / other, dead robots, units lost, stuck
 events), the relay funnel pooled over all runs, per energy level the completion time, distance
 and recharges per robot (medians and IQR) and the relayer share, and per slice of the thesis's
-figure set (SPEC section 9) the funnel and relayer share at each level. Robot metrics are
+figure set (thesis tables 4.2-4.17) the funnel and relayer share at each level. Robot metrics are
 medians over robots x seeds; run metrics (shares, rates) medians over runs.
 """
 

@@ -11,6 +11,7 @@ from swarmlog import SwarmlogError
 from swarmlog.metrics import stats
 from swarmlog.metrics.api import Measured
 from swarmlog.metrics.compute import ROBOT_METRICS, RUN_METRICS
+from swarmlog.metrics.labels import group_name, metric_name
 
 ALIASES = {"strategy": "task.strategy", "timeout": "task.timeout", "energy": "energy.level",
            "n": "robots.count", "N": "robots.count", "robots": "robots.count"}
@@ -29,12 +30,15 @@ def resolve_keys(spec: str, m: Measured) -> list[str]:
     return keys
 
 
-def _group_label(df: pl.DataFrame, keys: list[str]) -> pl.Expr:
-    parts = []
-    for k in keys:
-        parts += [pl.lit(f"{k.split('.')[-1]}="), pl.col(f"cfg:{k}")]
-        parts.append(pl.lit(" "))
-    return pl.concat_str(parts[:-1]).alias("group")
+def with_groups(df: pl.DataFrame, keys: list[str], column: str = "group") -> tuple[pl.DataFrame, list[str]]:
+    """`df` with a column naming each row's group of runs (`strategy 0 (max energy)`,
+    `energy emin, robots 14`), and the group names in level order (named levels in the
+    thesis's order, numbers by value, key by key)."""
+    vals = list(zip(*(df[f"cfg:{k}"].cast(pl.String).to_list() for k in keys), strict=True))
+    order = sorted(set(vals), key=lambda t: [level_key(v) for v in t])
+    names = {t: group_name(keys, t) for t in order}
+    return (df.with_columns(pl.Series(column, [names[t] for t in vals], dtype=pl.String)),
+            [names[t] for t in order])
 
 
 LEVEL_ORDER = {"emin": 0, "2emin": 1, "emax": 2, "tmin": 0, "2tmin": 1, "tmax": 2}
@@ -56,24 +60,22 @@ def levels(m: Measured, key: str) -> list[str]:
     return sorted(set(m.runs[col].drop_nulls().to_list()), key=level_key)
 
 
-def _sort_key(label: str) -> list[tuple]:
-    return [level_key(part.split("=", 1)[-1]) for part in label.split(" ")]
+def _finite(df: pl.DataFrame, metric: str) -> np.ndarray:
+    v = df[metric].drop_nulls().cast(pl.Float64).to_numpy()
+    return v[np.isfinite(v)]
 
 
 def _samples(m: Measured, keys: list[str], metrics: tuple[str, ...] | None = None):
-    """(scope, metric, groups, samples) for every metric present: one finite float array per
-    group, groups in level order."""
+    """(scope, metric, groups, samples) for every metric some run has a value of: one finite
+    float array per group, groups in level order."""
     for scope, df, names in (("robot", m.robots, ROBOT_METRICS), ("run", m.runs, RUN_METRICS)):
-        df = df.with_columns(_group_label(df, keys))
-        groups = sorted(df["group"].unique().to_list(), key=_sort_key)
+        df, groups = with_groups(df, keys)
         for metric in names:
             if metric not in df.columns or (metrics is not None and metric not in metrics):
                 continue
-            samples = []
-            for g in groups:
-                v = df.filter(pl.col("group") == g)[metric].drop_nulls().cast(pl.Float64).to_numpy()
-                samples.append(v[np.isfinite(v)])
-            yield scope, metric, groups, samples
+            samples = [_finite(df.filter(pl.col("group") == g), metric) for g in groups]
+            if any(len(v) for v in samples):
+                yield scope, metric, groups, samples
 
 
 def _per_run(df: pl.DataFrame, metric: str, groups: list[str]) -> list[np.ndarray]:
@@ -87,21 +89,23 @@ def _per_run(df: pl.DataFrame, metric: str, groups: list[str]) -> list[np.ndarra
 def compare(m: Measured, keys: list[str], metrics: tuple[str, ...] | None = None,
             scopes: tuple[str, ...] = ("robot", "run")) -> tuple[pl.DataFrame, pl.DataFrame]:
     """Per metric and group: n, median, q1, q3, iqr, mean (robot metrics over robots x seeds,
-    as the boxes show them); and per metric the test at the unit of replication, the run
-    (metrics/stats.py): rank test, Holm-corrected p (over the metrics compared in this call:
-    all, or `metrics` of `scopes`), Hodges-Lehmann shift with its interval."""
+    as the boxes show them) and run_median (the median over the group's runs of what the test
+    compares); and per metric the test at the unit of replication, the run (metrics/stats.py):
+    rank test, Holm-corrected p (over the metrics compared in this call: all, or `metrics` of
+    `scopes`), the Hodges-Lehmann shift of the last group over the first with its interval,
+    and the verdict. Metrics no run has a value of are left out."""
     rows, tests = [], []
-    frames = {"robot": m.robots.with_columns(_group_label(m.robots, keys)),
-              "run": m.runs.with_columns(_group_label(m.runs, keys))}
+    robots, _ = with_groups(m.robots, keys)
     for scope, metric, groups, samples in _samples(m, keys, metrics):
         if scope not in scopes:
             continue
-        for g, v in zip(groups, samples, strict=True):
+        runs = _per_run(robots, metric, groups) if scope == "robot" else samples
+        for g, v, r in zip(groups, samples, runs, strict=True):
             q1, med, q3 = (np.percentile(v, [25, 50, 75]) if len(v) else (np.nan,) * 3)
             rows.append({"scope": scope, "metric": metric, "group": g, "n": len(v),
                          "median": float(med), "q1": float(q1), "q3": float(q3),
-                         "iqr": float(q3 - q1), "mean": float(v.mean()) if len(v) else np.nan})
-        runs = _per_run(frames["robot"], metric, groups) if scope == "robot" else samples
+                         "iqr": float(q3 - q1), "mean": float(v.mean()) if len(v) else np.nan,
+                         "runs": len(r), "run_median": float(np.median(r)) if len(r) else np.nan})
         tests.append(_test(scope, metric, groups, runs))
     for t, ph in zip(tests, stats.holm([t["p_value"] for t in tests]), strict=True):
         t["p_holm"] = ph
@@ -111,66 +115,78 @@ def compare(m: Measured, keys: list[str], metrics: tuple[str, ...] | None = None
 
 def _test(scope: str, metric: str, groups: list[str], runs: list[np.ndarray]) -> dict:
     test, p = stats.rank_test(runs)
-    meds = [float(np.median(s)) if len(s) else np.nan for s in runs]
     shift = lo = hi = np.nan
-    direction = ""
-    if len(groups) >= 2 and not np.all(np.isnan(meds)):
-        ih, il = int(np.nanargmax(meds)), int(np.nanargmin(meds))
-        if meds[ih] == meds[il]:
-            direction, (ih, il) = "equal medians", (len(groups) - 1, 0)
-        else:
-            direction = f"highest: {groups[ih]}; lowest: {groups[il]}"
-        shift, lo, hi = stats.shift_interval(runs[il], runs[ih])
+    if len(groups) >= 2:
+        shift, lo, hi = stats.shift_interval(runs[0], runs[-1])
     return {"scope": scope, "metric": metric, "groups": len(groups),
             "unit": "run (median over its robots)" if scope == "robot" else "run",
             "runs": int(sum(len(r) for r in runs)), "test": test, "p_value": p,
-            "shift": shift, "ci_low": lo, "ci_high": hi, "verdict": stats.verdict(lo, hi),
-            "direction": direction}
+            "shift": shift, "ci_low": lo, "ci_high": hi,
+            "verdict": stats.verdict(shift, lo, hi),
+            "direction": f"{groups[-1]} vs {groups[0]}" if len(groups) >= 2 else ""}
 
 
-def funnel_plot(m: Measured, keys: list[str], out: Path, title: str = "relay funnel") -> list[Path]:
+def describe_test(t: dict) -> str:
+    """A test row in one sentence: test, runs, p (Holm), the shift of the last group over the
+    first with its interval, and the verdict (metrics/stats.py's convention)."""
+    p, name = t["p_value"], metric_name(t["metric"])
+    if p is None:
+        return f"{name}: no test (fewer than two groups with values)"
+    shift = f"shift {t['shift']:+.3g}"
+    if t["verdict"] == stats.TOO_FEW:
+        interval = f"{shift} ({stats.TOO_FEW})"
+    else:
+        interval = f"{shift} [{t['ci_low']:+.3g}, {t['ci_high']:+.3g}]: {t['verdict']}"
+    return (f"{name}: {t['test']} over {t['runs']} runs, p = {p:.3g} (Holm "
+            f"{t['p_holm']:.3g}); {t['direction']}: {interval}")
+
+
+def funnel_plot(m: Measured, keys: list[str], out: Path) -> list[Path]:
     """The relay funnel of each group (metrics/funnel_plot.py), groups in level order."""
-    from swarmlog.metrics.funnel_plot import funnel_figure, funnel_table
-    runs = m.runs.with_columns(_group_label(m.runs, keys))
-    order = sorted(runs["group"].unique().to_list(), key=_sort_key)
-    runs = runs.sort(pl.col("group").replace_strict(order, list(range(len(order)))))
-    table = funnel_table(runs, runs["group"])
-    return funnel_figure(table, out / "relay_funnel", title,
-                         "Pooled over each group's runs: every request counts once.")
+    from swarmlog.metrics.funnel_plot import funnel_figure
+    runs, order = with_groups(m.runs, keys)
+    return funnel_figure(runs, order, out / "relay_funnel")
 
 
 def thesis_figures(m: Measured, keys: list[str], out: Path) -> list[Path]:
     """The report's four thesis figures (metrics/figures.py) with the compared groups as the
     levels: distance, time per task, throughput by role over time, recharges."""
     from swarmlog.metrics import figures
-    robots = m.robots.with_columns(_group_label(m.robots, keys).alias("cfg:group"))
-    runs = m.runs.with_columns(_group_label(m.runs, keys).alias("cfg:group"))
-    groups = sorted(runs["cfg:group"].unique().to_list(), key=_sort_key)
-    what = ", ".join(keys)
-    note = (f"Groups by {what}; boxes pool robots x seeds ({robots.height} robots of "
-            f"{runs.height} runs); tests are over runs (the comparison table).")
+    robots, _ = with_groups(m.robots, keys, "cfg:group")
+    runs, groups = with_groups(m.runs, keys, "cfg:group")
     out.mkdir(parents=True, exist_ok=True)
-    return [*figures.distance(robots, "group", groups, out / "distance", f"Distance per robot. {note}"),
-            *figures.time_per_task(robots, "group", groups, out / "time_per_task",
-                                   f"Time per task, as shares of the run. {note}"),
-            *figures.throughput(robots, runs, m.throughput, "group", groups, out / "throughput",
-                                f"Data deposited at the sink by role, median and IQR over runs. {note}"),
-            *figures.recharges(robots, "group", groups, out / "recharges",
-                               f"Recharges per robot. {note}")]
+    return [*figures.distance(robots, "group", groups, out / "distance"),
+            *figures.time_per_task(robots, "group", groups, out / "time_per_task"),
+            *figures.throughput(robots, runs, m.throughput, "group", groups, out / "throughput"),
+            *figures.recharges(robots, "group", groups, out / "recharges")]
 
 
 def box_plots(m: Measured, keys: list[str], out: Path,
               metrics: tuple[str, ...] | None = None) -> list[Path]:
-    """One box plot per metric, one box per group (PNG and SVG), like the thesis's figures."""
-    from swarmlog.metrics.figures import plt_agg, save_figure
+    """One box plot per metric that has values, one box per group (PNG and SVG), the metric
+    named with its unit: per robot (robots x seeds pooled) or per run."""
+    from swarmlog.metrics.figures import boxes, plt_agg, save_figure
+    from swarmlog.metrics.labels import axis_name
     plt = plt_agg()
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for scope, metric, groups, data in _samples(m, keys, metrics):
-        fig, ax = plt.subplots(figsize=(max(4, 1.4 * len(groups) + 2), 4))
-        ax.boxplot(data, tick_labels=groups, showmeans=True)
-        ax.set_title(f"{metric} per {scope}" + (" (robots x seeds)" if scope == "robot" else " (seeds)"))
-        ax.set_ylabel(metric)
-        ax.tick_params(axis="x", labelrotation=20)
+        fig, ax = plt.subplots(figsize=(max(4.5, 1.5 * len(groups) + 2), 4))
+        boxes(ax, data, range(len(groups)), (120, 120, 120))
+        for i, d in enumerate(data):
+            if len(d):
+                ax.plot([i - 0.3, i + 0.3], [d.mean()] * 2, color=(0.78, 0.12, 0.12), linewidth=1)
+        long = max(len(g) for g in groups) > 14
+        ax.set_xticks(range(len(groups)), groups, fontsize=8, rotation=20 if long else 0,
+                      ha="right" if long else "center")
+        ax.set_xlabel(" / ".join(axis_name(k) for k in keys))
+        ax.set_ylabel(metric_name(metric, scope))
         written += save_figure(fig, out / f"{scope}_{metric}")
     return written
+
+
+def plot_comparison(m: Measured, keys: list[str], out: Path) -> list[Path]:
+    """Every figure of a comparison: the four thesis figures and the relay funnel in `out`,
+    a box plot of every other metric in `out/every_metric`."""
+    return (thesis_figures(m, keys, out) + funnel_plot(m, keys, out)
+            + box_plots(m, keys, out / "every_metric"))

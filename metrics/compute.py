@@ -1,6 +1,6 @@
 """Every thesis metric of one recording, from the recording alone (through recorder's reader).
 
-Definitions (SPEC section 8):
+Definitions (README, "Metrics"; the thesis's section 4.3):
 - distance: sum over ticks of the displacement between consecutive recorded poses;
 - time per task: ticks in each state x dt, grouped as the thesis's tasks (TASKS below);
 - zone time: ticks in the near half (y < side/2, the sink side) and in the far half;
@@ -42,7 +42,7 @@ FUTURE_ROBOT = ("energy_given", "energy_received")
 
 # metrics compared per robot (pooled over robots x seeds) and per run (over seeds)
 ROBOT_METRICS = ("distance", *(f"time_{t}_s" for t in TASKS), *(f"frac_{t}" for t in TASKS),
-                 "near_s", "far_s", "deposits_gatherer", "deposits_relayer", "deposits_total",
+                 "near_s", "far_s", "frac_near", "frac_far", "deposits_gatherer", "deposits_relayer", "deposits_total",
                  "recharges", "min_battery", *FUNNEL_ROBOT, *FUTURE_ROBOT)
 RUN_METRICS = ("completion_time_s", "duration_s", "units_sensed", "units_deposited",
                "deposits_gatherer", "deposits_relayer", "units_lost", "dead_robots", "stuck_events",
@@ -204,6 +204,8 @@ def _per_robot(rec: Recording, acc: _Run, dep: np.ndarray, rech: np.ndarray) -> 
         robot[f"frac_{task}"] = tk / ticks if ticks else np.zeros(n)
     robot["near_s"] = acc.near * dt
     robot["far_s"] = (ticks - acc.near) * dt
+    robot["frac_near"] = acc.near / ticks if ticks else np.zeros(n)
+    robot["frac_far"] = (ticks - acc.near) / ticks if ticks else np.zeros(n)
     robot["deposits_gatherer"] = dep[:, 0]
     robot["deposits_relayer"] = dep[:, 1]
     robot["deposits_total"] = dep.sum(axis=1)

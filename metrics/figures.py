@@ -11,16 +11,17 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
+from swarmlog.metrics.labels import axis_name, value_name
 from swarmlog.palette import ROLE_COLOURS, TASK_COLOURS, TASK_LABELS, mpl
 
-# (column, task) of the time-per-task figure: the thesis's seven, as fractions of the run
+# (column, task) of the time-per-task figure: the thesis's six tasks, as shares of the run, and
+# its zone time in a panel of its own (terminate, parked once every cell is visited, is not one
+# of the thesis's tasks)
 TASK_COLUMNS = (("frac_gatherer", "gatherer"), ("frac_relayer", "relayer"),
                 ("frac_exchange", "exchange"), ("frac_idle", "idle"),
-                ("frac_recharge", "recharge"), ("frac_deposition", "deposition"),
-                ("near_frac", "near half"), ("far_frac", "far half"))
-LEVEL_LABELS = {"task.timeout": "recruitment timeout", "energy.level": "battery capacity",
-                "robots.count": "robots", "task.strategy": "relayer choice", "group": "group"}
-VALUE_LABELS = {"0": "0: max energy", "1": "1: nearest"}
+                ("frac_recharge", "recharge"), ("frac_deposition", "deposition"))
+ZONE_COLUMNS = (("frac_near", "near half"), ("frac_far", "far half"))
+DPI = 300
 
 
 def plt_agg():
@@ -28,27 +29,26 @@ def plt_agg():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     plt.rcParams.update({"font.size": 10, "axes.spines.top": False, "axes.spines.right": False,
-                         "svg.hashsalt": "swarmlog"})
+                         "svg.hashsalt": "swarmlog", "svg.fonttype": "none"})
     return plt
 
 
-def save_figure(fig, path: Path, caption: str = "") -> list[Path]:
-    """`path` as SVG (no date: same data, same bytes) and PNG, the caption under the axes."""
-    if caption:
-        fig.text(0.01, 0.005, caption, fontsize=7.5, ha="left", va="bottom", wrap=True)
-    fig.tight_layout(rect=(0, 0.07 if caption else 0, 1, 1))
+def save_figure(fig, path: Path) -> list[Path]:
+    """`path` as SVG (text as text; no date: same data, same bytes) and as a 300 dpi PNG. The
+    caption belongs to the document that shows the figure, not to the image."""
+    fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     out = []
     for ext in ("svg", "png"):
         p = path.with_name(f"{path.name}.{ext}")  # the name may hold dots (metric names)
-        fig.savefig(p, dpi=120, metadata={"Date": None} if ext == "svg" else None)
+        fig.savefig(p, dpi=DPI, metadata={"Date": None} if ext == "svg" else None)
         out.append(p)
     plt_agg().close(fig)
     return out
 
 
 def _label(key: str, level: str) -> str:
-    return VALUE_LABELS.get(level, level) if key == "task.strategy" else level
+    return value_name(key, level)
 
 
 def _by_level(df: pl.DataFrame, key: str, levels: list[str], col: str) -> list[np.ndarray]:
@@ -56,7 +56,7 @@ def _by_level(df: pl.DataFrame, key: str, levels: list[str], col: str) -> list[n
             for v in levels]
 
 
-def _boxes(ax, data, positions, colour, width=0.6):
+def boxes(ax, data, positions, colour, width=0.6):
     b = ax.boxplot(data, positions=positions, widths=width, patch_artist=True, showfliers=False,
                    medianprops={"color": "black"})
     for patch in b["boxes"]:
@@ -64,39 +64,42 @@ def _boxes(ax, data, positions, colour, width=0.6):
     return b
 
 
-def distance(robots: pl.DataFrame, key: str, levels: list[str], path: Path, caption: str):
+def distance(robots: pl.DataFrame, key: str, levels: list[str], path: Path):
     plt = plt_agg()
     fig, ax = plt.subplots(figsize=(6, 4))
-    _boxes(ax, _by_level(robots, key, levels, "distance"), range(len(levels)), (120, 120, 120))
+    boxes(ax, _by_level(robots, key, levels, "distance"), range(len(levels)), (120, 120, 120))
     ax.set_xticks(range(len(levels)), [_label(key, v) for v in levels])
-    ax.set_xlabel(LEVEL_LABELS.get(key, key))
+    ax.set_xlabel(axis_name(key))
     ax.set_ylabel("distance travelled per robot (m)")
-    return save_figure(fig, path, caption)
+    return save_figure(fig, path)
 
 
-def time_per_task(robots: pl.DataFrame, key: str, levels: list[str], path: Path, caption: str):
-    """The seven task times (and the two zones) side by side at every level, as fractions of
-    the run."""
+def time_per_task(robots: pl.DataFrame, key: str, levels: list[str], path: Path):
+    """The thesis's six task times side by side at every level, as shares of the run; the zone
+    time (near and far half) in a second panel."""
     plt = plt_agg()
-    robots = robots.with_columns((pl.col("near_s") / (pl.col("near_s") + pl.col("far_s"))).alias("near_frac"),
-                                 (pl.col("far_s") / (pl.col("near_s") + pl.col("far_s"))).alias("far_frac"))
-    k = len(TASK_COLUMNS)
-    fig, ax = plt.subplots(figsize=(max(7, 2.6 * len(levels) + 1.5), 4.4))
-    for j, (col, task) in enumerate(TASK_COLUMNS):
-        pos = [i * (k + 1.5) + j for i in range(len(levels))]
-        _boxes(ax, _by_level(robots, key, levels, col), pos, TASK_COLOURS[task], width=0.8)
-        ax.bar([0], [0], color=mpl(TASK_COLOURS[task], 0.75), label=TASK_LABELS[task])
-    ax.set_xticks([i * (k + 1.5) + (k - 1) / 2 for i in range(len(levels))],
-                  [_label(key, v) for v in levels])
-    ax.set_xlabel(LEVEL_LABELS.get(key, key))
+    fig, (ax, az) = plt.subplots(1, 2, figsize=(max(7, 2.4 * len(levels) + 1.5) + 2.6, 4.4),
+                                 gridspec_kw={"width_ratios": [3, 1]})
+    for axis, cols in ((ax, TASK_COLUMNS), (az, ZONE_COLUMNS)):
+        k = len(cols)
+        for j, (col, task) in enumerate(cols):
+            pos = [i * (k + 1.5) + j for i in range(len(levels))]
+            boxes(axis, _by_level(robots, key, levels, col), pos, TASK_COLOURS[task], width=0.8)
+            axis.bar([0], [0], color=mpl(TASK_COLOURS[task], 0.75), label=TASK_LABELS[task])
+        axis.set_xticks([i * (k + 1.5) + (k - 1) / 2 for i in range(len(levels))],
+                        [_label(key, v) for v in levels], fontsize=8 if axis is az else 10)
+        axis.set_xlabel(axis_name(key))
+        axis.set_ylim(0, 1)
     ax.set_ylabel("share of the run's time")
-    ax.set_ylim(0, 1)
-    ax.legend(fontsize=7.5, ncol=4, loc="upper center", bbox_to_anchor=(0.5, 1.16), frameon=False)
-    return save_figure(fig, path, caption)
+    ax.set_title("time per task", fontsize=9)
+    az.set_title("zone time", fontsize=9)
+    ax.legend(fontsize=7.5, ncol=3, loc="upper center", bbox_to_anchor=(0.5, 1.22), frameon=False)
+    az.legend(fontsize=7.5, ncol=1, loc="upper center", bbox_to_anchor=(0.5, 1.22), frameon=False)
+    return save_figure(fig, path)
 
 
 def throughput(robots: pl.DataFrame, runs: pl.DataFrame, series: pl.DataFrame | None, key: str,
-               levels: list[str], path: Path, caption: str):
+               levels: list[str], path: Path):
     """The net data deposited at the sink against time, by role: median and interquartile band
     over the runs of each level (one panel each); and the totals by role side by side."""
     plt = plt_agg()
@@ -120,32 +123,34 @@ def throughput(robots: pl.DataFrame, runs: pl.DataFrame, series: pl.DataFrame | 
                 q1, med, q3 = np.percentile(np.array(curves, float), [25, 50, 75], axis=0)
                 ax.plot(grid, med, color=mpl(colour), label=f"by {role}s")
                 ax.fill_between(grid, q1, q3, color=mpl(colour, 0.25), linewidth=0)
-        ax.set_title(f"{LEVEL_LABELS.get(key, key)} {_label(key, level)}", fontsize=9)
+        ax.set_title(f"{axis_name(key)} {_label(key, level)}", fontsize=9)
         ax.set_xlabel("simulated time (s)")
     axes[0].set_ylabel("data deposited at the sink (units)")
     axes[0].legend(fontsize=8, frameon=False)
     ax = axes[-1]
     for j, (role, colour) in enumerate(ROLE_COLOURS.items()):
         pos = [i * 3 + j for i in range(len(levels))]
-        _boxes(ax, _by_level(runs, key, levels, f"deposits_{role}"), pos, colour, width=0.8)
+        boxes(ax, _by_level(runs, key, levels, f"deposits_{role}"), pos, colour, width=0.8)
     long = max((len(_label(key, v)) for v in levels), default=0) > 8
     ax.set_xticks([i * 3 + 0.5 for i in range(len(levels))], [_label(key, v) for v in levels],
                   fontsize=8, rotation=30 if long else 0, ha="right" if long else "center")
     ax.set_title("total per run, by role", fontsize=9)
-    ax.set_ylabel("units deposited")
-    return save_figure(fig, path, caption)
+    ax.set_ylabel("units deposited per run")
+    return save_figure(fig, path)
 
 
-def recharges(robots: pl.DataFrame, key: str, levels: list[str], path: Path, caption: str):
-    """Dock visits per robot, and the share of robots that never recharged, per level."""
+def recharges(robots: pl.DataFrame, key: str, levels: list[str], path: Path):
+    """Dock visits per robot: a box per level, every robot as a dot (whole numbers, so the dots
+    of a level are spread sideways, never moved off their value), the mean, and the share of
+    robots that never recharged."""
     plt = plt_agg()
     data = _by_level(robots, key, levels, "recharges")
     fig, ax = plt.subplots(figsize=(6, 4))
-    _boxes(ax, data, range(len(levels)), TASK_COLOURS["recharge"])
-    rng = np.random.default_rng(0)  # counts are whole numbers: show every robot, jittered
+    boxes(ax, data, range(len(levels)), TASK_COLOURS["recharge"])
+    rng = np.random.default_rng(0)
     for i, d in enumerate(data):
-        ax.scatter(i + rng.uniform(-0.25, 0.25, len(d)), d + rng.uniform(-0.12, 0.12, len(d)),
-                   s=4, color=mpl((90, 90, 90), 0.35), linewidths=0)
+        ax.scatter(i + rng.uniform(-0.25, 0.25, len(d)), d, s=4, color=mpl((90, 90, 90), 0.35),
+                   linewidths=0)
         if len(d):
             ax.plot([i - 0.3, i + 0.3], [d.mean()] * 2, color=mpl((200, 30, 30)), linewidth=1)
     ax.plot([], [], color=mpl((200, 30, 30)), label="mean")
@@ -156,6 +161,6 @@ def recharges(robots: pl.DataFrame, key: str, levels: list[str], path: Path, cap
             ax.text(i, top * 1.08 + 0.2, f"{100 * np.mean(d == 0):.0f}% never", ha="center", fontsize=8)
     ax.set_ylim(-0.3, top * 1.2 + 0.6)
     ax.set_xticks(range(len(levels)), [_label(key, v) for v in levels])
-    ax.set_xlabel(LEVEL_LABELS.get(key, key))
+    ax.set_xlabel(axis_name(key))
     ax.set_ylabel("recharges per robot (dock visits)")
-    return save_figure(fig, path, caption)
+    return save_figure(fig, path)

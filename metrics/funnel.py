@@ -27,7 +27,7 @@ FUNNEL_RUN = ("requests_sent", "request_reach", "applicants_per_request", "reque
               "fallbacks_succeeded", "fallback_success", "declines", "withdrawals",
               "requests_unserved", "relayer_share",
               # counts behind the funnel figure: requests that got at least so far
-              "n_reached", "n_answered", "n_accept_delivered", "n_confirmed")
+              "n_reached", "n_heard", "n_answered", "n_accept_delivered", "n_confirmed")
 # per robot
 FUNNEL_ROBOT = ("requests_sent", "applications", "times_selected", "handoffs_as_gatherer",
                 "handoffs_as_relayer", "declines_sent", "withdrawals_sent")
@@ -163,6 +163,7 @@ def _summary(qs: list[_Request], n: int, robot: dict[str, np.ndarray],
         "requests_unserved": sent - handoffs,
         "relayer_share": _rate(r, g + r),
         "n_reached": sum(q.reached for q in qs),
+        "n_heard": sum(q.reached > 0 for q in qs),
         "n_answered": sum(bool(q.applicants) for q in qs),
         "n_accept_delivered": sum(bool(q.delivered) for q in qs),
         "n_confirmed": sum(bool(q.confirmed) for q in qs),

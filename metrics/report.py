@@ -1,4 +1,5 @@
-"""The thesis's figure set from a folder of recordings (SPEC section 9), through metrics only."""
+"""The thesis's figure set (figures 4.4-4.19, the slices of its parameter tables 4.2-4.17)
+from a folder of recordings, through metrics only."""
 
 from __future__ import annotations
 
@@ -7,9 +8,11 @@ from pathlib import Path
 
 import polars as pl
 
+from swarmlog import SwarmlogError
 from swarmlog.metrics import figures
-from swarmlog.metrics.api import Measured, measure
-from swarmlog.metrics.compare import compare, level_key, levels
+from swarmlog.metrics.api import Measured, expand_paths, measure
+from swarmlog.metrics.compare import compare, describe_test, level_key, levels, with_groups
+from swarmlog.metrics.labels import metric_name
 from swarmlog.metrics.report_doc import Block, render_html, render_md
 from swarmlog.metrics.report_future import future_sections
 
@@ -20,8 +23,8 @@ FIGURES = {  # metric group -> (columns, thesis figures, {varied: held})
     "distance": (("distance",), "4.4-4.7", {
         "T": {"E": "emin", "N": "20", "S": "1"}, "E": {"T": "tmin", "N": "14", "S": "0"},
         "N": {"E": "2emin", "T": "2tmin", "S": "0"}, "S": {"E": "emin", "T": "tmin", "N": "10"}}),
-    "time_per_task": (("time_gatherer_s", "time_relayer_s", "time_exchange_s", "time_idle_s",
-                       "time_recharge_s", "time_deposition_s"), "4.8-4.11", {
+    "time_per_task": (("frac_gatherer", "frac_relayer", "frac_exchange", "frac_idle",
+                       "frac_recharge", "frac_deposition", "frac_near", "frac_far"), "4.8-4.11", {
         "T": {"E": "emin", "N": "10", "S": "0"}, "E": {"T": "2tmin", "N": "20", "S": "0"},
         "N": {"E": "emax", "T": "tmax", "S": "1"}, "S": {"E": "emin", "T": "tmin", "N": "14"}}),
     "throughput": (("deposits_gatherer", "deposits_relayer"), "4.12-4.15", {
@@ -63,14 +66,38 @@ def _number(figs: str, varied: str) -> str:
     return f"{major}.{int(minor) + _ORDER.index(varied)}"
 
 
-def _draw(group: str, sub: Measured, key: str, levels: list[str], stem: Path, caption: str):
+def _draw(group: str, sub: Measured, key: str, levels: list[str], stem: Path):
     if group == "distance":
-        return figures.distance(sub.robots, key, levels, stem, caption)
+        return figures.distance(sub.robots, key, levels, stem)
     if group == "time_per_task":
-        return figures.time_per_task(sub.robots, key, levels, stem, caption)
+        return figures.time_per_task(sub.robots, key, levels, stem)
     if group == "throughput":
-        return figures.throughput(sub.robots, sub.runs, sub.throughput, key, levels, stem, caption)
-    return figures.recharges(sub.robots, key, levels, stem, caption)
+        return figures.throughput(sub.robots, sub.runs, sub.throughput, key, levels, stem)
+    return figures.recharges(sub.robots, key, levels, stem)
+
+
+def caption(group: str, number: str, varied: str, held: dict, robots: int, runs: int) -> str:
+    """The caption of one thesis figure: what it shows, the parameters held, and how its data
+    is pooled (the tests are over runs, in the text under it)."""
+    held_text = ", ".join(f"{NAMES[k]} {v}" for k, v in held.items())
+    head = f"Thesis figure {number}: {TITLES[group]} against {NAMES[varied]}; held: {held_text}."
+    boxes = (f"Boxes pool robots x seeds ({robots} robots of {runs} runs); whiskers 1.5 IQR, "
+             "outliers not drawn.")
+    if group == "time_per_task":
+        return (f"{head} Left: the share of the run each robot spent in each of the thesis's six "
+                "tasks; right: in the near and the far half of the arena (the thesis's zone "
+                "time). Terminated (parked once every cell is visited) is not one of the thesis's "
+                f"tasks and is left out. {boxes}")
+    if group == "throughput":
+        return (f"{head} Left panels: the units deposited at the sink so far, by role, against "
+                f"time; the line is the median over the {runs} runs of each level, the band their "
+                "interquartile range. Right: each run's total by role, one box per role and "
+                "level (whiskers 1.5 IQR).")
+    if group == "recharges":
+        return (f"{head} {boxes} Dots: every robot (whole numbers; the dots of a level are "
+                "spread sideways only). Red line: the mean. Above: the share of robots that "
+                "never recharged.")
+    return f"{head} {boxes}"
 
 
 def _filter(df: pl.DataFrame, held: dict) -> pl.DataFrame:
@@ -102,15 +129,11 @@ def slices(m: Measured, out: Path) -> list[Slice]:
             summary = summary.filter(pl.col("scope") == "robot", pl.col("metric").is_in(cols))
             tests = tests.filter(pl.col("scope") == "robot", pl.col("metric").is_in(cols))
             number = _number(figs, varied)
-            held_text = ", ".join(f"{NAMES[k]} {v}" for k, v in held.items())
-            caption = (f"Thesis figure {number}: {TITLES[group]} against {NAMES[varied]}; held: "
-                       f"{held_text}. Boxes pool robots x seeds ({robots.height} robots of "
-                       f"{runs.height} runs; whiskers 1.5 IQR, outliers not drawn); tests are "
-                       "over runs (report text).")
+            text = caption(group, number, varied, held, robots.height, runs.height)
             stem = out / f"fig_{number.replace('.', '_')}_{group}_vs_{NAMES[varied]}"
-            files = _draw(group, sub, key, levels, stem, caption)
+            files = _draw(group, sub, key, levels, stem)
             res.append(Slice(group, varied, held, cols, figs, summary, tests, "", files, number,
-                             caption))
+                             text))
     return res
 
 
@@ -137,29 +160,25 @@ RELAY_KEYS = ("comm.range", "comm.persist", "task.strategy")
 def relay_sections(m: Measured, out: Path) -> list[Block]:
     """The relay funnel against each thesis parameter the runs vary, and the relay-reach
     experiment (range x persistence x strategy) when the runs vary those."""
-    from swarmlog.metrics.compare import funnel_plot
-    from swarmlog.metrics.funnel_plot import funnel_table
+    from swarmlog.metrics.funnel_plot import funnel_figure, funnel_table
     doc = [Block("h2", "The relay funnel"),
            Block("p", "What share of the relay requests got how far, pooled over each group's "
-                      "runs (every request counts once); the last row is the share of the units "
-                      "that relayers deposited.")]
+                      "runs (every request counts once), the whiskers the interquartile range "
+                      "of the same share over the runs; below, the share of the units that "
+                      "relayers deposited.")]
     for name, key in (("strategy", "task.strategy"), ("robots", "robots.count"),
                       ("timeout", "task.timeout"), ("energy", "energy.level")):
         if len(levels(m, key)) < 2:
             continue
-        files = funnel_plot(m, [key], out / f"funnel_vs_{name}", f"relay funnel vs {name}")
+        runs, order = with_groups(m.runs, [key])
+        files = funnel_figure(runs, order, out / f"funnel_vs_{name}" / "relay_funnel")
         doc.append(Block("fig", f"The relay funnel against {name}, all runs of each level.", files))
     if all(len(levels(m, k)) >= 2 for k in RELAY_KEYS[:2]):
-        keys = list(RELAY_KEYS)
-        files = funnel_plot(m, keys, out / "relay_reach", "relay reach: range x persistence x strategy")
-        runs = m.runs.with_columns(pl.concat_str([pl.col(f"cfg:{k}") for k in keys],
-                                                 separator=" / ").alias("g"))
-        table = funnel_table(runs, runs["g"])
-        table = table[sorted(range(table.height), key=lambda k: [
-            level_key(v) for v in table["group"][k].split(" / ")])]
-        doc += [Block("h2", "Relay reach (comm.range / comm.persist / task.strategy)"),
+        runs, order = with_groups(m.runs, list(RELAY_KEYS))
+        files = funnel_figure(runs, order, out / "relay_reach" / "relay_funnel")
+        doc += [Block("h2", "Relay reach (radio range, persistence, strategy)"),
                 Block("fig", "The relay funnel of each radio range, persistence and strategy.",
-                      files), Block("table", df=table)]
+                      files), Block("table", df=funnel_table(runs, order))]
     return doc
 
 
@@ -175,37 +194,53 @@ def run_groups(m: Measured) -> pl.DataFrame:
     return g.sort(cols).rename({c: c.removeprefix("cfg:") for c in varied})
 
 
+def summary_table(summary: pl.DataFrame) -> pl.DataFrame:
+    """compare()'s rows as the report shows them: the metric named with its unit."""
+    return (summary.with_columns(pl.col("metric").map_elements(metric_name, return_dtype=pl.String))
+            .select("metric", "group", "n", "median", "iqr", "mean", "runs", "run_median")
+            .rename({"n": "robots" if "robot" in set(summary["scope"]) else "n",
+                     "run_median": "median over runs"}))
+
+
 def _slice_blocks(s: Slice) -> list[Block]:
     held = ", ".join(f"{NAMES[k]} {v}" for k, v in s.held.items())
     doc = [Block("h2", f"Figure {s.number}: {s.title}"), Block("p", f"Held: {held}.")]
     if s.missing:
         return doc + [Block("p", f"Missing slice: {s.missing}.")]
-    tab = s.summary.select("metric", "group", "n", "median", "iqr", "mean")
-    items = []
-    for t in s.tests.iter_rows(named=True):
-        p = t["p_value"]
-        items.append(f"{t['metric']}: {t['test']} over {t['runs']} runs, p = {p:.3g} "
-                     f"(Holm {t['p_holm']:.3g}); shift {t['shift']:.3g} "
-                     f"[{t['ci_low']:.3g}, {t['ci_high']:.3g}]: {t['verdict']}; {t['direction']}"
-                     if p is not None else f"{t['metric']}: no test")
-    return doc + [Block("fig", s.caption, s.files), Block("table", df=tab), Block("list", items=items)]
+    items = [describe_test(t) for t in s.tests.iter_rows(named=True)]
+    return doc + [Block("fig", s.caption, s.files), Block("table", df=summary_table(s.summary)),
+                  Block("list", items=items)]
 
 
 INTRO = ("Every number below is computed from the recordings alone (`swarmlog metrics`). Boxes "
-         "and medians are over robots x seeds, as the thesis's figures pool them. Tests are over "
-         "runs, the replicates: a robot metric is first reduced to its run's median over robots; "
+         "and the medians of the tables are over robots x seeds, as the thesis's figures pool "
+         "them. Tests are over runs, the replicates: a robot metric is first reduced to its "
+         "run's median over robots (the tables' \"median over runs\" is the median of those); "
          "two-sided Mann-Whitney U (2 groups) or Kruskal-Wallis (more), p-values Holm-corrected "
-         "over the metrics of a figure, significant at p < 0.05; the effect is the "
-         "Hodges-Lehmann shift of the highest group over the lowest with its 95% interval, and "
-         "\"no difference found\" when the interval spans zero.")
+         "over the metrics of a figure, significant at p < 0.05. The effect is the "
+         "Hodges-Lehmann shift of the last level over the first (a positive shift: higher at "
+         "the last level) with its 95% interval; \"no difference found\" when the interval "
+         "spans zero, \"too few runs for an interval\" when there are too few runs for one.")
+
+
+def _inputs(items) -> list[Path]:
+    """The recordings a report reads, checked before anything is written."""
+    paths = expand_paths(items)
+    if not paths:
+        where = ", ".join(str(p) for p in items)
+        raise SwarmlogError(f"no recordings (*.mcap) in {where}")
+    return paths
 
 
 def report(items, out: str | Path, jobs: int = 2, progress=None) -> Path:
     """report.md and report.html (self-contained) with the thesis's figure set, the relay
     funnel, the invariants and every run group, from a folder of recordings."""
     out = Path(out)
+    paths = _inputs(items)
+    if out.exists() and not out.is_dir():
+        raise SwarmlogError(f"{out}: exists and is not a folder")
+    m = measure(paths, jobs=jobs, progress=progress)
     out.mkdir(parents=True, exist_ok=True)
-    m = measure(items, jobs=jobs, progress=progress)
     versions = ", ".join(sorted(set(m.runs["swarmlog_version"].to_list())))
     doc = [Block("h1", "swarmlog report"),
            Block("p", f"{m.runs.height} recordings, written by swarmlog {versions}. {INTRO}"),

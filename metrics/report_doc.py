@@ -4,6 +4,7 @@ report.html (one self-contained page: figures embedded as SVG, no server, no net
 from __future__ import annotations
 
 import html
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +22,9 @@ class Block:
 
 
 def _cell(v) -> str:
-    return f"{v:.4g}" if isinstance(v, float) else ("-" if v is None else str(v))
+    if isinstance(v, float):
+        return f"{v:.4g}" if math.isfinite(v) else "-"
+    return "-" if v is None else str(v)
 
 
 def md_table(df: pl.DataFrame) -> str:

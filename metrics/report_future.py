@@ -13,8 +13,9 @@ import polars as pl
 
 from swarmlog.metrics import stats
 from swarmlog.metrics.api import Measured
-from swarmlog.metrics.compare import _group_label, _sort_key, compare, levels
-from swarmlog.metrics.figures import _boxes, plt_agg, save_figure
+from swarmlog.metrics.compare import compare, describe_test, levels, with_groups
+from swarmlog.metrics.figures import boxes, plt_agg, save_figure
+from swarmlog.metrics.labels import metric_name
 from swarmlog.metrics.report_doc import Block
 from swarmlog.palette import TASK_COLOURS
 
@@ -84,25 +85,35 @@ def _default(key: str) -> str:
 _SEED = ("cfg:run.seed", "cfg:seed")
 
 
+def _moot(df: pl.DataFrame, cols: list[str]) -> pl.DataFrame:
+    """With the extension's switch (its first key) off, its other keys change nothing (two
+    energy robot modes of no energy robot are one setting): they read as their defaults."""
+    switch, off = cols[0], _default(cols[0][4:])
+    return df.with_columns([pl.when(pl.col(switch) == off).then(pl.lit(_default(c[4:])))
+                            .otherwise(pl.col(c)).alias(c) for c in cols[1:]])
+
+
 def experiment_runs(m: Measured, ext: Extension) -> Measured | None:
     """The runs of this extension's experiment, wherever they sit among others: the runs with
     the extension on fix every other setting (but its split keys); every run with those
-    settings is in, on or off, each (config, seed) once (a thesis-default run recorded by two
-    experiments is one run). None when no run has the extension on."""
-    runs = m.runs
-    ext_cols = [f"cfg:{k}" for k in ext.keys if f"cfg:{k}" in runs.columns]
-    if not ext_cols:
+    settings is in, on or off, each setting and seed once (a thesis-default run recorded by two
+    experiments, or with a moot key set two ways, is one run). None when no run has the
+    extension on."""
+    ext_cols = [f"cfg:{k}" for k in ext.keys if f"cfg:{k}" in m.runs.columns]
+    if not ext_cols or ext_cols[0] != f"cfg:{ext.keys[0]}":
         return None
-    on = runs.filter(pl.any_horizontal([pl.col(c) != _default(c[4:]) for c in ext_cols]))
+    runs = _moot(m.runs, ext_cols)
+    on = runs.filter(pl.col(ext_cols[0]) != _default(ext.keys[0]))
     if not on.height:
         return None
-    free = set(ext_cols) | {f"cfg:{k}" for k in ext.split} | set(_SEED)
+    split = [f"cfg:{k}" for k in ext.split if f"cfg:{k}" in runs.columns]
+    free = set(ext_cols) | set(split) | set(_SEED)
     held = {c: on[c][0] for c in runs.columns
             if c.startswith("cfg:") and c not in free and on[c].n_unique() == 1}
     for c, v in held.items():
         runs = runs.filter(pl.col(c) == v)
-    runs = runs.unique(subset=["group_hash", "seed"], keep="first", maintain_order=True)
-    robots = m.robots.filter(pl.col("path").is_in(runs["path"].implode()))
+    runs = runs.unique(subset=[*ext_cols, *split, "seed"], keep="first", maintain_order=True)
+    robots = _moot(m.robots.filter(pl.col("path").is_in(runs["path"].implode())), ext_cols)
     return Measured(robots, runs, [], m.config_keys, None)
 
 
@@ -114,13 +125,12 @@ def _subset(m: Measured, held: dict[str, str]) -> Measured:
     return Measured(robots, runs, [], m.config_keys, None)
 
 
-def _figure(sub: Measured, ext: Extension, keys: list[str], path: Path, caption: str) -> list[Path]:
+def _figure(sub: Measured, ext: Extension, keys: list[str], path: Path) -> list[Path]:
     """The extension's metrics side by side, one panel each, one box per group."""
     plt = plt_agg()
-    frames = {"robot": sub.robots.with_columns(_group_label(sub.robots, keys)),
-              "run": sub.runs.with_columns(_group_label(sub.runs, keys))}
-    groups = sorted(frames["run"]["group"].unique().to_list(), key=_sort_key)
-    ticks = ["\n".join(part.split("=", 1)[-1] for part in g.split(" ")) for g in groups]
+    frames = {"robot": with_groups(sub.robots, keys)[0], "run": with_groups(sub.runs, keys)[0]}
+    groups = with_groups(sub.runs, keys)[1]
+    ticks = [g.replace(", ", "\n") for g in groups]
     k = len(ext.metrics)
     cols = min(k, 4)
     rows = -(-k // cols)
@@ -133,32 +143,24 @@ def _figure(sub: Measured, ext: Extension, keys: list[str], path: Path, caption:
             v = (df.filter(pl.col("group") == g)[col].drop_nulls().cast(pl.Float64).to_numpy()
                  if col in df.columns else np.zeros(0))
             data.append(v[np.isfinite(v)])
-        _boxes(ax, data, range(len(groups)), colour)
+        boxes(ax, data, range(len(groups)), colour)
         ax.set_xticks(range(len(groups)), ticks, fontsize=7)
         ax.set_title(label, fontsize=8.5)
     for ax in axes.ravel()[k:]:
         ax.axis("off")
-    return save_figure(fig, path, caption)
+    return save_figure(fig, path)
 
 
 def _tests(tests: pl.DataFrame) -> list[str]:
-    items = []
-    for t in tests.iter_rows(named=True):
-        p = t["p_value"]
-        if p is None or (isinstance(p, float) and np.isnan(p)):
-            items.append(f"{t['metric']} ({t['scope']}): no test (too few values)")
-            continue
-        items.append(f"{t['metric']} ({t['scope']}): {t['test']} over {t['runs']} runs, p = {p:.3g} "
-                     f"(Holm {t['p_holm']:.3g}); shift {t['shift']:.3g} [{t['ci_low']:.3g}, "
-                     f"{t['ci_high']:.3g}]: {t['verdict']}; {t['direction']}")
-    return items
+    return [describe_test(t) + f" ({t['scope']})" for t in tests.iter_rows(named=True)]
 
 
 def _table(summary: pl.DataFrame, ext: Extension) -> pl.DataFrame:
     order = {col: i for i, (_, col, _) in enumerate(ext.metrics)}
     return (summary.with_columns(pl.col("metric").replace_strict(order, default=99).alias("_o"))
             .sort("_o", maintain_order=True).drop("_o")
-            .select("metric", "scope", "group", "n", "median", "q1", "q3", "mean"))
+            .select("metric", "scope", "group", "n", "median", "q1", "q3", "mean")
+            .with_columns(pl.col("metric").map_elements(metric_name, return_dtype=pl.String)))
 
 
 def future_sections(m: Measured, out: Path) -> list[Block]:
@@ -189,10 +191,10 @@ def future_sections(m: Measured, out: Path) -> list[Block]:
             where = ", ".join(f"{k} = {v}" for k, v in held.items()) or "the thesis default otherwise"
             slug = ext.name.split(" (")[0].lower().replace(" ", "_").replace("-", "_")
             stem = out / (f"future_{slug}" + "".join(f"_{v}" for v in held.values()))
-            caption = (f"{ext.name}: groups by {' / '.join(keys)} (tick labels top to bottom); {where}. {sub.runs.height} runs; "
-                       "robot metrics pool robots x seeds, run metrics one value per run; "
-                       "whiskers 1.5 IQR, outliers not drawn.")
-            files = _figure(sub, ext, keys, stem, caption)
+            caption = (f"{ext.name}: one box per group of runs ({', '.join(with_groups(sub.runs, keys)[1])}); "
+                       f"{where}. {sub.runs.height} runs; robot metrics pool robots x seeds, run "
+                       "metrics one value per run; whiskers 1.5 IQR, outliers not drawn.")
+            files = _figure(sub, ext, keys, stem)
             doc += [Block("fig", caption, files), Block("table", df=_table(summary, ext)),
                     Block("list", items=_tests(tests))]
     return doc

@@ -5,12 +5,14 @@ makes a 1% shift look significant (3,960 robots a side on the thesis grid). So a
 first reduced to one value per run, the **median over the run's robots**, and groups of runs
 are compared: two-sided Mann-Whitney U (two groups) or Kruskal-Wallis (more). The effect is the
 Hodges-Lehmann shift (the median of all pairwise differences between two groups' runs) of the
-highest-median group over the lowest, with its distribution-free 95% interval (Moses: order
-statistics of the pairwise differences at the Mann-Whitney critical value; exact in the
-normal approximation, no resampling, so the same files always give the same interval and
-540 runs cost milliseconds). When the interval spans zero the verdict is "no difference
-found". p-values of the metrics compared together are
-corrected by Holm's step-down method (`p_holm`).
+**last group over the first** in level order (SHIFT_CONVENTION: positive = the metric is higher
+in the last group), with its distribution-free 95% interval (Moses: order statistics of the
+pairwise differences at the Mann-Whitney critical value; exact in the normal approximation, no
+resampling, so the same files always give the same interval and 540 runs cost milliseconds).
+The verdict reads the interval: "higher" or "lower" (in the last group) when it excludes zero,
+"no difference found" when it spans zero, and "too few runs for an interval" when the groups
+are too small for a 95% interval to exist (fewer than 4 runs a side for two groups).
+p-values of the metrics compared together are corrected by Holm's step-down method (`p_holm`).
 """
 
 from __future__ import annotations
@@ -34,14 +36,10 @@ def rank_test(samples: list[np.ndarray]) -> tuple[str, float | None]:
     return "kruskal-wallis", float(stats.kruskal(*samples).pvalue)
 
 
-def hodges_lehmann(a: np.ndarray, b: np.ndarray) -> float:
-    """Median of all pairwise differences b - a: how far b lies above a."""
-    return float(np.median(np.subtract.outer(b, a)))
-
-
 def shift_interval(a: np.ndarray, b: np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
-    """(Hodges-Lehmann shift of b over a, lower and upper bound of its `level` interval);
-    the bounds are infinite when the groups are too small for the interval to exist."""
+    """(Hodges-Lehmann shift of b over a: the median of all pairwise differences b - a, lower
+    and upper bound of its `level` interval); the bounds are NaN when the groups are too small
+    for the interval to exist."""
     if not len(a) or not len(b):
         return np.nan, np.nan, np.nan
     d = np.sort(np.subtract.outer(b, a).ravel())
@@ -50,7 +48,7 @@ def shift_interval(a: np.ndarray, b: np.ndarray, level: float = 0.95) -> tuple[f
     k = int(np.floor(n / 2 - z * np.sqrt(na * nb * (na + nb + 1) / 12)))
     shift = float(np.median(d))
     if k < 1:
-        return shift, -np.inf, np.inf
+        return shift, np.nan, np.nan
     return shift, float(d[k - 1]), float(d[n - k])
 
 
@@ -67,7 +65,17 @@ def holm(pvalues: list[float | None]) -> list[float | None]:
     return out
 
 
-def verdict(lo: float, hi: float) -> str:
-    if np.isnan(lo) or np.isnan(hi):
+SHIFT_CONVENTION = "shift = last group - first group (Hodges-Lehmann over runs, 95% interval)"
+TOO_FEW = "too few runs for an interval"
+NO_DIFFERENCE = "no difference found"
+
+
+def verdict(shift: float, lo: float, hi: float) -> str:
+    """What the interval of the shift (last group over first) says, in words."""
+    if np.isnan(shift):
         return "no test"
-    return "no difference found" if lo <= 0.0 <= hi else "difference"
+    if np.isnan(lo) or np.isnan(hi):
+        return TOO_FEW
+    if lo <= 0.0 <= hi:
+        return NO_DIFFERENCE
+    return "higher" if lo > 0 else "lower"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -81,17 +82,46 @@ def world_record(world: World, cfg: Config) -> dict:
     }
 
 
+STARTING = ".starting"  # suffix of a recording whose config and world are not on disk yet
+
+
+def starting_name(path: Path) -> Path:
+    """Where a recording is written until its config and world are on disk."""
+    return path.with_name(path.name + STARTING)
+
+
 class RecordingWriter:
     """One MCAP file for one run, an observer of the run's ticks (`writer(out)`). Use as a
-    context manager; `finish` (or `close`, as the driver calls it) writes the end record."""
+    context manager; `finish` (or `close`, as the driver calls it) writes the end record.
+
+    The file appears under its name only once its config and world are on disk (written as
+    `<name>.starting` and renamed): whatever stops the recording after that, the file is a
+    readable recording; before it, there is no file by that name (an existing one is replaced
+    only then)."""
 
     def __init__(self, path: str | Path, cfg: Config, world: World, chunk_size: int = CHUNK_SIZE):
         self.path = Path(path)
         self.cfg = cfg
         self.dt_ns = int(round(cfg.run.dt * 1e9))
+        starting = starting_name(self.path)
         # a buffer larger than the preamble (header, schemas, channels, metadata, config and
         # world): the file reaches the OS whole chunks at a time, flushed after each one
-        self._file = open(self.path, "wb", buffering=1 << 20)  # noqa: SIM115
+        self._file = open(starting, "wb", buffering=1 << 20)  # noqa: SIM115
+        try:
+            self._preamble(cfg, world, chunk_size)
+            os.replace(starting, self.path)
+        except BaseException:
+            self._file.close()
+            starting.unlink(missing_ok=True)
+            raise
+        self._tick_channels = np.array([self._ids[c.topic] for c in (ROBOTS, FSM, MESSAGES, EVENTS)],
+                                       np.int64)
+        self.last_tick = -1
+        self.last_encoded: dict[str, bytes] = {}  # the last tick's fsm / messages / events payloads
+        self.finished = False
+
+    def _preamble(self, cfg: Config, world: World, chunk_size: int) -> None:
+        """Header, schemas, channels, the run's metadata, config and world, flushed."""
         self._w = McapWriter(self._file, PROFILE, LIBRARY, chunk_size, ZSTD_LEVEL)
         self._ids = {}
         for ch in CHANNELS:
@@ -108,11 +138,6 @@ class RecordingWriter:
         self._put(CONFIG.topic, 0, _dumps(rec))
         self._put(WORLD.topic, 0, _dumps(self.world))
         self._w.flush()  # config and world in a chunk of their own: readable whatever comes after
-        self._tick_channels = np.array([self._ids[c.topic] for c in (ROBOTS, FSM, MESSAGES, EVENTS)],
-                                       np.int64)
-        self.last_tick = -1
-        self.last_encoded: dict[str, bytes] = {}  # the last tick's fsm / messages / events payloads
-        self.finished = False
 
     def _put(self, topic: str, tick: int, data: bytes) -> None:
         t = tick * self.dt_ns

@@ -419,7 +419,11 @@ def send_recording(stream: rr.RecordingStream, rec: Recording, opts: ReplayOptio
         raise ValueError("the recording holds no ticks")
     drawer = Drawer(stream, rec.world, rec.state_names, rec.dt, opts, rec.n_robots)
     if not drawer._window(np.arange(rec.ticks)).any():
-        raise ValueError(f"no ticks between {opts.start} s and {opts.end} s")
+        window = (f"from {opts.start:g} s on" if opts.end is None else
+                  f"before {opts.end:g} s" if opts.start is None else
+                  f"between {opts.start:g} s and {opts.end:g} s")
+        raise ValueError(f"no ticks {window}: the recording holds 0 to "
+                         f"{(rec.ticks - 1) * rec.dt:g} s")
     for batch in rec.iter_batches():
         drawer.send(batch)
     return {"ticks": drawer.ticks_sent, "robots": len(drawer.robots)}

@@ -358,7 +358,7 @@ def _describe(err: ValidationError) -> str:
     first = err.errors()[0]
     # pydantic appends the union member tried ("str", "float") to the location: drop it
     loc = ".".join(str(p) for p in first["loc"] if p not in _UNION_TAGS)
-    msg = first["msg"]
+    msg = first["msg"].removeprefix("Value error, ")
     if first["type"] == "extra_forbidden":
         msg = "unknown key"
     elif "input" in first and not isinstance(first["input"], dict | list):
@@ -375,6 +375,21 @@ def parse_value(text: str) -> Any:
         return text
 
 
+def _check_key(key: str) -> None:
+    """A --set key must name a scenario key: say which part does not, and what is there."""
+    model: type[BaseModel] | None = Config
+    for depth, part in enumerate(key.split(".")):
+        if model is None:
+            raise ConfigError(f"--set {key}: {'.'.join(key.split('.')[:depth])} is a value, not a section")
+        fields = {f.alias or name: f for name, f in model.model_fields.items()}
+        if part not in fields:
+            where = ".".join(key.split(".")[:depth]) or "a scenario"
+            raise ConfigError(f"--set {key}: unknown key {part!r}; {where} has "
+                              f"{', '.join(sorted(fields))}")
+        ann = fields[part].annotation
+        model = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else None
+
+
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
     data = json.loads(json.dumps(data))  # deep copy of plain data
     for item in overrides:
@@ -382,6 +397,7 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
         key = key.strip()
         if not sep or not key:
             raise ConfigError(f"--set {item!r}: expected key=value, e.g. robots.count=14")
+        _check_key(key)
         node = data
         parts = key.split(".")
         for p in parts[:-1]:

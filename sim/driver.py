@@ -12,6 +12,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -28,6 +29,7 @@ class Driven:
     outcome: str  # the simulation's outcome, or "interrupted"
     ticks: int  # ticks stepped
     wall_seconds: float
+    first_tick_seconds: float = 0.0  # the first tick, observers included (kernels load there)
 
     @property
     def last_tick(self) -> int:
@@ -61,26 +63,39 @@ class Progress:
             self.report(out.tick, self.max_ticks)
 
 
-def drive(sim: Simulation, observers: Sequence[Observer] = ()) -> Driven:
-    """Step `sim` to its end (or to Ctrl-C), handing every tick to the observers in order.
-    Observers with `close(outcome, last_tick)` are closed at the end, unless one raised."""
-    t0 = time.perf_counter()
-    stop = threading.Event()
+@contextmanager
+def sigint_sets(stop: threading.Event):
+    """While inside, Ctrl-C (SIGINT) sets `stop` instead of raising KeyboardInterrupt (in the
+    main thread; elsewhere signals cannot be caught and nothing changes)."""
     previous = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGINT, lambda *_: stop.set())
-    ticks = 0
     try:
-        for out in sim.run():
-            for ob in observers:
-                ob(out)
-            ticks += 1
-            if stop.is_set():
-                break
+        yield stop
     finally:
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
-    done = Driven(sim.outcome if sim.done else "interrupted", ticks, 0.0)
+
+
+def drive(sim: Simulation, observers: Sequence[Observer] = (),
+          stop: threading.Event | None = None) -> Driven:
+    """Step `sim` to its end (or until `stop` is set; without one, until Ctrl-C), handing every
+    tick to the observers in order. A stop set before the first tick steps none. Observers with
+    `close(outcome, last_tick)` are closed at the end, unless one raised."""
+    t0 = time.perf_counter()
+    if stop is None:
+        with sigint_sets(threading.Event()) as own:
+            return drive(sim, observers, own)
+    ticks = 0
+    first = None
+    while not sim.done and not stop.is_set():
+        out = sim.step()
+        for ob in observers:
+            ob(out)
+        ticks += 1
+        if first is None:
+            first = time.perf_counter() - t0
+    done = Driven(sim.outcome if sim.done else "interrupted", ticks, 0.0, first or 0.0)
     for ob in observers:
         close = getattr(ob, "close", None)
         if close is not None:

@@ -78,7 +78,8 @@ def go_sink(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
 
 
 def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
-    """Choose the next task, in the priority order of SPEC section 5."""
+    """Choose the next task, in the dispatcher's priority order (docs/decisions.md, "The
+    relay protocol"): battery, full buffer, an open request, a free cell, terminate."""
     if m.state != State.DISPATCH:
         m = enter(m, fx, State.DISPATCH, cause)
     if m.section >= 0:  # an energy robot (Task C) does its own task

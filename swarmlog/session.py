@@ -5,6 +5,7 @@ view). The recorder only writes; this module puts a run together."""
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -13,7 +14,7 @@ from pathlib import Path
 from swarmlog import SwarmlogError
 from swarmlog.recorder.writer import RecordingWriter
 from swarmlog.sim.config import Config
-from swarmlog.sim.driver import Observer, Pacer, Progress, drive
+from swarmlog.sim.driver import Observer, Pacer, Progress, drive, sigint_sets
 from swarmlog.sim.engine import Counters, Simulation
 
 
@@ -26,6 +27,7 @@ class RecordResult:
     wall_seconds: float
     size: int
     counters: Counters | None = None  # what the simulator counted in memory, for cross-checks
+    compiled_s: float | None = None  # seconds the start spent compiling kernels (first run only)
 
     @property
     def realtime_factor(self) -> float:
@@ -36,26 +38,37 @@ def record(cfg: Config, path: str | Path, force: bool = False,
            progress: Callable[[int, int], None] | None = None, realtime: float | None = None,
            observers: Sequence[Observer] = (),
            attach: Sequence[Callable[[RecordingWriter], Observer]] = ()) -> RecordResult:
-    """Run `cfg` and write it to `path`. Ctrl-C ends the file cleanly as `interrupted`.
+    """Run `cfg` and write it to `path`. Ctrl-C, at any moment of the call, ends the file
+    cleanly as `interrupted` (before the first tick: a file with its config, world and no tick).
 
     `observers` see every tick's output after it is written; each factory in `attach` builds
     one from the writer (a live view reads the world message and each tick's encoded messages
     from it). `progress(tick, max_ticks)` is called every 50 ticks; `realtime` paces the run
     to that many times real time. None of them changes the recording."""
     path = Path(path)
+    if path.is_dir():
+        raise SwarmlogError(f"{path}: is a directory")
     if path.exists() and not force:
         raise SwarmlogError(f"{path} exists: pass --force to overwrite it")
-    if not path.parent.exists():
+    if not path.parent.is_dir():
         raise SwarmlogError(f"{path.parent}: no such directory")
     t0 = time.perf_counter()
-    sim = Simulation(cfg)
-    with RecordingWriter(path, cfg, sim.world) as writer:
-        chain: list[Observer] = [writer, *observers, *(make(writer) for make in attach)]
-        if progress is not None:
-            chain.append(Progress(progress, sim.max_ticks))
-        if realtime:
-            chain.append(Pacer(cfg.run.dt, realtime))
-        run = drive(sim, chain)
+    with sigint_sets(threading.Event()) as stop:
+        sim = Simulation(cfg)
+        with RecordingWriter(path, cfg, sim.world) as writer:
+            chain: list[Observer] = [writer, *observers, *(make(writer) for make in attach)]
+            if progress is not None:
+                chain.append(Progress(progress, sim.max_ticks))
+            if realtime:
+                chain.append(Pacer(cfg.run.dt, realtime))
+            started = time.perf_counter() - t0
+            run = drive(sim, chain, stop)
     wall = time.perf_counter() - t0
+    # the kernels load from numba's cache in well under a second: a slower start compiled them
+    start = started + run.first_tick_seconds
+    compiled = start if start > COMPILING_S else None
     return RecordResult(path, run.outcome, run.ticks, run.ticks * cfg.run.dt, wall,
-                        path.stat().st_size, sim.counters)
+                        path.stat().st_size, sim.counters, compiled)
+
+
+COMPILING_S = 3.0  # a start (world, writer, first tick) slower than this compiled the kernels

@@ -165,11 +165,15 @@ class SweepResult:
 
 
 def sweep(exp: Experiment, out_dir: str | Path, jobs: int = 2, dask: str | None = None,
-          progress: Callable[[int, int, dict | None], None] | None = None) -> SweepResult:
+          progress: Callable[[int, int, dict | None], None] | None = None,
+          notice: Callable[[str], None] | None = None) -> SweepResult:
+    """Run every (point, seed) of `exp` not yet recorded in `out_dir`. `progress(done, total,
+    row)` after each run; `notice(text)` for what a user should hear of on the way."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    for stale in out.glob("*.mcap.part"):  # runs that were in flight when a sweep was stopped
-        stale.unlink()
+    for pattern in ("*.mcap.part", "*.starting"):  # runs in flight when a sweep was stopped
+        for stale in out.glob(pattern):
+            stale.unlink()
     all_jobs = exp.jobs()
     keys = [j.key for j in all_jobs]
     if len(set(keys)) != len(keys):

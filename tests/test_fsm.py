@@ -74,7 +74,7 @@ def msg(type_, sender, addressee=-1, tick=0, **payload):
 FULL = ((1, 200),)
 
 
-# -- dispatch priorities (SPEC section 5) --
+# -- dispatch priorities (fsm.dispatch) --
 @pytest.mark.parametrize("case, m, o, expect", [
     ("battery too low for the nearest cell", mem(), obs(battery=5.0), State.RECHARGE),
     ("full, far from the sink, exchange point nearer", mem(buffer=FULL), obs(x=7.0, y=11.0), State.RECRUIT),

@@ -147,7 +147,7 @@ def test_corpus_never_crashes_hangs_or_balloons(base, tmp_path):
 def test_cli_on_the_corpus(base, tmp_path):
     corpus = build_corpus(base, tmp_path / "corpus")
     r = subprocess.run([sys.executable, "-m", "swarmlog.cli", "metrics", str(tmp_path / "corpus"),
-                        "-j", "1", "--out", str(tmp_path / "m.json")], capture_output=True, text=True,
+                        "-j", "1", "-o", str(tmp_path / "m.json")], capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 1 and "Traceback" not in r.stderr
     errors = [ln for ln in r.stderr.splitlines() if ln.startswith("error: ")]

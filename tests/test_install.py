@@ -1,8 +1,10 @@
 """The package as a user installs it: a wheel in a fresh virtual environment, used from an
 empty folder (scenarios and experiments ship as package data)."""
 
+import site
 import subprocess
 import sys
+import sysconfig
 import venv
 from pathlib import Path
 
@@ -15,11 +17,18 @@ def test_the_wheel_records_measures_replays_and_sweeps_from_an_empty_folder(tmp_
                     str(ROOT)], check=True, capture_output=True)
     wheel = next(dist.glob("swarmlog-*.whl"))
     env_dir = tmp_path / "venv"
-    # the dependencies are the ones this interpreter has: only swarmlog itself is new
-    venv.EnvBuilder(system_site_packages=True, with_pip=True).create(env_dir)
+    venv.EnvBuilder(with_pip=True).create(env_dir)
     py = env_dir / "bin" / "python"
     subprocess.run([str(py), "-m", "pip", "install", "-q", "--no-deps", str(wheel)], check=True,
                    capture_output=True)
+    # the dependencies are the ones this interpreter has (a venv's or the system's: whichever
+    # runs the tests), with no download: its site folders go on the new venv's path, after the
+    # venv's own (where the wheel is). A path line in a .pth file runs none of the .pth files in
+    # that folder, so the editable install of the source tree stays out.
+    child_site = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
+                                capture_output=True, text=True, check=True).stdout.strip()
+    ours = {*site.getsitepackages(), sysconfig.get_path("purelib"), sysconfig.get_path("platlib")}
+    Path(child_site, "zz_parent_site.pth").write_text("\n".join(sorted(ours)) + "\n")
     exe = env_dir / "bin" / "swarmlog"
     work = tmp_path / "empty"
     work.mkdir()

@@ -80,17 +80,24 @@ def test_nearest_station_equals_the_plain_scan_ties_included(k, seed, grid):
 
 
 def test_nearest_keeps_no_array_per_throwaway_tuple():
-    # a fresh tuple of stations per call must not pile up arrays (it did: 6.5 GB at N=10,000)
+    # a fresh tuple of stations per call must not pile up arrays (it did: 6.5 GB at N=10,000).
+    # What is kept is what grows with the calls: numpy's own caches fill in the first window
+    # (numpy 2.4 keeps ~100 kB on its first conversions), a leak keeps growing in the second.
+    import gc
     import tracemalloc
 
     from swarmlog.sim import memory
-    memory.nearest(tuple((float(i), 0.0) for i in range(20)), (0.0, 0.0))
+
+    def window(k0: int) -> None:
+        for k in range(k0, k0 + 500):
+            memory.nearest(tuple((float(i + k), 0.0) for i in range(20)), (0.0, 0.0))
+        gc.collect()
     tracemalloc.start()
-    before = tracemalloc.get_traced_memory()[0]
-    for k in range(500):
-        memory.nearest(tuple((float(i + k), 0.0) for i in range(20)), (0.0, 0.0))
-    kept = tracemalloc.get_traced_memory()[0] - before
+    window(0)
+    first = tracemalloc.get_traced_memory()[0]
+    window(500)
+    kept = tracemalloc.get_traced_memory()[0] - first
     tracemalloc.stop()
-    assert kept < 20_000  # 500 arrays of 20 points kept would be 160 kB and more
+    assert kept < 20_000  # 500 more arrays of 20 points kept would be 160 kB and more
     pts = memory.Points(((1.0, 2.0),) * 20)
     assert pts.xy is pts.xy and memory.nearest(pts, (0.0, 0.0)) == memory.nearest(tuple(pts), (0.0, 0.0))

@@ -110,10 +110,11 @@ def test_compare_two_groups(two_groups, tmp_path):
     keys = resolve_keys("strategy", m)
     summary, tests = compare(m, keys)
     dist = summary.filter((pl.col("metric") == "distance") & (pl.col("scope") == "robot"))
-    assert dist["group"].to_list() == ["strategy=0", "strategy=1"] and dist["n"].to_list() == [20, 20]
+    names = ["strategy 0 (max energy)", "strategy 1 (nearest)"]
+    assert dist["group"].to_list() == names and dist["n"].to_list() == [20, 20]
     for g in (0, 1):
         v = m.robots.filter(pl.col("cfg:task.strategy") == str(g))["distance"].to_numpy()
-        row = dist.filter(pl.col("group") == f"strategy={g}")
+        row = dist.filter(pl.col("group") == names[g])
         assert row["median"][0] == pytest.approx(np.median(v))
         assert row["iqr"][0] == pytest.approx(np.percentile(v, 75) - np.percentile(v, 25))
     t = tests.filter((pl.col("metric") == "distance") & (pl.col("scope") == "robot"))
@@ -123,12 +124,12 @@ def test_compare_two_groups(two_groups, tmp_path):
 def test_cli_compare_writes_the_table(two_groups, tmp_path):
     out = tmp_path / "cmp.csv"
     r = subprocess.run([sys.executable, "-m", "swarmlog.cli", "metrics", str(two_groups),
-                        "--compare", "strategy", "--out", str(out)], capture_output=True, text=True)
+                        "--compare", "strategy", "-o", str(out)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    assert "mann-whitney-u" in r.stdout
+    assert "mann-whitney-u" in r.stdout and f"-> {out}" in r.stdout
     df = pl.read_csv(out)
-    assert {"metric", "group", "median", "p_value"} <= set(df.columns)
-    assert set(df["group"].unique()) == {"strategy=0", "strategy=1"}
+    assert {"metric", "group", "median", "p_value", "shift", "verdict"} <= set(df.columns)
+    assert set(df["group"].unique()) == {"strategy 0 (max energy)", "strategy 1 (nearest)"}
 
 
 def test_cli_unknown_compare_key_lists_the_keys(two_groups):
@@ -142,7 +143,7 @@ def test_cli_unknown_compare_key_lists_the_keys(two_groups):
 def test_out_formats(two_groups, tmp_path, ext):
     out = tmp_path / f"m.{ext}"
     r = subprocess.run([sys.executable, "-m", "swarmlog.cli", "metrics", str(two_groups),
-                        "--per", "robot", "--out", str(out)], capture_output=True, text=True)
+                        "--per", "robot", "-o", str(out)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     df = {"csv": pl.read_csv, "parquet": pl.read_parquet, "json": pl.read_json}[ext](out)
     assert df.height == 40 and "distance" in df.columns
@@ -156,7 +157,7 @@ def test_bad_files_in_a_folder_are_listed_and_the_rest_measured(two_groups, tmp_
     (d / "junk.mcap").write_text("nope")
     cut = next(two_groups.glob("*.mcap")).read_bytes()
     (d / "cut.mcap").write_bytes(cut[: len(cut) * 2 // 3])
-    r = subprocess.run([sys.executable, "-m", "swarmlog.cli", "metrics", str(d), "--out",
+    r = subprocess.run([sys.executable, "-m", "swarmlog.cli", "metrics", str(d), "-o",
                         str(tmp_path / "o.json")], capture_output=True, text=True)
     assert r.returncode == 1
     assert "junk.mcap: not an MCAP file" in r.stderr and "Traceback" not in r.stderr
@@ -221,7 +222,7 @@ def test_a_real_shift_is_found_at_the_run_level_too():
     by = {(r["scope"], r["metric"]): r for r in tests.iter_rows(named=True)}
     for key in (("robot", "distance"), ("run", "units_deposited")):
         t = by[key]
-        assert t["p_holm"] < 0.05 and t["significant"] and t["verdict"] == "difference", key
+        assert t["p_holm"] < 0.05 and t["significant"] and t["verdict"] == "higher", key
         assert 2.0 < t["ci_low"] <= t["shift"] <= t["ci_high"] < 6.0, key  # about the true 4
     # Holm over the two metrics: each p is at least its raw value and at most twice it
     for t in by.values():
@@ -235,6 +236,6 @@ def test_compare_plots_are_the_reports_figures(two_groups, tmp_path):
     assert r.returncode == 0, r.stderr
     for name in ("distance", "time_per_task", "throughput", "recharges", "relay_funnel"):
         svg = (tmp_path / "p" / f"{name}.svg").read_text()
-        assert "<svg" in svg and "strategy=0" in svg and "strategy=1" in svg, name
+        assert "<svg" in svg and "0 (max energy)" in svg and "1 (nearest)" in svg, name
     assert "simulated time (s)" in (tmp_path / "p" / "throughput.svg").read_text()
     assert (tmp_path / "p" / "every_metric" / "robot_distance.png").stat().st_size > 1000

@@ -298,18 +298,52 @@ def test_killed_recording_stays_readable(tmp_path, batch):
     assert seen_data >= 5
 
 
+def _wait_for_ticks(out: Path, proc, timeout: float = 60) -> None:
+    """Until the recording holds ticks: the file exists (config and world on disk) and has
+    grown past them by a chunk."""
+    deadline = time.time() + timeout
+    while not out.exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.02)
+    start = out.stat().st_size
+    while out.stat().st_size <= start and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.02)
+
+
 def test_sigint_finishes_the_file_as_interrupted(tmp_path):
     out = tmp_path / "int.mcap"
     proc = subprocess.Popen([sys.executable, "-m", "swarmlog.cli", "record", "-q", "-o", str(out),
                              *LONG], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(2.0)
+    _wait_for_ticks(out, proc)
     assert proc.poll() is None
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 0, stderr
+    assert proc.returncode == 130, stderr
     assert stdout.startswith("interrupted")
     rec = open_recording(out)
     assert rec.complete and rec.outcome == "interrupted" and rec.ticks > 0
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
+def test_a_recording_stopped_at_any_moment_is_readable_or_absent(tmp_path, sig):
+    # from the process's first moments on (importing, compiling, writing the preamble): the
+    # file under its name is a readable recording, or there is none; Ctrl-C always says so
+    rng = np.random.default_rng(5 if sig == signal.SIGINT else 6)
+    # as a user starts it: the console script (its first line of ours is swarmlog.main)
+    command = [sys.executable, "-c", "import swarmlog; swarmlog.main()"]
+    for k, delay in enumerate(rng.uniform(0.05, 2.0, size=8)):
+        out = tmp_path / f"stop{k}.mcap"
+        proc = subprocess.Popen([*command, "record", "-q", "-o", str(out), *LONG],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(delay)
+        proc.send_signal(sig)
+        stdout, stderr = proc.communicate(timeout=60)
+        if sig == signal.SIGINT:
+            assert proc.returncode == 130, (delay, stdout, stderr)
+            assert "interrupted" in stdout + stderr and "Traceback" not in stderr, (delay, stderr)
+        if out.exists():
+            rec = open_recording(out)  # raises on an unreadable file
+            assert rec.outcome in ("interrupted", "incomplete"), (delay, rec.outcome)
+            assert swarmlog("info", str(out)).returncode == 0
 
 
 @pytest.mark.parametrize("kind", ["missing", "empty", "text", "truncated_header", "ros2", "dir"])

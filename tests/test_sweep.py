@@ -108,6 +108,7 @@ def test_report_has_every_figure_and_equals_compare(smoke_runs, tmp_path):
     drawn = sorted(p.name for p in (tmp_path / "rep").glob("fig_*.svg"))
     assert drawn == ["fig_4_11_time_per_task_vs_strategy.svg", "fig_4_7_distance_vs_strategy.svg"]
     assert "Thesis figure 4.7: distance per robot against strategy; held: energy emin, timeout tmin, robots 10" in md
+    assert "Thesis figure" not in (tmp_path / "rep/fig_4_7_distance_vs_strategy.svg").read_text()  # captions are text
     # the page is self-contained: every figure inline as SVG, every table, no links out
     assert page.count("<svg") == len(drawn) + md.count("relay_funnel.png")
     assert page.count("<table>") == md.count("\n|---")
@@ -123,16 +124,18 @@ def test_report_has_every_figure_and_equals_compare(smoke_runs, tmp_path):
     summary, tests = compare(sub, ["task.strategy"])
     dist = summary.filter(pl.col("metric") == "distance")
     for row in dist.iter_rows(named=True):
-        assert f"| distance | {row['group']} | {row['n']} | {row['median']:.4g} | {row['iqr']:.4g} |" in md
-        assert f"<td>distance</td><td>{row['group']}</td><td>{row['n']}</td><td>{row['median']:.4g}</td>" in page
+        name = "distance travelled (m)"
+        assert f"| {name} | {row['group']} | {row['n']} | {row['median']:.4g} | {row['iqr']:.4g} |" in md
+        assert f"<td>{name}</td><td>{row['group']}</td><td>{row['n']}</td><td>{row['median']:.4g}</td>" in page
     t = tests.filter(pl.col("metric") == "distance").row(0, named=True)
-    assert f"p = {t['p_value']:.3g}" in md and f"[{t['ci_low']:.3g}, {t['ci_high']:.3g}]" in md
+    assert f"p = {t['p_value']:.3g}" in md and f"shift {t['shift']:+.3g}" in md
     assert NAMES["S"] == "strategy"
     # the relay funnel against the two parameters the smoke grid varies, from the same runs
     assert (tmp_path / "rep/funnel_vs_strategy/relay_funnel.png").stat().st_size > 1000
     assert "funnel_vs_robots/relay_funnel.png" in md and "funnel_vs_timeout" not in md
     from swarmlog.metrics.funnel_plot import funnel_table
-    table = funnel_table(m.runs, m.runs["cfg:task.strategy"])
+    runs = m.runs.with_columns(pl.col("cfg:task.strategy").alias("group"))
+    table = funnel_table(runs, ["0", "1"])
     assert table["requests"].sum() == m.runs["requests_sent"].sum() > 0
     assert all(0 <= v <= 1 for v in table["handed off"].to_list())
 
@@ -187,11 +190,11 @@ def test_report_compares_each_future_work_experiment_it_finds(future_runs, smoke
     assert set(exp.runs["cfg:robots.count"]) == {"20"}  # not the smoke grid's
     summary, tests = compare(exp, ["recovery.enabled"], metrics=("units_recovered",), scopes=("run",))
     for row in summary.iter_rows(named=True):
-        assert (f"| units_recovered | run | {row['group']} | {row['n']} | {row['median']:.4g} |"
+        assert (f"| units recovered | run | {row['group']} | {row['n']} | {row['median']:.4g} |"
                 in md)
-        assert f"<td>units_recovered</td><td>run</td><td>{row['group']}</td>" in page
+        assert f"<td>units recovered</td><td>run</td><td>{row['group']}</td>" in page
     t = tests.row(0, named=True)
-    assert f"units_recovered (run): {t['test']} over 6 runs, p = {t['p_value']:.3g}" in md
+    assert f"units recovered: {t['test']} over 6 runs, p = {t['p_value']:.3g}" in md
     lost = exp.runs.filter(pl.col("cfg:recovery.enabled") == "True")
     assert lost["units_recovered"].to_list() == lost["units_lost"].to_list()
     assert page.count("<svg") == md.count(".png)")
