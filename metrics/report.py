@@ -8,7 +8,7 @@ from pathlib import Path
 
 import polars as pl
 
-from swarmlog import SwarmlogError
+from swarmlog import SwarmlogError, cannot_write
 from swarmlog.metrics import figures
 from swarmlog.metrics.api import Measured, expand_paths, measure
 from swarmlog.metrics.compare import compare, describe_test, level_key, levels, with_groups
@@ -239,6 +239,9 @@ def report(items, out: str | Path, jobs: int = 2, progress=None) -> Path:
     paths = _inputs(items)
     if out.exists() and not out.is_dir():
         raise SwarmlogError(f"{out}: exists and is not a folder")
+    why = cannot_write(out)
+    if why:
+        raise SwarmlogError(f"{out}: cannot write the report there ({why})")
     m = measure(paths, jobs=jobs, progress=progress)
     out.mkdir(parents=True, exist_ok=True)
     versions = ", ".join(sorted(set(m.runs["swarmlog_version"].to_list())))

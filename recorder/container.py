@@ -125,6 +125,7 @@ class McapWriter:
         self._pos = self._n = 0
         self._out.write(MAGIC)
         self._record(Header(profile, library))
+        self.safe_end = 0  # file offset after the last chunk (and its indexes) fully written
 
     def _record(self, rec) -> int:
         """Write one record to the stream; returns its offset."""
@@ -192,7 +193,7 @@ class McapWriter:
         data = self._buf[:self._pos].tobytes()
         times = idx[:, 1]
         t0, t1 = int(times.min()), int(times.max())
-        self._counts += np.bincount(idx[:, 0], minlength=len(self._counts))
+        counts = np.bincount(idx[:, 0], minlength=len(self._counts))
         compressed = self._cctx.compress(data)
         chunk = Chunk(compression="zstd", data=compressed, message_start_time=t0,
                       message_end_time=t1, uncompressed_crc=crc32(data),
@@ -209,18 +210,33 @@ class McapWriter:
             entries = INDEX_ENTRY * len(rows)  # after channel id (2) and array length (4)
             self._out.write(struct.pack("<BQHI", OP_MESSAGE_INDEX, 6 + entries, int(ch), entries))
             self._out.write(rows.astype("<u8").tobytes())
-        self._chunk_indexes.append(ChunkIndex(
+        entry = ChunkIndex(
             message_start_time=t0, message_end_time=t1, chunk_start_offset=start,
             chunk_length=length, message_index_offsets=index_offsets,
             message_index_length=self._out.tell() - index_start, compression="zstd",
-            compressed_size=len(compressed), uncompressed_size=len(data)))
-        self._pos = self._n = 0
+            compressed_size=len(compressed), uncompressed_size=len(data))
         self._out.flush()  # a finished chunk reaches the OS at once: a SIGKILL keeps it
+        # only a chunk the OS has taken counts (a full disk fails the flush before this line)
+        self._chunk_indexes.append(entry)
+        self._counts += counts
+        self._pos = self._n = 0
+        self.safe_end = self._out.tell()
 
     def flush(self) -> None:
         """End the chunk in progress (if any) and hand everything to the OS."""
         self._finish_chunk()
         self._out.flush()
+        self.safe_end = self._out.tell()
+
+    def written(self, channel: int) -> int:
+        """Messages of a channel in the chunks written so far (not the one in progress)."""
+        return int(self._counts[channel])
+
+    def resume_at_safe_end(self, stream: BinaryIO) -> None:
+        """Go on in `stream`, positioned at `safe_end` (the file cut back there): the chunk in
+        progress and whatever of a failed write reached the file are dropped."""
+        self._out = stream
+        self._pos = self._n = 0
 
     def finish(self) -> None:
         self._finish_chunk()

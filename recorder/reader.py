@@ -22,6 +22,7 @@ from swarmlog.recorder import codec, stream, walk, wire
 from swarmlog.recorder.schema import (
     CLASSES,
     CONFIG,
+    DISK_FULL,
     EVENTS,
     FSM,
     MESSAGES,
@@ -37,8 +38,10 @@ from swarmlog.recorder.schema import (
 
 MAX_CHANNELS = 10_000
 MAX_SCHEMA_BYTES = 16 * 1024 * 1024
-MAX_CHUNK_BYTES = 512 * 1024 * 1024  # uncompressed; swarmlog writes 256 KiB chunks
+MAX_CHUNK_BYTES = 64 * 1024 * 1024  # uncompressed; swarmlog writes 256 KiB chunks
 MAX_CHUNK_RATIO = 2000  # zstd cannot expand a chunk more than this; a bigger claim is a lie
+IN_MEMORY_BYTES = 512 * 1024 * 1024  # chunks claiming more in all: read a chunk at a time
+TICK_CHANNELS = (FSM.topic, MESSAGES.topic, EVENTS.topic)  # at most one message a tick each
 
 
 class RecordingError(SwarmlogError):
@@ -326,8 +329,13 @@ def open_recording(path: str | Path, lazy: bool | None = None) -> Recording:
 def _check_chunk(chunk) -> None:
     """Refuse a chunk that claims an absurd size before anything is allocated for it."""
     claim = chunk.uncompressed_size
-    if claim > MAX_CHUNK_BYTES or claim > MAX_CHUNK_RATIO * max(len(chunk.data), 1):
-        raise walk.Refused(f"a chunk claims {claim:,} bytes from {len(chunk.data):,}: refused")
+    if claim > MAX_CHUNK_BYTES:
+        raise walk.Refused(f"a chunk claims {claim:,} bytes uncompressed, over the limit of "
+                           f"{MAX_CHUNK_BYTES >> 20} MiB a chunk (swarmlog writes 256 KiB chunks): "
+                           "refused")
+    if claim > MAX_CHUNK_RATIO * max(len(chunk.data), 1):
+        raise walk.Refused(f"a chunk claims {claim:,} bytes from {len(chunk.data):,}, more than "
+                           f"zstd's {MAX_CHUNK_RATIO}:1: refused")
 
 
 def _check_header(header) -> None:
@@ -376,8 +384,18 @@ def _recording(path: Path, size: int, found: walk.Scan, info: dict[str, ChannelI
     if version > SCHEMA_VERSION:
         raise _fail(path, f"written with schema version {version}; this swarmlog reads up to "
                           f"{SCHEMA_VERSION}: upgrade swarmlog")
-    if complete and META_END not in metadata:
+    ticks = info[ROBOTS.topic].count if ROBOTS.topic in info else 0
+    for topic in TICK_CHANNELS:
+        if topic in info and info[topic].count > ticks + 1:
+            raise _fail(path, f"{topic} holds {info[topic].count:,} messages for {ticks:,} ticks "
+                              "(a swarmlog recording has at most one a tick): refused")
+    end = metadata.get(META_END, {}).get("outcome")
+    if complete and end is None:
         complete, problem = False, "the run never finished (no end record)"
+    elif end == DISK_FULL:
+        complete = False
+        kept = int(metadata[META_END].get("end_tick", -1)) + 1
+        problem = f"the disk filled up while recording: it holds the first {kept:,} ticks"
     if not complete and not problem:
         problem = "no footer: the file was not closed"
     return Recording(path=path, size=size, header_library=found.header.library,
@@ -388,7 +406,11 @@ def _recording(path: Path, size: int, found: walk.Scan, info: dict[str, ChannelI
 def _scan(path: Path, data: bytes) -> Recording:
     try:
         robots = wire.RobotRows(codec.decode_robot_states_lib)
-        found = walk.scan(data, _check_chunk, {ROBOTS.topic: robots}, _check_header)
+        found = walk.scan(data, _check_chunk, {ROBOTS.topic: robots}, _check_header,
+                          max_total=IN_MEMORY_BYTES)
+    except walk.TooLarge:  # its chunks would decode to too much at once: a chunk at a time
+        del data
+        return _open_lazy(path, path.stat().st_size)
     except (walk.McapDamage, walk.Refused) as e:
         raise _fail(path, str(e)) from None
     _check_definitions(path, found)
@@ -407,25 +429,26 @@ def _scan(path: Path, data: bytes) -> Recording:
 
 
 def _open_lazy(path: Path, size: int) -> Recording:
-    """Index the file and read only the chunks that hold its config and world."""
+    """Index the file, then count what its chunks hold in one pass that keeps one chunk at a
+    time (and the config and world): the counts are the chunks' own, as the in-memory walk's
+    are, whatever the message indexes say."""
     with open(path, "rb") as f:
         try:
             index = stream.index_file(f, size, check_header=_check_header, check_chunk=_check_chunk)
+            found = index.scan
+            _check_definitions(path, found)
+            first: dict[str, list[bytes]] = {}
+            for buf, groups, problem in stream.iter_chunks(f, index):
+                index.count(groups)
+                for ch, rows in groups.items():
+                    c = found.channels.get(ch)
+                    if c is not None and c.topic in (CONFIG.topic, WORLD.topic) and c.topic not in first:
+                        s, n, _ = rows[0].tolist()
+                        first[c.topic] = [buf[s:s + n].tobytes()]
+                if problem:
+                    found.problem, found.footer = f"damaged ({problem}): read up to the damage", False
         except (walk.McapDamage, walk.Refused) as e:
             raise _fail(path, str(e)) from None
-        found = index.scan
-        _check_definitions(path, found)
-        first: dict[str, list[bytes]] = {}
-        for buf, groups, problem in stream.iter_chunks(f, index):
-            for ch, rows in groups.items():
-                c = found.channels.get(ch)
-                if c is not None and c.topic in (CONFIG.topic, WORLD.topic):
-                    first.setdefault(c.topic, []).extend(
-                        buf[s:s + n].tobytes() for s, n, _ in rows.tolist())
-            if len(first) == 2 or problem:
-                found.problem = found.problem or (f"damaged ({problem}): read up to the damage"
-                                                  if problem else "")
-                break
     info = _channel_infos(found, lambda cid: tuple(index.counts.get(cid, (0, None, None))))
     return _recording(path, size, found, info, first.get(CONFIG.topic, []),
                       first.get(WORLD.topic, []), _lazy=index)

@@ -172,3 +172,4 @@ CHANNELS = (CONFIG, WORLD, ROBOTS, FSM, MESSAGES, EVENTS)
 
 META_RUN = "swarmlog"  # metadata record written at the start: config, seed, versions
 META_END = "swarmlog.end"  # metadata record written when the run is finished: outcome
+DISK_FULL = "disk_full"  # the end record's outcome of a recording its disk filled up under

@@ -2,11 +2,11 @@
 
 `index_file` walks the top-level records without loading chunk data (it reads each record's
 length and seeks past it): header, schemas, channels, metadata and footer are parsed as the
-in-memory walk parses them (recorder/walk.py), chunks are noted by where their data lies, and
-the message indexes after each chunk give every channel's message count and time span without
-decompressing anything. `iter_chunks` then reads, checks and splits the chunks one by one, so a
-pass over a file holds one chunk (256 KiB uncompressed, as swarmlog writes them) and what the
-caller keeps of it.
+in-memory walk parses them (recorder/walk.py) and chunks are noted by where their data lies.
+Message indexes are not read: what a file holds is counted from its chunks themselves
+(`iter_chunks`), as the in-memory walk does, so an index that lies changes nothing.
+`iter_chunks` reads, checks and splits the chunks one by one, so a pass over a file holds one
+chunk (256 KiB uncompressed, as swarmlog writes them) and what the caller keeps of it.
 """
 
 from __future__ import annotations
@@ -56,23 +56,20 @@ class Index:
     chunks: list[ChunkRef] = field(default_factory=list)
     counts: dict[int, list[int]] = field(default_factory=dict)  # channel: count, first, last ns
 
+    def count(self, groups: dict[int, np.ndarray]) -> None:
+        """Add one opened chunk's messages (rows of start, length, log time by channel)."""
+        for ch, rows in groups.items():
+            t = rows[:, 2]
+            c = self.counts.setdefault(ch, [0, int(t.min()), int(t.max())])
+            c[0] += len(t)
+            c[1], c[2] = min(c[1], int(t.min())), max(c[2], int(t.max()))
+
 
 def _read(f: BinaryIO, n: int) -> bytes:
     b = f.read(n)
     if len(b) != n:
         raise EOFError("inside a record (killed while recording?)")
     return b
-
-
-def _count(index: Index, content: bytes) -> None:
-    """A message index record: channel id, then (log time, offset) pairs."""
-    (ch,) = struct.unpack_from("<H", content)
-    (n,) = struct.unpack_from("<I", content, 2)
-    times = np.frombuffer(content, "<u8", count=n // 8, offset=6).reshape(-1, 2)[:, 0] if n else []
-    if len(times):
-        c = index.counts.setdefault(ch, [0, int(times.min()), int(times.max())])
-        c[0] += len(times)
-        c[1], c[2] = min(c[1], int(times.min())), max(c[2], int(times.max()))
 
 
 def _chunk_ref(f: BinaryIO, start: int, length: int) -> ChunkRef:
@@ -125,10 +122,8 @@ def _walk(f: BinaryIO, size: int, index: Index, check_header, check_chunk) -> No
             if length > SMALL_RECORD:
                 raise McapDamage(f"a record of {length:,} bytes outside any chunk")
             content = memoryview(_read(f, length))
-            if file_record(out, op, content, check_header):
-                pass
-            elif op == Opcode.MESSAGE_INDEX:
-                _count(index, bytes(content))
+            if file_record(out, op, content, check_header) or op == Opcode.MESSAGE_INDEX:
+                pass  # (message indexes: the chunks are counted instead)
             elif op == Opcode.MESSAGE:  # a message outside any chunk: a chunk of its own
                 index.chunks.append(ChunkRef(-pos, RECORD_PREFIX + length, "", RECORD_PREFIX + length,
                                              0, 0, 0))

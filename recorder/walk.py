@@ -31,6 +31,9 @@ from swarmlog.recorder.container import (
     crc32,
 )
 
+MAX_CHUNK_RECORDS = 200_000  # a swarmlog chunk (256 KiB) holds at most ~8,500 records
+OVER_BUDGET = -(1 << 62)  # what _split_chunk returns when a chunk holds more records than that
+
 
 # -- kernels: a chunk's records ---------------------------------------------------------------
 @njit(cache=True, inline="always")
@@ -45,10 +48,12 @@ def _u64_at(buf, pos):
 def _split_chunk(buf, out):
     """Walk the records of an uncompressed chunk. Rows of `out`: opcode, start of the
     record's content, its length; for messages also channel and log time, and the content
-    start moved past the message header. Returns the row count, or -1 - rows if a record
-    overruns the chunk."""
+    start moved past the message header. Returns the row count, -1 - rows if a record
+    overruns the chunk, or OVER_BUDGET if the chunk holds more records than `out` has rows."""
     i, k, end = 0, 0, buf.size
     while i < end:
+        if k >= out.shape[0]:
+            return OVER_BUDGET
         if i + RECORD_PREFIX > end:
             return -1 - k
         length = _u64_at(buf, i + 1)
@@ -107,7 +112,12 @@ class McapDamage(Exception):
 
 
 class Refused(Exception):
-    """Raised by a scan's `check_chunk` to refuse the whole file."""
+    """Raised by a scan's `check_chunk` (or a chunk over the records budget) to refuse the
+    whole file."""
+
+
+class TooLarge(Exception):  # noqa: N818 - a signal to the caller, not an error
+    """The chunks of a file held in memory would decode to more than the caller's budget."""
 
 
 @njit(cache=True, nogil=True)
@@ -205,7 +215,8 @@ class _Opener:
     def __init__(self, chunks: list[Chunk]):
         size = max((c.uncompressed_size for c in chunks), default=0)
         self.buf = np.empty(size, np.uint8)
-        self.rows = np.empty((size // RECORD_PREFIX + 1, 5), np.int64)
+        # rows for every record a chunk of that size could hold, up to the records budget
+        self.rows = np.empty((min(size // RECORD_PREFIX + 1, MAX_CHUNK_RECORDS + 1), 5), np.int64)
         self.zstd = zstandard.ZstdDecompressor()
 
     def _decompress(self, chunk: Chunk) -> np.ndarray:
@@ -249,6 +260,9 @@ class _Opener:
         except Exception as e:  # noqa: BLE001 - zstd / lz4 errors on damaged data
             return self.buf[:0], self.rows[:0], f"{type(e).__name__}: {e}"
         k = _split_chunk(buf, self.rows)
+        if k == OVER_BUDGET:
+            raise Refused(f"a chunk holds more than {MAX_CHUNK_RECORDS:,} records (swarmlog "
+                          "writes a few thousand a chunk): refused")
         if k < 0:
             return buf, self.rows[:-1 - k], "a record inside a chunk overruns it"
         return buf, self.rows[:k], ""
@@ -271,14 +285,16 @@ def _chunk(content: memoryview) -> Chunk:
                  message_end_time=t1, uncompressed_crc=crc, uncompressed_size=size)
 
 
-def scan(data: bytes, check_chunk=None, bulk: dict | None = None, check_header=None) -> Scan:
+def scan(data: bytes, check_chunk=None, bulk: dict | None = None, check_header=None,
+         max_total: int | None = None) -> Scan:
     """Read every record of an MCAP file held in memory, in order, until the footer or the
     first damage. `check_header(header)` and `check_chunk(chunk)` may raise Refused: the
     header is checked as soon as it is read, a chunk before it is decompressed. `bulk` maps
     topics to decoders (`reserve(total_bytes, record_overhead)`, `add(chunk, rows)`) that take
     that channel's messages chunk by chunk while the chunk is in cache; other channels'
     payloads are kept in `Scan.messages`. Raises McapDamage only for the magic; later damage
-    is reported in `Scan.problem`."""
+    is reported in `Scan.problem`; TooLarge before any chunk is opened if the chunks claim more
+    than `max_total` bytes in all (the caller reads such a file a chunk at a time)."""
     if data[:len(MAGIC)] != MAGIC:
         raise McapDamage("not an MCAP file (bad magic bytes)")
     out = Scan()
@@ -293,9 +309,12 @@ def scan(data: bytes, check_chunk=None, bulk: dict | None = None, check_header=N
         out.problem = f"damaged ({e}): read up to the damage"
     except Exception as e:  # noqa: BLE001 - a damaged record must never become a traceback
         out.problem = f"damaged ({type(e).__name__}: {e}): read up to the damage"
+    total = sum(c.uncompressed_size for c in chunks)
+    if max_total is not None and total > max_total:
+        raise TooLarge(total)
     bulk = bulk or {}
     for decoder in bulk.values():
-        decoder.reserve(sum(c.uncompressed_size for c in chunks), MESSAGE_HEADER)
+        decoder.reserve(total, MESSAGE_HEADER)
     for buf, rows, problem in map(_Opener(chunks).open, chunks):
         try:
             _take(buf, rows, out, bulk)

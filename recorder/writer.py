@@ -2,18 +2,20 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 from pathlib import Path
 
 import numpy as np
 
-from swarmlog import __version__
+from swarmlog import SwarmlogError, __version__, describe_os_error
 from swarmlog.recorder import codec
 from swarmlog.recorder.container import McapWriter
 from swarmlog.recorder.schema import (
     CHANNELS,
     CONFIG,
+    DISK_FULL,
     EVENTS,
     FSM,
     MESSAGES,
@@ -110,9 +112,11 @@ class RecordingWriter:
         try:
             self._preamble(cfg, world, chunk_size)
             os.replace(starting, self.path)
-        except BaseException:
-            self._file.close()
+        except BaseException as e:
+            _close_quietly(self._file)
             starting.unlink(missing_ok=True)
+            if isinstance(e, OSError):
+                raise WriteError(f"{describe_os_error(e, self.path)}: nothing recorded") from e
             raise
         self._tick_channels = np.array([self._ids[c.topic] for c in (ROBOTS, FSM, MESSAGES, EVENTS)],
                                        np.int64)
@@ -155,8 +159,11 @@ class RecordingWriter:
             msgs = enc[MESSAGES.topic] = codec.encode_messages(out)
         if out.events:
             events = enc[EVENTS.topic] = codec.encode_events(out)
-        self._w.add_tick(self._tick_channels, out.tick * self.dt_ns, out.tick, out.x, out.y,
-                         out.theta, out.battery, out.buffer, out.state, fsm, msgs, events)
+        try:
+            self._w.add_tick(self._tick_channels, out.tick * self.dt_ns, out.tick, out.x, out.y,
+                             out.theta, out.battery, out.buffer, out.state, fsm, msgs, events)
+        except OSError as e:
+            self._salvage(e)
         self.last_tick = out.tick
         self.last_encoded = enc
         return enc
@@ -167,21 +174,64 @@ class RecordingWriter:
         """Close the file with its summary. `interrupted` runs also get their run_end event."""
         if self.finished:
             return
-        if outcome == "interrupted":
-            end = Event("run_end", -1, (("outcome", outcome), ("tick", end_tick),
-                                        ("time", end_tick * self.cfg.run.dt)))
-            self._put(EVENTS.topic, end_tick, codec.encode_event_list(end_tick, [end]))
+        try:
+            if outcome == "interrupted":
+                end = Event("run_end", -1, (("outcome", outcome), ("tick", end_tick),
+                                            ("time", end_tick * self.cfg.run.dt)))
+                self._put(EVENTS.topic, end_tick, codec.encode_event_list(end_tick, [end]))
+            self._end(outcome, end_tick)
+        except OSError as e:
+            self._salvage(e)
+
+    close = finish
+
+    def _end(self, outcome: str, end_tick: int) -> None:
         self._w.add_metadata(META_END, {"outcome": outcome, "end_tick": str(end_tick),
                                         "duration_s": repr(end_tick * self.cfg.run.dt)})
         self._w.finish()
         self._file.close()
         self.finished = True
 
-    close = finish
+    def _salvage(self, err: OSError) -> None:
+        """A write failed (a full disk, a quota, the device gone): cut the file back to its
+        last whole chunk and, if there is room for it, end it there with an end record that
+        says so (`swarmlog info`: INCOMPLETE, the disk filled up); else the cut file reads as
+        killed while recording. Raises WriteError, one line naming the file and the cause."""
+        _close_quietly(self._file)  # its buffer holds what did not fit: never let it land
+        safe, ticks = self._w.safe_end, self._w.written(self._ids[ROBOTS.topic])
+        os.truncate(self.path, safe)
+        ended = False
+        try:
+            self._file = open(self.path, "r+b")  # noqa: SIM115
+            self._file.seek(safe)
+            self._w.resume_at_safe_end(self._file)
+            self._end(DISK_FULL if err.errno in (errno.ENOSPC, errno.EDQUOT) else "write_failed",
+                      max(ticks - 1, 0))
+            ended = True
+        except OSError:
+            _close_quietly(self._file)
+            os.truncate(self.path, safe)
+        self.finished = True
+        kept = f"readable, its first {ticks:,} ticks ({ticks * self.cfg.run.dt:.1f} s)" + (
+            "" if ended else "; no room left for its end record")
+        raise WriteError(f"{describe_os_error(err, self.path)} while recording: the file is {kept}")
 
     def __enter__(self) -> RecordingWriter:
         return self
 
     def __exit__(self, *exc) -> None:
         if not self.finished:
-            self._file.close()  # leave what was written: readable up to its last chunk
+            _close_quietly(self._file)  # leave what was written: readable up to its last chunk
+
+
+class WriteError(SwarmlogError):
+    """The recording could not be written on (disk full, read-only, gone)."""
+
+
+def _close_quietly(f) -> None:
+    """Close a file whose last write may have failed: a second failure (its buffer flushed
+    again into a full disk) must not hide the first."""
+    try:
+        f.close()
+    except OSError:
+        pass

@@ -28,8 +28,15 @@ def open_stream(recording_id: str, bp: rrb.Blueprint, save: str | Path | None = 
     elif connect is not None:
         stream.connect_grpc(connect, default_blueprint=bp)
     elif serve:
-        url = stream.serve_grpc(default_blueprint=bp)
-        rr.serve_web_viewer(connect_to=url, open_browser=False)
+        try:
+            url = stream.serve_grpc(default_blueprint=bp)
+            rr.serve_web_viewer(connect_to=url, open_browser=False)
+        except RuntimeError as e:  # a port in use: another viewer or replay serving
+            why = str(e).splitlines()[0]
+            if "in use" in why:
+                port = why.rsplit(":", 1)[-1].rstrip(")")
+                why = f"port {port} is in use (another viewer or replay serving?)"
+            raise SwarmlogError(f"--serve: {why}") from None
         if on_serving:
             on_serving(url)
     else:

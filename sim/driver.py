@@ -16,6 +16,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Protocol
 
+from swarmlog.interrupts import INTERRUPTED
 from swarmlog.sim.engine import Simulation
 from swarmlog.sim.types import TickOutput
 
@@ -66,8 +67,11 @@ class Progress:
 @contextmanager
 def sigint_sets(stop: threading.Event):
     """While inside, Ctrl-C (SIGINT) sets `stop` instead of raising KeyboardInterrupt (in the
-    main thread; elsewhere signals cannot be caught and nothing changes)."""
+    main thread; elsewhere signals cannot be caught and nothing changes). A Ctrl-C the command
+    got before (swarmlog/interrupts.py), that a library swallowed, sets it at once."""
     previous = None
+    if INTERRUPTED.is_set():
+        stop.set()
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGINT, lambda *_: stop.set())
     try:

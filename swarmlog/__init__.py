@@ -29,16 +29,42 @@ _CAUSES = {
 }
 
 
+def os_cause(e: OSError) -> str:
+    """The cause of an operating-system error in words (`disk full (no space left on device)`)."""
+    return _CAUSES.get(e.errno, e.strerror or str(e))
+
+
 def describe_os_error(e: OSError, path: object = None) -> str:
-    """An operating-system error as one line: the path it is about and the cause in words."""
-    where = e.filename if e.filename is not None else path
-    cause = _CAUSES.get(e.errno, e.strerror or str(e))
-    return f"{where}: {cause}" if where is not None else cause
+    """An operating-system error as one line: the path it is about (`path`, else the error's
+    own) and the cause in words."""
+    where = path if path is not None else e.filename
+    return f"{where}: {os_cause(e)}" if where is not None else os_cause(e)
+
+
+def cannot_write(folder) -> str | None:
+    """Why nothing can be created in `folder` (the nearest existing one above it if it does
+    not exist yet), or None if something can: checked before the work, not after it."""
+    import os
+    from pathlib import Path
+    p = Path(folder)
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    if not p.is_dir():
+        return f"{p} is not a folder"
+    if os.access(p, os.W_OK | os.X_OK):
+        return None
+    try:
+        ro = bool(os.statvfs(p).f_flag & os.ST_RDONLY)
+    except OSError:
+        ro = False
+    return f"{p}: {_CAUSES[errno.EROFS] if ro else _CAUSES[errno.EACCES]}"
 
 
 def main() -> None:
     """The `swarmlog` console script. Ctrl-C while the command is still loading (importing its
     libraries) ends it as quietly as Ctrl-C later does: one line, exit 130."""
+    from swarmlog.interrupts import install
+    install()
     try:
         from swarmlog.cli import run
     except KeyboardInterrupt:

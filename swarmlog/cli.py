@@ -7,6 +7,7 @@ wrong flag or value, typer's own message), 130 interrupted (Ctrl-C; what was don
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 import traceback
@@ -17,7 +18,14 @@ from typing import Annotated
 
 import typer
 
-from swarmlog import EXIT_ERROR, EXIT_INTERRUPTED, SwarmlogError, __version__, describe_os_error
+from swarmlog import (
+    EXIT_ERROR,
+    EXIT_INTERRUPTED,
+    SwarmlogError,
+    __version__,
+    cannot_write,
+    describe_os_error,
+)
 from swarmlog._help import install as _install_help
 
 _install_help()
@@ -56,6 +64,12 @@ def _errors(interrupted: str = "interrupted"):
         _interrupted(interrupted)
 
 
+def _quiet_rerun() -> None:
+    """Rerun's own log lines (its file writer's errors, say) stay off the terminal unless asked
+    for with RUST_LOG: swarmlog says what went wrong in its one line."""
+    os.environ.setdefault("RUST_LOG", "off")
+
+
 def _version(value: bool) -> None:
     if value:
         typer.echo(f"swarmlog {__version__}")
@@ -79,6 +93,9 @@ def _writable_file(path: Path, what: str, suffixes: tuple[str, ...] | None = Non
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise SwarmlogError(f"{what} {path}: no such directory {parent}")
+    why = cannot_write(parent)
+    if why:
+        raise SwarmlogError(f"{what} {path}: cannot write it ({why})")
 
 
 @app.command()
@@ -112,6 +129,7 @@ def record(
             raise SwarmlogError("--connect and --serve go with --live")
         attach = []
         if live:
+            _quiet_rerun()
             from swarmlog.replay.live import LiveObserver, live_stream
             stream = live_stream(f"{config_hash(cfg)}-s{cfg.run.seed}", serve=serve, connect=connect,
                                  side=float(cfg.arena.side),
@@ -202,13 +220,21 @@ def _progress(label: str, sim_time: float | None = None, quiet: bool = False):
 
 
 def _write_frame(df, path: Path) -> None:
+    """The table, written beside its name and renamed: a failure (a full disk) leaves no
+    half-written file under the name."""
     ext = path.suffix.lower()
-    if ext == ".csv":
-        df.write_csv(path)
-    elif ext == ".parquet":
-        df.write_parquet(path)
-    else:
-        df.write_json(path)
+    tmp = path.with_name(path.name + ".part")
+    try:
+        if ext == ".csv":
+            df.write_csv(tmp)
+        elif ext == ".parquet":
+            df.write_parquet(tmp)
+        else:
+            df.write_json(tmp)
+        tmp.replace(path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise SwarmlogError(describe_os_error(e, path)) from None
 
 
 class Per(StrEnum):
@@ -283,6 +309,7 @@ def replay(
 ) -> None:
     """Replay a recording into the Rerun viewer (spawned, served or connected) or an .rrd file."""
     with _errors():
+        _quiet_rerun()
         from swarmlog.replay import replay as do_replay
         from swarmlog.replay.entities import Playback, ReplayOptions
         if sum(x is not None and x is not False for x in (save, connect, serve or None)) > 1:
@@ -358,6 +385,8 @@ def report(
 
 def run() -> None:
     """Console entry point: an unexpected failure is still one line (the traceback with --debug)."""
+    from swarmlog.interrupts import install
+    install()
     try:
         app()
     except SystemExit as e:

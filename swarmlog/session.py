@@ -11,7 +11,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from swarmlog import SwarmlogError
+from swarmlog import SwarmlogError, cannot_write
 from swarmlog.recorder.writer import RecordingWriter
 from swarmlog.sim.config import Config
 from swarmlog.sim.driver import Observer, Pacer, Progress, drive, sigint_sets
@@ -52,6 +52,9 @@ def record(cfg: Config, path: str | Path, force: bool = False,
         raise SwarmlogError(f"{path} exists: pass --force to overwrite it")
     if not path.parent.is_dir():
         raise SwarmlogError(f"{path.parent}: no such directory")
+    why = cannot_write(path.parent)
+    if why:
+        raise SwarmlogError(f"{path}: cannot record there ({why})")
     t0 = time.perf_counter()
     with sigint_sets(threading.Event()) as stop:
         sim = Simulation(cfg)

@@ -79,3 +79,48 @@ def check_invariants(sim, outs):
             assert set(lost) <= set(deposited), "a lost unit was never recovered"
         alive = sim.state != State.DEAD
         assert np.all(sim.state[alive] == State.TERMINATE)
+
+
+def bomb(good, out, size: int, kind: str = "user"):
+    """A decompression bomb inside the reader's old limits: a good recording's first chunk (its
+    config and world), then one zstd chunk that really inflates to `size` bytes: a random record
+    first (so the compression ratio stays under 2000:1), then empty records up to `size`:
+    9-byte records of a user opcode (`kind="user"`), or empty /events messages (`"events"`);
+    `"many_events"`: 40 such chunks of `size` each, every one under the records budget."""
+    import struct
+
+    import zstandard
+    from mcap.reader import make_reader
+    data = open(good, "rb").read()
+    with open(good, "rb") as f:
+        summary = make_reader(f).get_summary()
+    first = summary.chunk_indexes[0]
+    head = data[:first.chunk_start_offset + first.chunk_length]
+    events = next(c.id for c in summary.channels.values() if c.topic == "/events")
+    rng = np.random.default_rng(0)
+    noise = rng.integers(0, 256, size // 1500, dtype=np.uint8).tobytes()
+    body = bytearray(struct.pack("<BQ", 0x81, len(noise)) + noise)
+    if kind == "user":
+        rec = struct.pack("<BQ", 0x80, 0)
+    elif kind == "many_events":  # ~190,000 a chunk: under the 200,000 budget
+        rec = struct.pack("<BQHIQQ", 0x05, 22, events, 0, 0, 0)
+    else:  # a message on /events with no data: channel, sequence, log and publish time
+        rec = struct.pack("<BQHIQQ", 0x05, 22, events, 0, 0, 0)
+    body += rec * ((size - len(body)) // len(rec))
+    raw = bytes(body)
+    comp = zstandard.ZstdCompressor(level=19).compress(raw)
+    chunk = struct.pack("<QQQI", 0, 0, len(raw), 0) + struct.pack("<I", 4) + b"zstd" \
+        + struct.pack("<Q", len(comp)) + comp
+    record = struct.pack("<BQ", 0x06, len(chunk)) + chunk
+    out.write_bytes(head + record * (40 if kind == "many_events" else 1))
+    return out
+
+
+def _default_sigint() -> None:
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+# Popen keywords for a child that a test will Ctrl-C: SIGINT back to its default, as in a
+# terminal (a test run started in the background inherits it ignored, and so would the child)
+INTERRUPTIBLE = {"preexec_fn": _default_sigint}

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zstandard
-from helpers import ros2_file
+from helpers import INTERRUPTIBLE, ros2_file
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message, MessageIndex
 from mcap.stream_reader import StreamReader
@@ -312,7 +312,8 @@ def _wait_for_ticks(out: Path, proc, timeout: float = 60) -> None:
 def test_sigint_finishes_the_file_as_interrupted(tmp_path):
     out = tmp_path / "int.mcap"
     proc = subprocess.Popen([sys.executable, "-m", "swarmlog.cli", "record", "-q", "-o", str(out),
-                             *LONG], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             *LONG], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            **INTERRUPTIBLE)
     _wait_for_ticks(out, proc)
     assert proc.poll() is None
     proc.send_signal(signal.SIGINT)
@@ -333,7 +334,8 @@ def test_a_recording_stopped_at_any_moment_is_readable_or_absent(tmp_path, sig):
     for k, delay in enumerate(rng.uniform(0.05, 2.0, size=8)):
         out = tmp_path / f"stop{k}.mcap"
         proc = subprocess.Popen([*command, "record", "-q", "-o", str(out), *LONG],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                **INTERRUPTIBLE)
         time.sleep(delay)
         proc.send_signal(sig)
         stdout, stderr = proc.communicate(timeout=60)

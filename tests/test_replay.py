@@ -8,6 +8,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 import rerun.chunk as rrc
+from helpers import INTERRUPTIBLE
 
 from swarmlog.recorder.reader import open_recording
 from swarmlog.replay import replay
@@ -203,7 +204,7 @@ def test_serve_prints_the_url_and_stops_on_ctrl_c(mcap):
     import signal
     proc = subprocess.Popen([sys.executable, "-m", "swarmlog.cli", "replay", str(mcap), "--serve",
                              "--every", "20", "--no-trails"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, **INTERRUPTIBLE)
     try:
         lines = []
         for _ in range(20):

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import polars as pl
 import pytest
+from helpers import INTERRUPTIBLE
 
 from swarmlog.metrics import compare, measure
 from swarmlog.metrics.report import FIGURES, NAMES, report
@@ -64,7 +65,7 @@ def test_interrupted_sweep_resumes_with_every_run_once(tmp_path):
     out = tmp_path / "runs"
     proc = subprocess.Popen([sys.executable, "-m", "swarmlog.cli", "sweep", str(exp), "-o", str(out),
                              "-j", "2"], start_new_session=True, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, **INTERRUPTIBLE)
     deadline = time.time() + 120
     while time.time() < deadline and len(list(out.glob("*.mcap"))) < 2:
         time.sleep(0.1)

@@ -1,8 +1,10 @@
 """Take the README's replay picture: a headless Rerun viewer (no window, so none of the
-viewer's environment toasts), the replay opened, the playhead set, a screenshot saved.
+viewer's environment toasts), the replay opened, the playhead set, the top bar (where the
+viewer flags its environment: software rasterizer, Docker) and the blueprint and selection
+panels hidden, a screenshot saved.
 
-    swarmlog record thesis -o thesis-s0.mcap --force
-    swarmlog replay thesis-s0.mcap --save pic.rrd --from 150 --paused
+    swarmlog record -o thesis.mcap --force
+    swarmlog replay thesis.mcap --save pic.rrd --from 150 --paused
     WGPU_BACKEND=vulkan python docs/img/replay_picture.py pic.rrd docs/img/replay.png --at 210
 
 Needs a Vulkan adapter; without a GPU, Mesa's lavapipe (apt: mesa-vulkan-drivers) does.
@@ -30,6 +32,8 @@ def main() -> None:
     try:
         viewer.open(str(a.rrd.resolve()))
         time.sleep(a.settle)
+        for command in ("ui.toggle_top_panel", "ui.toggle_blueprint_panel", "ui.toggle_selection_panel"):
+            viewer.run_command(command)
         viewer.set_time("sim_time", duration=a.at, play_state="paused")
         time.sleep(a.settle)
         viewer.save_screenshot(str(a.png.resolve()))
