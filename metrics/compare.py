@@ -30,15 +30,20 @@ def resolve_keys(spec: str, m: Measured) -> list[str]:
     return keys
 
 
+def group_values(df: pl.DataFrame, keys: list[str]) -> list[tuple[str, ...]]:
+    """The groups of runs (tuples of the keys' values) in level order: named levels in the
+    thesis's order, numbers by value, key by key."""
+    vals = set(zip(*(df[f"cfg:{k}"].cast(pl.String).to_list() for k in keys), strict=True))
+    return sorted(vals, key=lambda t: [level_key(v) for v in t])
+
+
 def with_groups(df: pl.DataFrame, keys: list[str], column: str = "group") -> tuple[pl.DataFrame, list[str]]:
     """`df` with a column naming each row's group of runs (`strategy 0 (max energy)`,
-    `energy emin, robots 14`), and the group names in level order (named levels in the
-    thesis's order, numbers by value, key by key)."""
+    `energy emin, robots 14`), and the group names in level order (`group_values`)."""
     vals = list(zip(*(df[f"cfg:{k}"].cast(pl.String).to_list() for k in keys), strict=True))
-    order = sorted(set(vals), key=lambda t: [level_key(v) for v in t])
-    names = {t: group_name(keys, t) for t in order}
+    names = {t: group_name(keys, t) for t in group_values(df, keys)}
     return (df.with_columns(pl.Series(column, [names[t] for t in vals], dtype=pl.String)),
-            [names[t] for t in order])
+            list(names.values()))
 
 
 LEVEL_ORDER = {"emin": 0, "2emin": 1, "emax": 2, "tmin": 0, "2tmin": 1, "tmax": 2}

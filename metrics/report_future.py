@@ -13,9 +13,9 @@ import polars as pl
 
 from swarmlog.metrics import stats
 from swarmlog.metrics.api import Measured
-from swarmlog.metrics.compare import compare, describe_test, levels, with_groups
+from swarmlog.metrics.compare import compare, describe_test, group_values, levels, with_groups
 from swarmlog.metrics.figures import boxes, plt_agg, save_figure
-from swarmlog.metrics.labels import metric_name
+from swarmlog.metrics.labels import key_name, metric_name, value_name
 from swarmlog.metrics.report_doc import Block
 from swarmlog.palette import TASK_COLOURS
 
@@ -130,7 +130,9 @@ def _figure(sub: Measured, ext: Extension, keys: list[str], path: Path) -> list[
     plt = plt_agg()
     frames = {"robot": with_groups(sub.robots, keys)[0], "run": with_groups(sub.runs, keys)[0]}
     groups = with_groups(sub.runs, keys)[1]
-    ticks = [g.replace(", ", "\n") for g in groups]
+    off = _default(ext.keys[0])
+    ticks = ["off (thesis)" if t[0] == off else "\n".join(value_name(k, v) for k, v in zip(keys, t, strict=True))
+             for t in group_values(sub.runs, keys)]
     k = len(ext.metrics)
     cols = min(k, 4)
     rows = -(-k // cols)
@@ -191,7 +193,8 @@ def future_sections(m: Measured, out: Path) -> list[Block]:
             where = ", ".join(f"{k} = {v}" for k, v in held.items()) or "the thesis default otherwise"
             slug = ext.name.split(" (")[0].lower().replace(" ", "_").replace("-", "_")
             stem = out / (f"future_{slug}" + "".join(f"_{v}" for v in held.values()))
-            caption = (f"{ext.name}: one box per group of runs ({', '.join(with_groups(sub.runs, keys)[1])}); "
+            caption = (f"{ext.name}: one box per group of runs, by {' and '.join(key_name(k) for k in keys)} "
+                       f"(tick labels top to bottom; off: the thesis, {key_name(keys[0])} {_default(keys[0])}); "
                        f"{where}. {sub.runs.height} runs; robot metrics pool robots x seeds, run "
                        "metrics one value per run; whiskers 1.5 IQR, outliers not drawn.")
             files = _figure(sub, ext, keys, stem)
