@@ -18,7 +18,7 @@ import numpy as np
 
 from swarmlog.sim import Simulation, load_config
 from swarmlog.sim.config import DATA_DIR
-from swarmlog.sim.physics import Physics
+from swarmlog.sim.world.physics import Physics
 
 
 def baseline_us_per_rt(sim: Simulation, ticks: int) -> float:

@@ -16,7 +16,7 @@ import numpy as np
 from swarmlog.recorder.schema import Events, FsmTransitions, Messages, RobotStates
 
 if TYPE_CHECKING:  # the recorder observes sim output; reading never needs sim/
-    from swarmlog.sim.types import TickOutput
+    from swarmlog.sim.core.types import TickOutput
 
 
 def _json(pairs) -> str:

@@ -35,8 +35,15 @@ from swarmlog.sim.config import (
     energy_capacity,
     timeout_seconds,
 )
-from swarmlog.sim.types import EVENT_KINDS, MSG_NAMES, STATE_NAMES, STATUS_NAMES, Event, TickOutput
-from swarmlog.sim.world import World
+from swarmlog.sim.core.types import (
+    EVENT_KINDS,
+    MSG_NAMES,
+    STATE_NAMES,
+    STATUS_NAMES,
+    Event,
+    TickOutput,
+)
+from swarmlog.sim.world.arena import World
 
 LIBRARY = f"swarmlog {__version__}"
 VOCABULARY = {

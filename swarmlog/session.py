@@ -14,8 +14,8 @@ from pathlib import Path
 from swarmlog import SwarmlogError, cannot_write
 from swarmlog.recorder.writer import RecordingWriter
 from swarmlog.sim.config import Config
-from swarmlog.sim.driver import Observer, Pacer, Progress, drive, sigint_sets
-from swarmlog.sim.engine import Counters, Simulation
+from swarmlog.sim.core.driver import Observer, Pacer, Progress, drive, sigint_sets
+from swarmlog.sim.core.engine import Counters, Simulation
 
 
 @dataclass

@@ -7,7 +7,7 @@ import hashlib
 import numpy as np
 
 from swarmlog.sim import Simulation, load_config
-from swarmlog.sim.types import State, TickOutput
+from swarmlog.sim.core.types import State, TickOutput
 
 
 def tick_bytes(out: TickOutput) -> bytes:

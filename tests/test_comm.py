@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from swarmlog.sim.comm import Radio
-from swarmlog.sim.types import DELIVERED, DROPPED, Msg
+from swarmlog.sim.core.types import DELIVERED, DROPPED, Msg
+from swarmlog.sim.world.radio import Radio
 
 
 def radio(n, loss=0.0, hop_limit=8, seed=0):

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarmlog.sim.fsm import (
+from swarmlog.sim.controllers.thesis.dispatch import (
     Applicant,
     FsmParams,
     Mem,
@@ -18,8 +18,8 @@ from swarmlog.sim.fsm import (
     kill,
     needed_energy,
 )
-from swarmlog.sim.fsm import Effects as Fx
-from swarmlog.sim.types import Message, Msg, State
+from swarmlog.sim.controllers.thesis.dispatch import Effects as Fx
+from swarmlog.sim.core.types import Message, Msg, State
 
 P = FsmParams(
     capacity=84.85, lam=1.0, margin=0.2, reserve=1.0, buffer_capacity=1,

@@ -14,9 +14,9 @@ from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, rule
 from test_fsm import Cells, P, obs
 
-from swarmlog.sim import fsm
-from swarmlog.sim.fsm import Mem
-from swarmlog.sim.types import Message, Msg, State
+from swarmlog.sim.controllers.thesis import dispatch as fsm
+from swarmlog.sim.controllers.thesis.dispatch import Mem
+from swarmlog.sim.core.types import Message, Msg, State
 
 G, R = 1, 2
 UNITS = ((2, 190),)  # the gatherer's buffer: one unit of colour 2 from cell 190

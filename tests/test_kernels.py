@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarmlog.sim import kernels, search
+from swarmlog.sim.kernels import motion as kernels
+from swarmlog.sim.kernels import search
 
 
 def ref_proximity(pos, theta, r, rng, side, n_s, front_half):
@@ -66,7 +67,7 @@ def _scan(points, p):
 @settings(max_examples=300, deadline=None)
 @given(k=st.integers(1, 200), seed=st.integers(0, 2**16), grid=st.booleans())
 def test_nearest_station_equals_the_plain_scan_ties_included(k, seed, grid):
-    from swarmlog.sim.memory import nearest
+    from swarmlog.sim.controllers.thesis.memory import nearest
     rng = np.random.default_rng(seed)
     if grid:  # tiled stations: exact ties between tiles are common
         pts = tuple((15.0 * (i % 7) + 8.5, 15.0 * (i // 7) + 0.5) for i in range(k))
@@ -86,7 +87,7 @@ def test_nearest_keeps_no_array_per_throwaway_tuple():
     import gc
     import tracemalloc
 
-    from swarmlog.sim import memory
+    from swarmlog.sim.controllers.thesis import memory
 
     def window(k0: int) -> None:
         for k in range(k0, k0 + 500):

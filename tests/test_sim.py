@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from swarmlog.sim import Simulation, load_config
 from swarmlog.sim.config import energy_capacity
-from swarmlog.sim.types import State
+from swarmlog.sim.core.types import State
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -123,7 +123,7 @@ def test_scaled_preset_builds_its_world():
 
 
 def test_nearest_cell_index_matches_brute_force():
-    from swarmlog.sim.cells import CellTable
+    from swarmlog.sim.world.cells import CellTable
     cfg = load_config(ROOT / "data/scenarios/scaled.toml", ["robots.count=1000"], seed=0)
     sim = Simulation(cfg)
     table = CellTable(sim.world)
@@ -139,7 +139,7 @@ def test_nearest_cell_index_matches_brute_force():
 
 
 def test_home_slots_fill_from_the_wall_out_and_never_behind_a_parked_robot():
-    from swarmlog.sim.cells import HomeSlots
+    from swarmlog.sim.world.cells import HomeSlots
     cfg = load_config(None, ["robots.count=30"], seed=0)
     slots = Simulation(cfg).world.slots
     home = HomeSlots(slots, cfg.robots.slot_spacing)

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from swarmlog.interrupts import INTERRUPTED
-from swarmlog.sim.engine import Simulation
-from swarmlog.sim.types import TickOutput
+from swarmlog.sim.core.engine import Simulation
+from swarmlog.sim.core.types import TickOutput
 
 
 class Observer(Protocol):

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmlog.sim import kernels
-from swarmlog.sim.memory import Mem
-from swarmlog.sim.types import State
+from swarmlog.sim.controllers.thesis.memory import Mem
+from swarmlog.sim.core.types import State
+from swarmlog.sim.kernels import motion as kernels
 
 FOLLOW_RADIUS = 1.0  # m: a follower this close to its partner steers at the partner
 FOLLOW_GAP = 0.12  # m between the two bodies' edges when a follower has closed in

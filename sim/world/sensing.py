@@ -7,7 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmlog.sim import kernels, search
+from swarmlog.sim.kernels import motion as kernels
+from swarmlog.sim.kernels import search
 
 
 @dataclass

@@ -11,8 +11,9 @@ from typing import Protocol
 
 import numpy as np
 
-from swarmlog.sim import search
-from swarmlog.sim.types import Event, Message, Msg, State
+from swarmlog.sim.core.types import Event, Message, Msg, State
+from swarmlog.sim.kernels import search
+from swarmlog.sim.world.arena import STATION_CLEARANCE
 
 Point = tuple[float, float]
 
@@ -231,9 +232,6 @@ def nearest(points: tuple[Point, ...], p: Point) -> tuple[int, float]:
 def exchange_point(p: FsmParams, m: Mem) -> Point:
     """Where robot m's hand-off takes place: its dynamic point, else the fixed grid m.xp."""
     return m.xp_at if m.xp_at is not None else p.xps[m.xp]
-
-
-STATION_CLEARANCE = 2.5  # m: the approach to a sink or dock, where nobody waits or hands off
 
 
 def in_station_approach(p: FsmParams, pos: Point) -> bool:

@@ -14,17 +14,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from swarmlog.sim import fsm, kernels
-from swarmlog.sim.cells import CellTable, HomeSlots
-from swarmlog.sim.comm import Radio
 from swarmlog.sim.config import Config, comm_range, energy_capacity, timeout_seconds
-from swarmlog.sim.fsm import Effects, FsmParams, Mem, Obs
-from swarmlog.sim.memory import Points
-from swarmlog.sim.physics import Physics
-from swarmlog.sim.progress import ProgressMonitor, ticks_of
-from swarmlog.sim.robots import RobotArrays
-from swarmlog.sim.sensing import ProximitySensors
-from swarmlog.sim.types import (
+from swarmlog.sim.controllers.thesis import dispatch as fsm
+from swarmlog.sim.controllers.thesis.dispatch import Effects, FsmParams, Mem, Obs
+from swarmlog.sim.controllers.thesis.memory import Points
+from swarmlog.sim.core.progress import ProgressMonitor, ticks_of
+from swarmlog.sim.core.robots import RobotArrays
+from swarmlog.sim.core.types import (
     Event,
     Message,
     MessageRecord,
@@ -34,7 +30,12 @@ from swarmlog.sim.types import (
     Transition,
     lookup,
 )
-from swarmlog.sim.world import World, build_world
+from swarmlog.sim.kernels import motion as kernels
+from swarmlog.sim.world.arena import World, build_world
+from swarmlog.sim.world.cells import CellTable, HomeSlots
+from swarmlog.sim.world.physics import Physics
+from swarmlog.sim.world.radio import Radio
+from swarmlog.sim.world.sensing import ProximitySensors
 
 N_STATES = len(State)
 _PERSIST_ADDRESSED = frozenset({Msg.AVAILABLE_RESPONSE, Msg.RELAY_ACCEPT, Msg.RELAY_CONFIRM,

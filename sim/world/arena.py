@@ -8,6 +8,8 @@ import numpy as np
 
 from swarmlog.sim.config import Config, ConfigError
 
+STATION_CLEARANCE = 2.5  # m: the approach to a sink or dock, where nobody waits or hands off
+
 
 @dataclass(frozen=True)
 class World:

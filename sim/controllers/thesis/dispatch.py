@@ -9,8 +9,8 @@ relay protocol between gatherers and relayers is sim/relay.py.
 
 from __future__ import annotations
 
-from swarmlog.sim import energy, relay
-from swarmlog.sim.memory import (  # noqa: F401 - re-exported: the FSM's vocabulary
+from swarmlog.sim.controllers.thesis import energy, relay
+from swarmlog.sim.controllers.thesis.memory import (  # noqa: F401 - re-exported: the FSM's vocabulary
     Applicant,
     CellQuery,
     Effects,
@@ -24,7 +24,7 @@ from swarmlog.sim.memory import (  # noqa: F401 - re-exported: the FSM's vocabul
     needed_energy,
     replace,
 )
-from swarmlog.sim.types import Event, Msg, State
+from swarmlog.sim.core.types import Event, Msg, State
 
 IDLE_TOP_UP = 0.5  # a robot with nothing to do recharges first when below this share of E
 # a robot keeps its home slot while it waits or parks there (and while it dispatches)

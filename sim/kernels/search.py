@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from swarmlog.sim.kernels import _block, cell_list
+from swarmlog.sim.kernels.grid import block, cell_list
 
 
 @njit(cache=True)
@@ -26,7 +26,7 @@ def radio_pairs(pos, comm_range, side):
             indices = np.empty(degree[n], np.int64)
             cursor = degree[:n].copy()
         for i in range(n):  # each pair once (j > i), both ends recorded
-            for q in range(_block(cx[i], cy[i], ncell, cells)):
+            for q in range(block(cx[i], cy[i], ncell, cells)):
                 c = cells[q]
                 for k in range(counts[c], counts[c + 1]):
                     j = order[k]

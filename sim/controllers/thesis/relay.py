@@ -18,8 +18,8 @@ imports this one).
 
 from __future__ import annotations
 
-from swarmlog.sim import fsm
-from swarmlog.sim.memory import (
+from swarmlog.sim.controllers.thesis import dispatch as fsm
+from swarmlog.sim.controllers.thesis.memory import (
     Applicant,
     Effects,
     FsmParams,
@@ -34,7 +34,7 @@ from swarmlog.sim.memory import (
     needed_energy,
     replace,
 )
-from swarmlog.sim.types import Event, Message, Msg, State
+from swarmlog.sim.core.types import Event, Message, Msg, State
 
 RECRUITING, CONFIRMING = "", "confirm"  # the gatherer's phases in `recruit`
 

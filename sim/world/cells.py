@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarmlog.sim import search
-from swarmlog.sim.memory import STATION_CLEARANCE
-from swarmlog.sim.world import World
+from swarmlog.sim.kernels import search
+from swarmlog.sim.world.arena import STATION_CLEARANCE, World
 
 BRUTE_FORCE_CELLS = 4096  # below this a scan of the free cells is cheaper than the block index
 

@@ -13,11 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmlog.sim import kernels
 from swarmlog.sim.config import Config
-from swarmlog.sim.robots import RobotArrays
-from swarmlog.sim.sensing import Proximity
-from swarmlog.sim.types import Event, State
+from swarmlog.sim.core.robots import RobotArrays
+from swarmlog.sim.core.types import Event, State
+from swarmlog.sim.kernels import motion as kernels
+from swarmlog.sim.world.sensing import Proximity
 
 _TERMINATE, _EXPLORE = int(State.TERMINATE), int(State.EXPLORE)
 _AT_STATION = np.zeros(len(State), bool)

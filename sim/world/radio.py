@@ -7,9 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmlog.sim import search
-from swarmlog.sim.sensing import radio_neighbours
-from swarmlog.sim.types import DELIVERED, DROPPED, SENT, Message, MessageRecord, Msg
+from swarmlog.sim.core.types import DELIVERED, DROPPED, SENT, Message, MessageRecord, Msg
+from swarmlog.sim.kernels import search
+from swarmlog.sim.world.sensing import radio_neighbours
 
 
 @dataclass

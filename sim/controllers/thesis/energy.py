@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import math
 
-from swarmlog.sim import fsm
-from swarmlog.sim.memory import (
+from swarmlog.sim.controllers.thesis import dispatch as fsm
+from swarmlog.sim.controllers.thesis.memory import (
     Effects,
     FsmParams,
     Mem,
@@ -36,7 +36,7 @@ from swarmlog.sim.memory import (
     needed_energy,
     replace,
 )
-from swarmlog.sim.types import Event, Message, Msg, State
+from swarmlog.sim.core.types import Event, Message, Msg, State
 
 OFFERING = "offer"  # a patrolling energy robot that has offered to come
 

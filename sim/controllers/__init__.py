@@ -1,0 +1,1 @@
+"""The controllers: the task-allocation rules a swarm runs, one wing each."""

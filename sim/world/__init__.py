@@ -1,0 +1,2 @@
+"""The world: arena and start slots (arena), the shared cell and home tables (cells), physics,
+proximity sensing and the radio."""
