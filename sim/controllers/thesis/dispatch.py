@@ -4,7 +4,8 @@
 wakes a robot only when something concerns it (arrival, timer, message, low battery, partner in
 range, hand-off result) and applies the effects (messages, claims, deposits) in robot-id order.
 This module holds the dispatcher and the gathering, deposit, recharge and terminate states; the
-relay protocol between gatherers and relayers is sim/relay.py.
+relay protocol between gatherers and relayers is relay.py, the energy robots energy.py, the
+moves they share moves.py (a handler there asks for the dispatcher by returning redispatch()).
 """
 
 from __future__ import annotations
@@ -24,59 +25,20 @@ from swarmlog.sim.controllers.thesis.memory import (  # noqa: F401 - re-exported
     needed_energy,
     replace,
 )
+from swarmlog.sim.controllers.thesis.moves import (
+    Redispatch,
+    dock_tail,
+    energy_ok,
+    enter,
+    go_home,
+    go_recharge,
+    go_sink,
+    run_low,
+    step_aside,
+)
 from swarmlog.sim.core.types import Event, Msg, State
 
 IDLE_TOP_UP = 0.5  # a robot with nothing to do recharges first when below this share of E
-# a robot keeps its home slot while it waits or parks there (and while it dispatches)
-_KEEPS_HOME = frozenset({State.TERMINATE, State.AVAILABLE, State.DISPATCH, State.DEAD})
-
-
-def dock_tail(p: FsmParams, q: Point) -> float:
-    return nearest(p.docks, q)[1]
-
-
-def enter(m: Mem, fx: Effects, state: State, cause: str, **kw) -> Mem:
-    """Move to `state` (logged with its cause); goal, follow, timer and phase reset unless given.
-    A robot leaving its parking place gives its home slot back."""
-    fx.transitions.append((m.state, state, cause))
-    defaults = dict(goal=None, follow=-1, wake=-1, phase="")
-    if m.home >= 0 and state not in _KEEPS_HOME:
-        fx.home_release, defaults["home"] = m.home, -1
-    defaults.update(kw)
-    return replace(m, state=state, **defaults)
-
-
-def energy_ok(m: Mem, o: Obs, p: FsmParams, fx: Effects, goal: Point, tail: float) -> bool:
-    if o.battery >= needed_energy(p, (o.x, o.y), goal, tail):
-        return True
-    if o.battery >= p.capacity - 1e-9:
-        # a full battery cannot do better: go anyway rather than recharge forever
-        fx.events.append(Event("energy_insufficient", m.id, (("goal_x", goal[0]), ("goal_y", goal[1]))))
-        return True
-    return False
-
-
-def go_recharge(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
-    d = p.docks[nearest(p.docks, (o.x, o.y))[0]]
-    return enter(m, fx, State.RECHARGE, cause, goal=d, reach=p.area_radius, tail=0.0)
-
-
-def run_low(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
-    """Too little energy for the next goal: ask for an energy robot where some serve (Task C)
-    and the dock is far (energy.worth_asking), else drive to the dock."""
-    if o.chargers_active > 0 and m.section < 0 and energy.worth_asking(p, (o.x, o.y)):
-        return energy.ask_for_energy(m, o, p, fx, "battery_low")
-    return go_recharge(m, o, p, fx, "battery_low")
-
-
-def go_sink(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
-    s = p.sinks[nearest(p.sinks, (o.x, o.y))[0]]
-    if not energy_ok(m, o, p, fx, s, dock_tail(p, s)):
-        return run_low(m, o, p, fx)
-    state = State.RELAY if m.relayed else State.DEPOSIT
-    return enter(m, fx, state, cause, goal=s, reach=p.area_radius, tail=dock_tail(p, s))
-
-
 def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
     """Choose the next task, in the dispatcher's priority order (docs/decisions.md, "The
     relay protocol"): battery, full buffer, an open request, a free cell, terminate."""
@@ -134,23 +96,6 @@ def _handoff_point(m: Mem, o: Obs, p: FsmParams, sink: Point) -> Point | None:
     return o.cells.centre(cell) if cell >= 0 else None
 
 
-def go_home(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
-    """Terminate: park at the home slot the shared table gives (its own start slot without one).
-    Nothing is left to do, so the battery need only reach the slot, not a dock after it: a
-    robot low on energy parks rather than fighting the end-of-run crowd to the dock."""
-    if m.home >= 0:  # waiting idle at a home slot: park in it
-        home = m.home
-    else:
-        home = o.home.choose(o.x, o.y) if o.home is not None else -1
-    slot = o.home.position(home) if home >= 0 else m.slot
-    if not energy_ok(m, o, p, fx, slot, 0.0):
-        return go_recharge(m, o, p, fx, "battery_low")
-    if home != m.home:
-        fx.home_claim = home
-    return enter(m, fx, State.TERMINATE, "all_cells_visited", goal=slot, reach=p.term_reach,
-                 tail=0.0, slot=slot, home=home)
-
-
 def kill(m: Mem, tick: int) -> tuple[Mem, Effects]:
     """The battery is empty: the robot stops for good; what it held is lost."""
     fx = Effects()
@@ -171,6 +116,13 @@ def hand_over(giver: Mem, taker: Mem) -> tuple[Mem, Mem, tuple[tuple[int, int], 
     return replace(giver, buffer=()), replace(taker, buffer=taker.buffer + units), units
 
 
+def _resolve(m: Mem | Redispatch, o: Obs, p: FsmParams, fx: Effects) -> Mem:
+    """A handler's result: its memory, or the dispatcher's choice where it asked for one."""
+    if isinstance(m, Redispatch):
+        return dispatch(m.mem, o, p, fx, m.cause)
+    return m
+
+
 def decide(m: Mem, o: Obs, p: FsmParams) -> tuple[Mem, Effects]:
     fx = Effects()
     if m.state == State.DEAD:
@@ -178,14 +130,14 @@ def decide(m: Mem, o: Obs, p: FsmParams) -> tuple[Mem, Effects]:
     if m.state == State.DISPATCH:
         return dispatch(m, o, p, fx, "start"), fx
     for msg in o.inbox:
-        m = _on_message(m, o, p, fx, msg)
+        m = _resolve(_on_message(m, o, p, fx, msg), o, p, fx)
     if fx.transitions:
         return m, fx  # a message changed the task: the rest of obs was about the old goal
     if o.battery_low and m.state in MOVING_CHECKED:
         return _on_battery_low(m, o, p, fx), fx
     handler = _HANDLERS.get(m.state)
     if handler is not None:
-        m = handler(m, o, p, fx)
+        m = _resolve(handler(m, o, p, fx), o, p, fx)
     return m, fx
 
 
@@ -267,18 +219,6 @@ def _recharge(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
             return became
         return dispatch(m, o, p, fx, "recharged")
     return m
-
-
-STEP_ASIDE = 0.6  # m a waiting robot moves out of a stuck robot's way
-
-
-def step_aside(m: Mem, o: Obs, p: FsmParams) -> Mem:
-    """Move STEP_ASIDE away from the stuck robot at o.make_way (phase "aside")."""
-    dx, dy = o.x - o.make_way[0], o.y - o.make_way[1]
-    n = max((dx * dx + dy * dy) ** 0.5, 1e-9)
-    lo, hi = p.area_radius, p.side - p.area_radius
-    to = (min(max(o.x + STEP_ASIDE * dx / n, lo), hi), min(max(o.y + STEP_ASIDE * dy / n, lo), hi))
-    return replace(m, phase="aside", goal=to, reach=p.reach)
 
 
 def _terminate(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:

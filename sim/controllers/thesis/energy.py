@@ -24,55 +24,40 @@ from __future__ import annotations
 
 import math
 
-from swarmlog.sim.controllers.thesis import dispatch as fsm
 from swarmlog.sim.controllers.thesis.memory import (
     Effects,
     FsmParams,
     Mem,
     Obs,
     dist,
-    in_station_approach,
     nearest,
     needed_energy,
     replace,
+)
+from swarmlog.sim.controllers.thesis.moves import (
+    dock_tail,
+    energy_ok,
+    enter,
+    go_home,
+    go_recharge,
+    go_sink,
+    redispatch,
 )
 from swarmlog.sim.core.types import Event, Message, Msg, State
 
 OFFERING = "offer"  # a patrolling energy robot that has offered to come
 
 
-# -- the robot that runs low -------------------------------------------------------------------
-ASK_DOCK_DISTANCE = 5.0  # m: nearer a dock than this, driving there beats waiting
-
-
-def worth_asking(p: FsmParams, pos: tuple[float, float]) -> bool:
-    """Waiting for an energy robot pays only away from the dock, and a robot that stops to
-    wait must not stand in a station's approach (it walled the docks off at scale)."""
-    return nearest(p.docks, pos)[1] >= ASK_DOCK_DISTANCE and not in_station_approach(p, pos)
-
-
-def ask_for_energy(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
-    """Stop and ask for an energy robot (chargers on); the battery still reaches a dock from
-    here (the check that failed counted the goal and a dock after it)."""
-    rid = m.id * 1_000_000 + m.requests_made
-    need = p.capacity - o.battery
-    until = o.tick + p.energy_wait_ticks
-    fx.send.append((Msg.ENERGY_REQUEST, -1, (("request", rid), ("x", o.x), ("y", o.y),
-                                             ("need", need), ("until", until))))
-    return fsm.enter(m, fx, State.WAIT_ENERGY, cause, goal=None, request=rid,
-                     requests_made=m.requests_made + 1, partner=-1, wake=until)
-
-
 def wait_energy(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     if o.charged:
         if m.buffer:
-            return fsm.go_sink(replace(m, partner=-1), o, p, fx, "charged")
-        return fsm.dispatch(replace(m, partner=-1), o, p, fx, "charged")
+            return go_sink(replace(m, partner=-1), o, p, fx, "charged")
+        return redispatch(replace(m, partner=-1), "charged")
     if o.tick >= m.wake:  # no offer, or the energy robot did not come in time: the dock
         if m.partner >= 0:
             fx.send.append((Msg.ENERGY_RELEASE, m.partner, (("request", m.request),)))
         cause = "energy_robot_late" if m.partner >= 0 else "no_energy_robot"
-        return fsm.go_recharge(replace(m, partner=-1), o, p, fx, cause)
+        return go_recharge(replace(m, partner=-1), o, p, fx, cause)
     return m
 
 
@@ -89,20 +74,20 @@ def _on_offer(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
 # -- the energy robot --------------------------------------------------------------------------
 def start_refill(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
     d = p.docks[nearest(p.docks, (o.x, o.y))[0]]
-    return fsm.enter(m, fx, State.REFILL, cause, goal=d, reach=p.area_radius, tail=0.0,
+    return enter(m, fx, State.REFILL, cause, goal=d, reach=p.area_radius, tail=0.0,
                      partner=-1)
 
 
 def start_patrol(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
     if o.cells.all_visited():  # the swarm's work is done: park, and give the section back
         fx.section_release = m.section
-        return fsm.go_home(replace(m, section=-1, store=0.0), o, p, fx)
+        return go_home(replace(m, section=-1, store=0.0), o, p, fx)
     a, b = p.sections[m.section]
     goal = a if dist((o.x, o.y), a) >= dist((o.x, o.y), b) else b  # the far end first
-    if not fsm.energy_ok(m, o, p, fx, goal, fsm.dock_tail(p, goal)):
+    if not energy_ok(m, o, p, fx, goal, dock_tail(p, goal)):
         return start_refill(m, o, p, fx, "battery_low")
-    return fsm.enter(m, fx, State.PATROL, cause, goal=goal, reach=p.reach,
-                     tail=fsm.dock_tail(p, goal), partner=-1, wake=o.tick + p.idle_ticks)
+    return enter(m, fx, State.PATROL, cause, goal=goal, reach=p.reach,
+                     tail=dock_tail(p, goal), partner=-1, wake=o.tick + p.idle_ticks)
 
 
 def patrol(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
@@ -119,7 +104,7 @@ def on_request(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
     if m.store < p.store_capacity * p.refill_below:
         return m
     at = (float(msg.get("x")), float(msg.get("y")))
-    if o.battery < needed_energy(p, (o.x, o.y), at, fsm.dock_tail(p, at)):
+    if o.battery < needed_energy(p, (o.x, o.y), at, dock_tail(p, at)):
         return m
     fx.send.append((Msg.ENERGY_OFFER, msg.sender, (("request", int(msg.get("request"))),
                                                    ("dist", dist((o.x, o.y), at)))))
@@ -133,15 +118,15 @@ def _on_accept(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
     if m.state != State.PATROL or m.phase != OFFERING or msg.sender != m.partner:
         fx.send.append((Msg.ENERGY_RELEASE, msg.sender, (("request", int(msg.get("request"))),)))
         return m
-    return fsm.enter(m, fx, State.SERVE, "energy_accepted", goal=m.client_at,
-                     reach=p.energy_range, tail=fsm.dock_tail(p, m.client_at),
+    return enter(m, fx, State.SERVE, "energy_accepted", goal=m.client_at,
+                     reach=p.energy_range, tail=dock_tail(p, m.client_at),
                      partner=m.partner, wake=o.tick + p.energy_serve_ticks)
 
 
 def serve(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     if o.arrived:
         ticks = max(1, math.ceil(m.give / (p.energy_rate * p.dt)))
-        return fsm.enter(m, fx, State.GIVE_ENERGY, "at_client", goal=None, partner=m.partner,
+        return enter(m, fx, State.GIVE_ENERGY, "at_client", goal=None, partner=m.partner,
                          wake=o.tick + ticks)
     if o.tick >= m.wake:
         fx.send.append((Msg.ENERGY_RELEASE, m.partner, (("request", m.request),)))

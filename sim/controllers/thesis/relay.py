@@ -12,13 +12,12 @@ exchange point (`to_exchange`) -> receive the data, `relay` it to the sink. Appl
 chosen stay available until released or until the request's standby ends; a robot with nothing
 to do while cells remain unvisited also waits here.
 
-The dispatcher and the other states are sim/fsm.py's (referenced through the module, which
-imports this one).
+The dispatcher and the other states are dispatch.py's; a handler here that wants the
+dispatcher to choose the next task returns `redispatch(mem, cause)` (moves.py).
 """
 
 from __future__ import annotations
 
-from swarmlog.sim.controllers.thesis import dispatch as fsm
 from swarmlog.sim.controllers.thesis.memory import (
     Applicant,
     Effects,
@@ -34,6 +33,14 @@ from swarmlog.sim.controllers.thesis.memory import (
     needed_energy,
     replace,
 )
+from swarmlog.sim.controllers.thesis.moves import (
+    dock_tail,
+    energy_ok,
+    enter,
+    go_sink,
+    redispatch,
+    step_aside,
+)
 from swarmlog.sim.core.types import Event, Message, Msg, State
 
 RECRUITING, CONFIRMING = "", "confirm"  # the gatherer's phases in `recruit`
@@ -48,7 +55,7 @@ def _relay_trip(p: FsmParams, r: Request) -> tuple[Point, float]:
     """The exchange point and the rest of a relay trip from it: to its sink, then a dock."""
     xp = r.at if r.at is not None else p.xps[r.xp]
     sink = p.sinks[nearest(p.sinks, xp)[0]]
-    return xp, dist(xp, sink) + fsm.dock_tail(p, sink)
+    return xp, dist(xp, sink) + dock_tail(p, sink)
 
 
 def room(m: Mem, p: FsmParams) -> int:
@@ -102,15 +109,15 @@ def start_available(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Me
     """Stop and wait (the thesis's idle state); but not in the approach to a sink or dock: a
     robot idle there waits at a home slot instead (where parked robots are out of the way),
     still available."""
-    m = fsm.enter(m, fx, State.AVAILABLE, cause, answered=())
+    m = enter(m, fx, State.AVAILABLE, cause, answered=())
     if (in_station_approach(p, (o.x, o.y)) or m.home >= 0) and o.home is not None:
         home = m.home if m.home >= 0 else o.home.choose(o.x, o.y)
         if home >= 0:
             slot = o.home.position(home)
-            if fsm.energy_ok(m, o, p, fx, slot, fsm.dock_tail(p, slot)):
+            if energy_ok(m, o, p, fx, slot, dock_tail(p, slot)):
                 if home != m.home:
                     fx.home_claim = home
-                m = replace(m, goal=slot, reach=p.term_reach, tail=fsm.dock_tail(p, slot),
+                m = replace(m, goal=slot, reach=p.term_reach, tail=dock_tail(p, slot),
                             home=home)
     return _wait(_answer(m, o, p, fx), o, p)
 
@@ -120,7 +127,7 @@ def available(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     work (a free cell), or on to terminate (every cell visited), or go on waiting."""
     m = _answer(replace(m, heard=still_open(m, o.tick)), o, p, fx)
     if o.make_way is not None and m.goal is None:  # out of a stuck robot's way
-        m = fsm.step_aside(m, o, p)
+        m = step_aside(m, o, p)
     elif o.arrived and m.phase == "aside" and m.home >= 0:  # back to the home slot it waits at
         m = replace(m, phase="", goal=o.home.position(m.home), reach=p.term_reach)
     elif o.arrived:
@@ -130,9 +137,9 @@ def available(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     if m.buffer:  # a relayer collecting from several gatherers (task.multi_collect)
         if can_serve(m, o, p):
             return _wait(m, o, p)
-        return fsm.go_sink(m, o, p, fx, "collected")
+        return go_sink(m, o, p, fx, "collected")
     if o.cells.free_count() > 0 or o.cells.all_visited():
-        return fsm.dispatch(m, o, p, fx, "requests_expired" if m.answered else "work_appeared")
+        return redispatch(m, "requests_expired" if m.answered else "work_appeared")
     return _wait(m, o, p)
 
 
@@ -150,7 +157,7 @@ def _on_accept(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
     if msg.get("xp_x", None) is not None:  # the gatherer tells where the hand-off takes place
         req = replace(req, at=(float(msg.get("xp_x")), float(msg.get("xp_y"))))
     xp, tail = _relay_trip(p, req)
-    return fsm.enter(m, fx, State.TO_EXCHANGE, "relay_accepted", goal=xp, reach=p.area_radius,
+    return enter(m, fx, State.TO_EXCHANGE, "relay_accepted", goal=xp, reach=p.area_radius,
                      tail=tail, follow=msg.sender, partner=msg.sender, xp=req.xp, xp_at=req.at,
                      request=rid,
                      deadline=o.tick + p.rendezvous_ticks, wake=o.tick + p.rendezvous_ticks,
@@ -164,13 +171,13 @@ def to_exchange(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
         m = replace(m, relayed=True, partner=-1)
         if p.multi_collect and room(m, p) > 0 and can_serve(m, o, p):
             return start_available(m, o, p, fx, "collect_more")  # room left: serve another
-        return fsm.go_sink(m, o, p, fx, "data_received")
+        return go_sink(m, o, p, fx, "data_received")
     if o.arrived and m.phase == "":  # wait here, but close in on the gatherer when it comes near
         m = replace(m, goal=None)
     if m.phase == "receiving" and o.tick >= m.wake:
-        return fsm.dispatch(replace(m, partner=-1), o, p, fx, "transfer_timeout")
+        return redispatch(replace(m, partner=-1), "transfer_timeout")
     if o.tick >= m.deadline:
-        return fsm.dispatch(replace(m, partner=-1), o, p, fx, "rendezvous_timeout")
+        return redispatch(replace(m, partner=-1), "rendezvous_timeout")
     return m
 
 
@@ -191,7 +198,7 @@ def start_recruit(m: Mem, o: Obs, p: FsmParams, fx: Effects, xi: int,
         fx.events.append(Event("exchange_point", m.id, (("request", rid), ("x", at[0]),
                                                          ("y", at[1]))))
     fx.send.append((Msg.RELAY_REQUEST, -1, payload))
-    return fsm.enter(m, fx, State.RECRUIT, "far_and_full", goal=None, xp=xi, xp_at=at, request=rid,
+    return enter(m, fx, State.RECRUIT, "far_and_full", goal=None, xp=xi, xp_at=at, request=rid,
                      requests_made=m.requests_made + 1, applicants=(), partner=-1,
                      deadline=expires, wake=closes, phase=RECRUITING)
 
@@ -221,7 +228,7 @@ def _next_applicant(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Me
                        wake=o.tick + p.confirm_ticks)
     _release_all(m, fx, [a.robot for a in m.applicants])
     fx.retire = True
-    return fsm.go_sink(replace(m, applicants=(), partner=-1), o, p, fx, cause)
+    return go_sink(replace(m, applicants=(), partner=-1), o, p, fx, cause)
 
 
 def recruit(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
@@ -246,16 +253,16 @@ def _on_confirm(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
     _release_all(m, fx, [a.robot for a in m.applicants])
     fx.retire = True
     xp = exchange_point(p, m)
-    return fsm.enter(m, fx, State.EXCHANGE, "relayer_confirmed", goal=xp, reach=p.area_radius,
-                     tail=fsm.dock_tail(p, xp), applicants=(),
+    return enter(m, fx, State.EXCHANGE, "relayer_confirmed", goal=xp, reach=p.area_radius,
+                     tail=dock_tail(p, xp), applicants=(),
                      deadline=o.tick + p.rendezvous_ticks, wake=o.tick + p.rendezvous_ticks)
 
 
 def exchange(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     if o.handoff == "ok":
-        return fsm.dispatch(replace(m, buffer=(), partner=-1), o, p, fx, "transferred")
+        return redispatch(replace(m, buffer=(), partner=-1), "transferred")
     if o.handoff == "failed":  # the partner was not (or no longer) ours
-        return fsm.go_sink(replace(m, partner=-1), o, p, fx, "handoff_failed")
+        return go_sink(replace(m, partner=-1), o, p, fx, "handoff_failed")
     if o.arrived:
         m = replace(m, goal=None)
     if m.phase == "" and o.partner_dist <= p.transfer_range:
@@ -267,7 +274,7 @@ def exchange(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
         return replace(m, phase="handoff", wake=-1)
     if m.phase == "" and o.tick >= m.deadline:
         _release_all(m, fx, [m.partner])
-        return fsm.go_sink(replace(m, partner=-1), o, p, fx, "rendezvous_timeout")
+        return go_sink(replace(m, partner=-1), o, p, fx, "rendezvous_timeout")
     return m
 
 
@@ -294,7 +301,7 @@ def _on_request(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
     if m.state == State.AVAILABLE:
         return _wait(_answer(m, o, p, fx), o, p)
     if m.state == State.TERMINATE and m.phase == "parked" and not m.buffer and can_serve(m, o, p):
-        return fsm.dispatch(m, o, p, fx, "relay_request_heard")
+        return redispatch(m, "relay_request_heard")
     return m
 
 
@@ -332,10 +339,10 @@ def _on_release(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
     if m.state == State.AVAILABLE:
         return available(m, o, p, fx)
     if m.state == State.TO_EXCHANGE and msg.sender == m.partner and m.phase != "receiving":
-        return fsm.dispatch(replace(m, partner=-1), o, p, fx, "released")
+        return redispatch(replace(m, partner=-1), "released")
     if m.state == State.EXCHANGE and msg.sender == m.partner and m.phase != "handoff":
         # the relayer gave up (battery): carry the data ourselves
-        return fsm.go_sink(replace(m, partner=-1), o, p, fx, "relayer_withdrew")
+        return go_sink(replace(m, partner=-1), o, p, fx, "relayer_withdrew")
     return m
 
 
