@@ -51,6 +51,9 @@ MESSAGE_FIXED = 22  # a message's content before its data: channel 2, sequence 4
 MESSAGE_HEADER = RECORD_PREFIX + MESSAGE_FIXED
 INDEX_ENTRY = 16  # a message-index entry: log time 8 + offset 8
 TICK_MESSAGES = 4  # records a tick may write: robot states, fsm, messages, events
+# a chunk record's fixed head: message start and end time, uncompressed size, CRC, and the
+# length of the compression name that follows
+CHUNK_HEAD = struct.Struct("<QQQII")
 crc32 = isal_zlib.crc32  # the zlib CRC-32 MCAP uses, about 15x faster than zlib's here
 
 

@@ -19,8 +19,14 @@ import polars as pl
 
 from swarmlog import SwarmlogError
 from swarmlog.recorder import codec, stream, walk, wire
+from swarmlog.recorder.decode import (  # noqa: F401 - the reader's public decoders
+    Batch,
+    concat_arrays,
+    decode_robots,
+    decode_table,
+    event_rows,
+)
 from swarmlog.recorder.schema import (
-    CLASSES,
     CONFIG,
     DISK_FULL,
     EVENTS,
@@ -33,7 +39,6 @@ from swarmlog.recorder.schema import (
     SCHEMA_VERSION,
     WORLD,
     ChannelSpec,
-    columns,
 )
 
 MAX_CHANNELS = 10_000
@@ -168,7 +173,7 @@ class Recording:
         """Per-tick arrays of shape (ticks, robots) for x, y, theta, battery, buffer, state
         (of a big file, all of it in memory: iter_batches() reads it a chunk at a time)."""
         if self.lazy:
-            return self._channel(ROBOTS.topic, lambda: _concat(
+            return self._channel(ROBOTS.topic, lambda: concat_arrays(
                 [dict(b.arrays, tick=b.ticks) for b in self.iter_batches()], self.n_robots))
         return self._channel(ROBOTS.topic, lambda: self._robot_rows.arrays(self.n_robots))
 
@@ -190,14 +195,14 @@ class Recording:
         index = self._lazy
         with open(self.path, "rb") as f:
             for buf, groups, problem in stream.iter_chunks(f, index):
-                arrays, payloads = _concat([], self.n_robots), {}
+                arrays, payloads = concat_arrays([], self.n_robots), {}
                 for ch, rows in groups.items():
                     c = index.scan.channels.get(ch)
                     if c is None:
                         continue
                     if c.topic == ROBOTS.topic:
                         if robots:
-                            arrays = _decode_robots(buf, rows, self.n_robots)
+                            arrays = decode_robots(buf, rows, self.n_robots)
                     else:
                         payloads[c.topic] = [buf[s:s + n].tobytes() for s, n, _ in rows.tolist()]
                 if problem:
@@ -231,70 +236,6 @@ class Recording:
     def events(self) -> pl.DataFrame:
         """One row per event: tick, kind, robot, data (JSON)."""
         return self._table(EVENTS)
-
-
-# -- channel decoders: raw message bytes -> frames (also used by live streaming) --
-_DTYPES = {"i32": pl.Int32, "i64": pl.Int64, "str": pl.String}
-
-
-def decode_table(channel: ChannelSpec, raw: list[bytes], vocabulary: dict) -> pl.DataFrame:
-    """The messages of a table channel (fsm, messages, events) as one frame: a `tick` column
-    and one column per repeated field of its schema, decoded as the schema's field list says
-    (integer codes named through the recording's vocabulary)."""
-    fields = columns(channel.message)
-    cls = CLASSES[channel.message]
-    ticks: list[int] = []
-    cols: dict[str, list] = {f.name: [] for f in fields}
-    first = fields[0].name
-    for data in raw:
-        m = cls.FromString(data)
-        ticks += [m.tick] * len(getattr(m, first))
-        for name, values in cols.items():
-            values += getattr(m, name)
-    out = {"tick": pl.Series(ticks, dtype=pl.Int64)}
-    for f in fields:
-        if f.column in _DTYPES:
-            out[f.name] = pl.Series(cols[f.name], dtype=_DTYPES[f.column])
-        else:
-            names = vocabulary[f.column]
-            out[f.name] = pl.Series([names[v] for v in cols[f.name]], dtype=pl.String)
-    return pl.DataFrame(out)
-
-
-def event_rows(events: pl.DataFrame, kind: str) -> list[tuple[int, int, dict]]:
-    """(tick, robot, data) of the events of one kind, data parsed from its JSON. Series masks:
-    eager and a few us each, where a DataFrame filter goes through polars' lazy engine."""
-    m = events["kind"] == kind
-    return [(t, r, json.loads(d)) for t, r, d in
-            zip(events["tick"].filter(m).to_list(), events["robot"].filter(m).to_list(),
-                events["data"].filter(m).to_list(), strict=True)]
-
-
-@dataclass
-class Batch:
-    """Consecutive ticks of a run: the unit metrics and the replay drawer take."""
-
-    ticks: np.ndarray
-    arrays: dict  # x, y, theta, battery, buffer, state: (ticks, robots)
-    events: pl.DataFrame
-    messages: pl.DataFrame
-
-
-def _decode_robots(buf: np.ndarray, rows: np.ndarray, n: int) -> dict[str, np.ndarray]:
-    robots = wire.RobotRows(codec.decode_robot_states_lib)
-    robots.reserve(int(rows[:, 1].sum()) + len(rows) * stream.MESSAGE_HEADER, stream.MESSAGE_HEADER)
-    robots.add(buf, rows)
-    a = robots.arrays(n)
-    return {k: v.copy() for k, v in a.items()}  # its arrays are sized for the chunk, not a view
-
-
-def _concat(parts: list[dict], n: int) -> dict[str, np.ndarray]:
-    dtypes = {"x": np.float32, "y": np.float32, "theta": np.float32, "battery": np.float32,
-              "buffer": np.uint16, "state": np.uint8}
-    out = {k: (np.concatenate([p[k] for p in parts]) if parts else np.zeros((0, n), d))
-           for k, d in dtypes.items()}
-    out["tick"] = np.concatenate([p["tick"] for p in parts]) if parts else np.zeros(0, np.int64)
-    return out
 
 
 def _fail(path: Path, why: str) -> RecordingError:

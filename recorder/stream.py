@@ -21,19 +21,18 @@ import numpy as np
 from mcap.opcode import Opcode
 from mcap.records import Chunk, Footer
 
-from swarmlog.recorder.container import MAGIC, MESSAGE_HEADER, OP_MESSAGE, RECORD_PREFIX
+from swarmlog.recorder.container import CHUNK_HEAD, MAGIC, MESSAGE_HEADER, OP_MESSAGE, RECORD_PREFIX
 from swarmlog.recorder.walk import (
     McapDamage,
+    Opener,
     Refused,
     Scan,
-    _definition,
-    _group_messages,
-    _Opener,
-    _parse,
+    definition,
     file_record,
+    group_messages,
+    parse_record,
 )
 
-_CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression length
 SMALL_RECORD = 64 * 1024 * 1024  # a non-chunk record larger than this is not swarmlog's: refused
 
 
@@ -73,11 +72,11 @@ def _read(f: BinaryIO, n: int) -> bytes:
 
 
 def _chunk_ref(f: BinaryIO, start: int, length: int) -> ChunkRef:
-    head = _read(f, _CHUNK_HEAD.size)
-    t0, t1, size, crc, n = _CHUNK_HEAD.unpack(head)
+    head = _read(f, CHUNK_HEAD.size)
+    t0, t1, size, crc, n = CHUNK_HEAD.unpack(head)
     compression = _read(f, n).decode()
     (data_length,) = struct.unpack("<Q", _read(f, 8))
-    data_offset = start + RECORD_PREFIX + _CHUNK_HEAD.size + n + 8
+    data_offset = start + RECORD_PREFIX + CHUNK_HEAD.size + n + 8
     if data_offset + data_length > start + RECORD_PREFIX + length:
         raise McapDamage("a chunk record is shorter than its data length says")
     return ChunkRef(data_offset, data_length, compression, size, crc, t0, t1)
@@ -128,7 +127,7 @@ def _walk(f: BinaryIO, size: int, index: Index, check_header, check_chunk) -> No
                 index.chunks.append(ChunkRef(-pos, RECORD_PREFIX + length, "", RECORD_PREFIX + length,
                                              0, 0, 0))
             else:
-                _parse(Footer, content)
+                parse_record(Footer, content)
                 f.seek(pos + RECORD_PREFIX + length)
                 if f.read(len(MAGIC)) != MAGIC:
                     raise EOFError("after the footer, before the closing magic")
@@ -142,7 +141,7 @@ def iter_chunks(f: BinaryIO, index: Index) -> Iterator[tuple[np.ndarray, dict[in
     Channel definitions found inside a chunk are added to `index.scan` before its messages are
     handed out. The bytes are a reused buffer: use them before asking for the next chunk. The
     first damage ends the iteration (its problem is the last item's)."""
-    opener = _Opener([SimpleNamespace(uncompressed_size=c.uncompressed_size) for c in index.chunks])
+    opener = Opener([SimpleNamespace(uncompressed_size=c.uncompressed_size) for c in index.chunks])
     for ref in index.chunks:
         if ref.data_offset < 0:  # a bare message record, read whole
             f.seek(-ref.data_offset)
@@ -157,11 +156,11 @@ def iter_chunks(f: BinaryIO, index: Index) -> Iterator[tuple[np.ndarray, dict[in
             yield opener.buf[:0], {}, "a chunk is cut short"
             return
         buf, rows, problem = opener.open(chunk)
-        msgs, chans, bounds, others = _group_messages(rows)
+        msgs, chans, bounds, others = group_messages(rows)
         if others:
             for op, start, length in rows[rows[:, 0] != OP_MESSAGE][:, :3].tolist():
                 if op in (Opcode.SCHEMA, Opcode.CHANNEL):
-                    _definition(index.scan, op, memoryview(buf)[start:start + length])
+                    definition(index.scan, op, memoryview(buf)[start:start + length])
         groups = {ch: msgs[lo:hi] for ch, lo, hi in
                   zip(chans.tolist(), bounds[:-1].tolist(), bounds[1:].tolist(), strict=True)}
         yield buf, groups, problem

@@ -23,6 +23,7 @@ from mcap.records import Channel, Chunk, Footer, Header, Metadata, Schema
 from numba import njit
 
 from swarmlog.recorder.container import (
+    CHUNK_HEAD,
     MAGIC,
     MESSAGE_FIXED,
     MESSAGE_HEADER,
@@ -76,7 +77,7 @@ def _split_chunk(buf, out):
 
 
 @njit(cache=True, nogil=True)
-def _group_messages(rows):
+def group_messages(rows):
     """The message rows of a split chunk grouped by channel, file order kept within each:
     (rows of content start, length, log time; channel ids ascending; group bounds)."""
     top = 0
@@ -176,7 +177,7 @@ class Scan:
     problem: str = ""
 
 
-def _parse(cls, content: memoryview, *extra):
+def parse_record(cls, content: memoryview, *extra):
     return cls.read(ReadDataStream(BytesIO(content)), *extra)
 
 
@@ -184,31 +185,31 @@ def file_record(out: Scan, op: int, content: memoryview, check_header=None) -> b
     """File a header, schema, channel or metadata record into `out` (the header checked by
     `check_header`); False for any other record."""
     if op == Opcode.HEADER:
-        out.header = _parse(Header, content)
+        out.header = parse_record(Header, content)
         if check_header is not None:
             check_header(out.header)
     elif op in (Opcode.SCHEMA, Opcode.CHANNEL):
-        _definition(out, op, content)
+        definition(out, op, content)
     elif op == Opcode.METADATA:
-        m = _parse(Metadata, content)
+        m = parse_record(Metadata, content)
         out.metadata[m.name] = dict(m.metadata)
     else:
         return False
     return True
 
 
-def _definition(out: Scan, op: int, content: memoryview) -> None:
+def definition(out: Scan, op: int, content: memoryview) -> None:
     """File a schema or channel record (in the data section or inside a chunk); the first
     one with an id wins."""
     if op == Opcode.SCHEMA:
-        sch = _parse(Schema, content)
+        sch = parse_record(Schema, content)
         out.schemas.setdefault(sch.id, sch)
     else:
-        c = _parse(Channel, content)
+        c = parse_record(Channel, content)
         out.channels.setdefault(c.id, c)
 
 
-class _Opener:
+class Opener:
     """Decompresses, checks and splits chunks into one reused buffer: it stays in cache and
     costs no fresh pages. What a chunk yields must be used before the next one is opened."""
 
@@ -268,14 +269,13 @@ class _Opener:
         return buf, self.rows[:k], ""
 
 
-_CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression length
 
 
 def _chunk(content: memoryview) -> Chunk:
     """A Chunk record whose data is a view into the file (mcap.records.Chunk.read copies it
     twice; the layout is the same)."""
-    t0, t1, size, crc, n = _CHUNK_HEAD.unpack_from(content)
-    at = _CHUNK_HEAD.size
+    t0, t1, size, crc, n = CHUNK_HEAD.unpack_from(content)
+    at = CHUNK_HEAD.size
     compression = bytes(content[at:at + n]).decode()
     (length,) = struct.unpack_from("<Q", content, at + n)
     data = content[at + n + 8:at + n + 8 + length]
@@ -315,7 +315,7 @@ def scan(data: bytes, check_chunk=None, bulk: dict | None = None, check_header=N
     bulk = bulk or {}
     for decoder in bulk.values():
         decoder.reserve(total, MESSAGE_HEADER)
-    for buf, rows, problem in map(_Opener(chunks).open, chunks):
+    for buf, rows, problem in map(Opener(chunks).open, chunks):
         try:
             _take(buf, rows, out, bulk)
         except Exception as e:  # noqa: BLE001 - a damaged record must never become a traceback
@@ -351,7 +351,7 @@ def _walk(data: bytes, out: Scan, chunks: list[Chunk], check_header, check_chunk
                                 message_start_time=0, message_end_time=0,
                                 uncompressed_crc=0, uncompressed_size=RECORD_PREFIX + length))
         elif op == Opcode.FOOTER:
-            _parse(Footer, content)
+            parse_record(Footer, content)
             if data[pos:pos + len(MAGIC)] != MAGIC:
                 raise EOFError("after the footer, before the closing magic")
             out.footer = True
@@ -362,11 +362,11 @@ def _walk(data: bytes, out: Scan, chunks: list[Chunk], check_header, check_chunk
 
 def _take(buf: np.ndarray, rows: np.ndarray, out: Scan, bulk: dict) -> None:
     """File the records of one opened chunk: schemas and channels, then messages."""
-    msgs, chans, bounds, others = _group_messages(rows)
+    msgs, chans, bounds, others = group_messages(rows)
     if others:
         for op, start, length in rows[rows[:, 0] != OP_MESSAGE][:, :3].tolist():
             if op in (Opcode.SCHEMA, Opcode.CHANNEL):
-                _definition(out, op, memoryview(buf)[start:start + length])
+                definition(out, op, memoryview(buf)[start:start + length])
     for ch, lo, hi in zip(chans.tolist(), bounds[:-1].tolist(), bounds[1:].tolist(),
                           strict=True):
         part = msgs[lo:hi]

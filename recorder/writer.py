@@ -35,23 +35,17 @@ from swarmlog.sim.config import (
     energy_capacity,
     timeout_seconds,
 )
-from swarmlog.sim.core.types import (
-    EVENT_KINDS,
-    MSG_NAMES,
-    STATE_NAMES,
-    STATUS_NAMES,
-    Event,
-    TickOutput,
-)
+from swarmlog.sim.core.controller import Vocabulary
+from swarmlog.sim.core.types import STATUS_NAMES, Event, TickOutput
 from swarmlog.sim.world.arena import World
 
 LIBRARY = f"swarmlog {__version__}"
-VOCABULARY = {
-    "states": list(STATE_NAMES),
-    "message_types": list(MSG_NAMES),
-    "message_status": list(STATUS_NAMES),
-    "event_kinds": list(EVENT_KINDS),
-}
+
+
+def vocabulary_record(v: Vocabulary) -> dict:
+    """The names behind a recording's codes, as the /world message carries them."""
+    return {"states": list(v.state_names), "message_types": list(v.messages),
+            "message_status": list(STATUS_NAMES), "event_kinds": list(v.events)}
 CHUNK_SIZE = 256 * 1024  # smaller chunks: a killed recording loses less
 ZSTD_LEVEL = -1  # negative: no Huffman-coded literals, decodes 1.4x faster than level 3 for 8% more bytes
 
@@ -78,7 +72,7 @@ def config_record(cfg: Config) -> dict:
     }
 
 
-def world_record(world: World, cfg: Config) -> dict:
+def world_record(world: World, cfg: Config, vocabulary: Vocabulary) -> dict:
     return {
         "side": world.side, "cell": world.cell, "grid": world.grid,
         "robot_radius": cfg.robots.radius,
@@ -87,7 +81,7 @@ def world_record(world: World, cfg: Config) -> dict:
         "exchange": cfg.task.exchange,  # "dynamic": the gatherers pick the points (events)
         "blobs": [{"cell": int(c), "x": float(p[0]), "y": float(p[1]), "colour": world.colours[k]}
                   for c, p, k in zip(world.blob_cells, world.blob_xy, world.blob_colour, strict=True)],
-        "vocabulary": VOCABULARY,
+        "vocabulary": vocabulary_record(vocabulary),
     }
 
 
@@ -108,7 +102,8 @@ class RecordingWriter:
     readable recording; before it, there is no file by that name (an existing one is replaced
     only then)."""
 
-    def __init__(self, path: str | Path, cfg: Config, world: World, chunk_size: int = CHUNK_SIZE):
+    def __init__(self, path: str | Path, cfg: Config, world: World, vocabulary: Vocabulary,
+                 chunk_size: int = CHUNK_SIZE):
         self.path = Path(path)
         self.cfg = cfg
         self.dt_ns = int(round(cfg.run.dt * 1e9))
@@ -117,7 +112,7 @@ class RecordingWriter:
         # world): the file reaches the OS whole chunks at a time, flushed after each one
         self._file = open(starting, "wb", buffering=1 << 20)  # noqa: SIM115
         try:
-            self._preamble(cfg, world, chunk_size)
+            self._preamble(cfg, world, vocabulary, chunk_size)
             os.replace(starting, self.path)
         except BaseException as e:
             _close_quietly(self._file)
@@ -131,7 +126,7 @@ class RecordingWriter:
         self.last_encoded: dict[str, bytes] = {}  # the last tick's fsm / messages / events payloads
         self.finished = False
 
-    def _preamble(self, cfg: Config, world: World, chunk_size: int) -> None:
+    def _preamble(self, cfg: Config, world: World, vocabulary: Vocabulary, chunk_size: int) -> None:
         """Header, schemas, channels, the run's metadata, config and world, flushed."""
         self._w = McapWriter(self._file, PROFILE, LIBRARY, chunk_size, ZSTD_LEVEL)
         self._ids = {}
@@ -139,7 +134,7 @@ class RecordingWriter:
             sid = self._w.register_schema(ch.schema_name, ch.schema_encoding, ch.schema_data())
             self._ids[ch.topic] = self._w.register_channel(ch.topic, ch.message_encoding, sid,
                                                            {"schema_version": str(SCHEMA_VERSION)})
-        self.world = world_record(world, cfg)  # the /world message, as readers see it
+        self.world = world_record(world, cfg, vocabulary)  # the /world message, as readers see it
         rec = config_record(cfg)
         self._w.add_metadata(META_RUN, {
             "config": json.dumps(rec["config"], sort_keys=True), "seed": str(cfg.run.seed),

@@ -16,7 +16,6 @@ Timelines: `tick` (sequence) and `sim_time` (duration, seconds).
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +25,7 @@ import rerun.blueprint as rrb
 import rerun.blueprint.components as rrbc
 
 from swarmlog.recorder.reader import Batch, Recording, event_rows
+from swarmlog.replay.arena import ArenaDrawing, send_static  # noqa: F401 - send_static: live's too
 from swarmlog.replay.style import (
     BLOB_COLOURS,
     FALLBACK,
@@ -34,11 +34,9 @@ from swarmlog.replay.style import (
     pack_rgba,
     state_palette,
 )
+from swarmlog.replay.timing import times
 
 TRAIL_SECONDS = 30.0
-VISITED_RGBA = 0xB4DCF03C  # packed RGBA of a visited cell's box
-XP_RGBA = 0xEE5253C8  # a dynamic exchange point (the fixed ones' red, more opaque)
-ENERGY_RGBA = 0xE84393FF  # an energy transfer (the energy robots' task colour)
 
 
 @dataclass(frozen=True)
@@ -50,11 +48,6 @@ class ReplayOptions:
     trails: bool = True
     messages: bool = True
     follow: int | None = None  # also send /world/follow: a frame that moves with this robot
-
-
-def _times(ticks: np.ndarray, dt: float) -> list:
-    return [rr.TimeColumn("tick", sequence=ticks),
-            rr.TimeColumn("sim_time", duration=ticks.astype(np.float64) * dt)]
 
 
 @dataclass(frozen=True)
@@ -112,37 +105,7 @@ def blueprint(pb: Playback | None = None, follow: int | None = None,
     )
 
 
-def send_static(stream: rr.RecordingStream, world: dict) -> None:
-    s, g, c = world["side"], world["grid"], world["cell"]
-    stream.log("/world", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
-    corners = np.array([[0, 0], [s, 0], [s, s], [0, s], [0, 0]], dtype=np.float32)
-    stream.log("/world/walls", rr.LineStrips2D([corners], colors=[(30, 30, 30)], radii=0.03),
-               static=True)
-    lines = [[[k * c, 0], [k * c, g * c]] for k in range(g + 1)]
-    lines += [[[0, k * c], [g * c, k * c]] for k in range(g + 1)]
-    stream.log("/world/grid", rr.LineStrips2D(lines, colors=[(220, 220, 220)], radii=0.005),
-               static=True)
-    fixed = [("sinks", "sinks", (95, 39, 205)), ("docks", "docks", (254, 202, 87))]
-    if world.get("exchange", "fixed") == "fixed":  # dynamic ones come with their events
-        fixed.append(("exchange_points", "exchange_points", (238, 82, 83)))
-    for name, key, colour in fixed:
-        pts = np.array(world[key], dtype=np.float32)
-        stream.log(f"/world/{name}", rr.Points2D(pts, radii=0.5 if name != "exchange_points" else 0.3,
-                                                 colors=[(*colour, 90)],
-                                                 labels=[f"{name[:-1]} {k}" for k in range(len(pts))]),
-                   static=True)
-
-
-def _snapshot(ticks: list[int], snaps: list, t: int, snap) -> None:
-    """Add a snapshot at tick t; a later one at the same tick replaces it (one per tick)."""
-    if ticks and ticks[-1] == t:
-        snaps[-1] = snap
-    else:
-        ticks.append(t)
-        snaps.append(snap)
-
-
-class Drawer:
+class Drawer(ArenaDrawing):
     """Draws batches of a run into a Rerun stream, in order. Replay sends the whole run as one
     batch; live streaming sends a batch every few ticks. State carried between batches: visited
     cells, remaining blobs, deposit totals, last state per robot, trail history."""
@@ -207,90 +170,9 @@ class Drawer:
         self._events(ev)
 
     # -- pieces --
-    def _catch_up(self, before: pl.DataFrame, lo: int) -> None:
-        """Events before the --from window: fold them into the state, draw that state at lo."""
-        if not before.height:
-            return
-        for kind, d in zip(before["kind"].to_list(), before["data"].to_list(), strict=True):
-            if kind == "cell_visited":
-                self.visited.append(json.loads(d)["cell"])
-            elif kind in ("blob_sensed", "loss_noticed"):  # a lost unit's blob is there again
-                self.blob_alive[self.blob_index[json.loads(d)["cell"]]] = kind == "loss_noticed"
-            elif kind == "exchange_point":
-                info = json.loads(d)
-                self.dynamic_xps.append((info["x"], info["y"]))
-            elif kind == "deposit":
-                info = json.loads(d)
-                self.deposits[info["role"]] += int(info["units"])
-        if self.visited:
-            self._send_visited([lo], [np.array(self.visited)])
-
-    def _send_visited(self, ticks: list[int], snapshots: list[np.ndarray]) -> None:
-        """The visited cells as boxes, one snapshot (array of cell ids) per tick."""
-        g, c = self.grid, self.cell
-        ids = np.concatenate(snapshots)
-        centres = np.stack([(ids % g + 0.5) * c, (ids // g + 0.5) * c], 1).astype(np.float32)
-        self.stream.send_columns("/world/cells/visited", indexes=_times(np.array(ticks), self.dt),
-                                 columns=rr.Boxes2D.columns(
-                                     centers=centres, half_sizes=np.full_like(centres, c / 2 * 0.96),
-                                     colors=np.full(len(centres), VISITED_RGBA, np.uint32)).partition(
-                                         [len(x) for x in snapshots]))
-
-    def _world_changes(self, ev: pl.DataFrame, first_tick: int) -> None:
-        st, dt = self.stream, self.dt
-        snap_t, snaps = [], []
-        for t, _, d in event_rows(ev, "cell_visited"):
-            self.visited.append(d["cell"])
-            _snapshot(snap_t, snaps, t, np.array(self.visited))
-        if snap_t:
-            self._send_visited(snap_t, snaps)
-        snap_t, idx = [], []
-        if not self.blobs_sent:
-            snap_t.append(first_tick)
-            idx.append(np.flatnonzero(self.blob_alive))
-            self.blobs_sent = True
-        blob_ev = ev.filter(pl.col("kind").is_in(["blob_sensed", "loss_noticed"]))
-        for t, kind, d in zip(blob_ev["tick"].to_list(), blob_ev["kind"].to_list(),
-                              blob_ev["data"].to_list(), strict=True):
-            self.blob_alive[self.blob_index[json.loads(d)["cell"]]] = kind == "loss_noticed"
-            _snapshot(snap_t, idx, t, np.flatnonzero(self.blob_alive))
-        if snap_t:
-            sel = np.concatenate(idx).astype(np.int64)
-            st.send_columns("/world/blobs", indexes=_times(np.array(snap_t), dt),
-                            columns=rr.Points2D.columns(
-                                positions=self.blob_xy[sel], radii=np.full(len(sel), 0.12, np.float32),
-                                colors=self.blob_rgba[sel]).partition([len(i) for i in idx]))
-
-    def _future_work(self, ev: pl.DataFrame) -> None:
-        """Dynamic exchange points (every point chosen so far, from its request on) and energy
-        transfers (an arrow from the energy robot to the robot it charged, at the transfer)."""
-        st, dt = self.stream, self.dt
-        snap_t, snaps = [], []
-        for t, _, d in event_rows(ev, "exchange_point"):
-            self.dynamic_xps.append((d["x"], d["y"]))
-            _snapshot(snap_t, snaps, t, np.array(self.dynamic_xps, np.float32))
-        if snap_t:
-            st.send_columns("/world/exchange_points", indexes=_times(np.array(snap_t), dt),
-                            columns=rr.Points2D.columns(
-                                positions=np.concatenate(snaps),
-                                radii=np.full(sum(len(s) for s in snaps), 0.2, np.float32),
-                                colors=np.full(sum(len(s) for s in snaps), XP_RGBA, np.uint32),
-                            ).partition([len(s) for s in snaps]))
-        rows = event_rows(ev, "energy_transferred")
-        if rows:
-            o = np.array([[d["x"], d["y"]] for _, _, d in rows], np.float32)
-            v = np.array([[d["to_x"], d["to_y"]] for _, _, d in rows], np.float32) - o
-            labels = [f"{r} -> {d['to']}: {d['energy']:.1f}" for _, r, d in rows]
-            uniq, counts = np.unique(np.array([t for t, _, _ in rows]), return_counts=True)
-            st.send_columns("/world/energy_transfers", indexes=_times(uniq, dt),
-                            columns=rr.Arrows2D.columns(
-                                origins=o, vectors=v, labels=labels,
-                                colors=np.full(len(rows), ENERGY_RGBA, np.uint32),
-                                radii=np.full(len(rows), 0.04, np.float32)).partition(counts))
-
     def _robots(self, ticks: np.ndarray, a: dict) -> None:
         st, dt, names, radius = self.stream, self.dt, self.names, self.radius
-        times = _times(ticks, dt)
+        idx = times(ticks, dt)
         trails = self.opts.trails
         if trails:
             hist = np.concatenate([self.trail_tail, np.stack([a["x"], a["y"]], 2)], 0)
@@ -302,7 +184,7 @@ class Drawer:
                 raise ValueError(f"--follow: ids go from 0 to {self.n - 1}")
             xyz = np.stack([a["x"][:, f], a["y"][:, f], np.zeros(len(ticks), np.float32)], 1)
             flip = np.tile(np.array([1.0, -1.0, 1.0], np.float32), (len(ticks), 1))  # undo /world's
-            st.send_columns("/world/follow", indexes=times,                          # y-flip: north up
+            st.send_columns("/world/follow", indexes=idx,                          # y-flip: north up
                             columns=rr.Transform3D.columns(translation=xyz, scale=flip))
         # (robots, ticks, 2) positions and heading vectors, computed once for all robots
         xy_all = np.ascontiguousarray(np.stack([a["x"].T, a["y"].T], 2), dtype=np.float32)
@@ -315,21 +197,21 @@ class Drawer:
             path = f"/world/robots/{i}"
             colours = self.palette[s]
             # pose, state colour and heading in one call: the disc and its arrow share the entity
-            st.send_columns(path, indexes=times, columns=[
+            st.send_columns(path, indexes=idx, columns=[
                 *rr.Points2D.columns(positions=xy, colors=colours),
                 *rr.Arrows2D.columns(origins=xy, vectors=vec, colors=colours)])
             ch = np.flatnonzero(np.diff(s.astype(np.int16), prepend=self.last_state[i]))
             self.last_state[i] = s[-1]
             if len(ch):
                 labels = [f"{i} {ROLE_OF_STATE.get(names[v], names[v])}" for v in s[ch].tolist()]
-                st.send_columns(path, indexes=_times(ticks[ch], dt), columns=rr.Points2D.columns(labels=labels))
-                st.send_columns(f"/states/{i}", indexes=_times(ticks[ch], dt),
+                st.send_columns(path, indexes=times(ticks[ch], dt), columns=rr.Points2D.columns(labels=labels))
+                st.send_columns(f"/states/{i}", indexes=times(ticks[ch], dt),
                                 columns=rr.StateChange.columns(state=[names[v] for v in s[ch].tolist()]))
         # one series per robot, all robots in one call per plot
         sel = self.robots
-        st.send_columns("/plots/battery", indexes=times,
+        st.send_columns("/plots/battery", indexes=idx,
                         columns=rr.Scalars.columns(scalars=a["battery"][:, sel].astype(np.float64)))
-        st.send_columns("/plots/buffer", indexes=times,
+        st.send_columns("/plots/buffer", indexes=idx,
                         columns=rr.Scalars.columns(scalars=a["buffer"][:, sel].astype(np.float64)))
         if trails:
             self._trails(ticks, hist[:, sel], len(hist) - len(ticks))
@@ -351,7 +233,7 @@ class Drawer:
         strips = hist[idx]  # (rows, points, robots, 2)
         n_rob = strips.shape[2]
         strips = np.ascontiguousarray(strips.transpose(0, 2, 1, 3).reshape(-1, len(k), 2), dtype=np.float32)
-        self.stream.send_columns("/world/trails", indexes=_times(ticks[rows], self.dt),
+        self.stream.send_columns("/world/trails", indexes=times(ticks[rows], self.dt),
                                  columns=rr.LineStrips2D.columns(
                                      strips=strips, radii=np.full(len(strips), 0.01, np.float32),
                                      colors=np.full(len(strips), 0x7F7F7F80, np.uint32)).partition(
@@ -381,7 +263,7 @@ class Drawer:
             v = np.stack([x_all[rows, r], y_all[rows, r]], 1) - o
             uniq, counts = np.unique(t, return_counts=True)
             colour = pack_rgba(np.array([(*MESSAGE_COLOURS.get(mtype, FALLBACK), 200)], np.uint8))[0]
-            self.stream.send_columns(f"/world/messages/{mtype}", indexes=_times(uniq, self.dt),
+            self.stream.send_columns(f"/world/messages/{mtype}", indexes=times(uniq, self.dt),
                                      columns=rr.Arrows2D.columns(
                                          origins=o.astype(np.float32), vectors=v.astype(np.float32),
                                          colors=np.full(len(t), colour, np.uint32),
@@ -399,7 +281,7 @@ class Drawer:
         levels = ["WARN" if k in ("robot_dead", "data_lost", "stuck", "handoff_failed") else "INFO"
                   for k in kinds]
         uniq, counts = np.unique(ev["tick"].to_numpy(), return_counts=True)
-        self.stream.send_columns("/events", indexes=_times(uniq, self.dt),
+        self.stream.send_columns("/events", indexes=times(uniq, self.dt),
                                  columns=rr.TextLog.columns(text=texts, level=levels).partition(counts))
         per_role: dict[str, tuple[list, list]] = {"gatherer": ([], []), "relayer": ([], [])}
         for tk, _, info in event_rows(ev, "deposit"):
@@ -408,7 +290,7 @@ class Drawer:
             per_role[info["role"]][1].append(float(self.deposits[info["role"]]))
         for role, (tk, cum) in per_role.items():
             if tk:
-                self.stream.send_columns(f"/plots/deposits/{role}", indexes=_times(np.array(tk), self.dt),
+                self.stream.send_columns(f"/plots/deposits/{role}", indexes=times(np.array(tk), self.dt),
                                          columns=rr.Scalars.columns(scalars=np.array(cum)))
 
 

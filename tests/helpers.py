@@ -7,7 +7,8 @@ import hashlib
 import numpy as np
 
 from swarmlog.sim import Simulation, load_config
-from swarmlog.sim.core.types import State, TickOutput
+from swarmlog.sim.controllers.thesis.vocabulary import State
+from swarmlog.sim.core.types import TickOutput
 
 
 def tick_bytes(out: TickOutput) -> bytes:

@@ -2,7 +2,8 @@
 
 import numpy as np
 
-from swarmlog.sim.core.types import DELIVERED, DROPPED, Msg
+from swarmlog.sim.controllers.thesis.vocabulary import Msg
+from swarmlog.sim.core.types import DELIVERED, DROPPED
 from swarmlog.sim.world.radio import Radio
 
 

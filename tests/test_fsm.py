@@ -19,7 +19,8 @@ from swarmlog.sim.controllers.thesis.dispatch import (
     needed_energy,
 )
 from swarmlog.sim.controllers.thesis.dispatch import Effects as Fx
-from swarmlog.sim.core.types import Message, Msg, State
+from swarmlog.sim.controllers.thesis.vocabulary import Msg, State
+from swarmlog.sim.core.types import Message
 
 P = FsmParams(
     capacity=84.85, lam=1.0, margin=0.2, reserve=1.0, buffer_capacity=1,
@@ -161,7 +162,7 @@ def test_relayer_choice_by_strategy_then_confirmation(strategy, expect, rest):
     conf = msg(Msg.RELAY_CONFIRM, expect, 3, request=3_000_000)
     out2, fx2 = decide(out, obs(tick=105, x=7.0, y=11.0, inbox=(conf,)), p)
     assert out2.state == State.EXCHANGE and out2.partner == expect and out2.goal == (7.5, 7.5)
-    assert sorted(sends(fx2, Msg.RELAY_RELEASE)) == rest and fx2.retire  # request closed
+    assert sorted(sends(fx2, Msg.RELAY_RELEASE)) == rest and fx2.retire == Msg.RELAY_REQUEST  # request closed
     assert out2.deadline == 105 + P.rendezvous_ticks
 
 
@@ -177,7 +178,7 @@ def test_recruitment_timeout_without_applicants_deposits_itself():
     m = recruiting(applicants=())
     assert decide(m, obs(tick=99, x=7.0, y=11.0), P)[0].state == State.RECRUIT
     out, fx = decide(m, obs(tick=100, x=7.0, y=11.0), P)
-    assert out.state == State.DEPOSIT and out.goal == (6.5, 0.5) and fx.retire
+    assert out.state == State.DEPOSIT and out.goal == (6.5, 0.5) and fx.retire == Msg.RELAY_REQUEST
 
 
 def test_responses_are_collected_only_for_our_open_slot():
@@ -211,7 +212,7 @@ def test_decline_or_withdrawal_tries_the_next_applicant_then_deposits():
     out, fx = decide(out, obs(tick=106, inbox=(msg(Msg.RELAY_WITHDRAW, 2, 3, request=3_000_000),)), P)
     assert out.partner == 5 and sends(fx, Msg.RELAY_ACCEPT) == [5]
     out, fx = decide(out, obs(tick=109, inbox=(msg(Msg.RELAY_DECLINE, 5, 3, request=3_000_000),)), P)
-    assert out.state == State.DEPOSIT and out.buffer == FULL and fx.retire
+    assert out.state == State.DEPOSIT and out.buffer == FULL and fx.retire == Msg.RELAY_REQUEST
 
 
 def test_no_fallback_once_the_standby_has_ended():

@@ -15,7 +15,7 @@ from test_fsm import FULL, Cells, P, mem, msg, obs, recruiting, sends
 from swarmlog.sim import Simulation, load_config
 from swarmlog.sim.controllers.thesis.dispatch import Applicant, Request, decide, dispatch
 from swarmlog.sim.controllers.thesis.dispatch import Effects as Fx
-from swarmlog.sim.core.types import Msg, State
+from swarmlog.sim.controllers.thesis.vocabulary import Msg, State
 
 ROOT = Path(__file__).resolve().parents[1]
 P4 = replace(P, buffer_capacity=4)

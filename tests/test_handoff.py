@@ -16,7 +16,8 @@ from test_fsm import Cells, P, obs
 
 from swarmlog.sim.controllers.thesis import dispatch as fsm
 from swarmlog.sim.controllers.thesis.dispatch import Mem
-from swarmlog.sim.core.types import Message, Msg, State
+from swarmlog.sim.controllers.thesis.vocabulary import Msg, State
+from swarmlog.sim.core.types import Message
 
 G, R = 1, 2
 UNITS = ((2, 190),)  # the gatherer's buffer: one unit of colour 2 from cell 190

@@ -15,7 +15,7 @@ from swarmlog.metrics.compute import TASKS
 from swarmlog.recorder.reader import open_recording
 from swarmlog.session import record
 from swarmlog.sim import load_config
-from swarmlog.sim.core.types import STATE_NAMES
+from swarmlog.sim.controllers.thesis.vocabulary import STATE_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -25,7 +25,8 @@ from swarmlog.recorder.reader import RecordingError, open_recording
 from swarmlog.recorder.schema import CHANNELS, RobotStates
 from swarmlog.session import record
 from swarmlog.sim import Simulation, load_config
-from swarmlog.sim.core.types import STATE_NAMES, STATUS_NAMES, TickOutput
+from swarmlog.sim.controllers.thesis.vocabulary import STATE_NAMES
+from swarmlog.sim.core.types import STATUS_NAMES, TickOutput
 
 SMALL = ["robots.count=8"]
 # a run that cannot end for a long while: every blob takes 5000 s to sense

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from swarmlog.sim import Simulation, load_config
 from swarmlog.sim.config import energy_capacity
-from swarmlog.sim.core.types import State
+from swarmlog.sim.controllers.thesis.vocabulary import State
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -14,16 +14,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarmlog.sim.config import Config
+from swarmlog.sim.core.controller import Vocabulary
 from swarmlog.sim.core.robots import RobotArrays
-from swarmlog.sim.core.types import Event, State
+from swarmlog.sim.core.types import Event
 from swarmlog.sim.kernels import motion as kernels
 from swarmlog.sim.world.sensing import Proximity
 
-_TERMINATE, _EXPLORE = int(State.TERMINATE), int(State.EXPLORE)
-_AT_STATION = np.zeros(len(State), bool)
-_AT_STATION[[int(State.DEPOSIT), int(State.RELAY), int(State.RECHARGE), int(State.REFILL)]] = True
-_RECHARGING = np.zeros(len(State), bool)
-_RECHARGING[[int(State.RECHARGE), int(State.REFILL)]] = True
 RECHARGE_CROWD = 4  # x area_radius: a robot bound for the dock stuck this close is recharged
 MAKE_WAY_RADIUS = 0.45  # m centre to centre: waiting robots this close to a stuck one move
 
@@ -45,9 +41,14 @@ class Verdicts:
 class ProgressMonitor:
     """Per-robot progress trackers, reset whenever a robot's goal or state changes."""
 
-    def __init__(self, cfg: Config, n: int, stations: np.ndarray, rng: np.random.Generator):
+    def __init__(self, cfg: Config, n: int, stations: np.ndarray, rng: np.random.Generator,
+                 vocabulary: Vocabulary):
         nav, dt = cfg.nav, cfg.run.dt
         self.rng = rng
+        masks = vocabulary.masks  # what the states mean here: the controller's declaration
+        self.names = vocabulary.state_names
+        self.to_station, self.recharging = masks["to_station"], masks["recharging"]
+        self.going_home, self.exploring = masks["going_home"], masks["exploring"]
         self.stations = stations  # sinks and docks: nobody parks in their approach
         self.keepout = cfg.robots.slot_keepout
         self.area = cfg.world.area_radius
@@ -87,9 +88,9 @@ class ProgressMonitor:
         """Detect, escape, report. Updates the trackers in place."""
         # crowded: at a sink or dock whose crowd blocks the way: served at the crowd's edge
         term, stuck, crowded = kernels.progress(
-            r.has_goal, alive, self.escape_until, r.state, _TERMINATE, dgoal, self.best_d,
+            r.has_goal, alive, self.escape_until, r.state, self.going_home, dgoal, self.best_d,
             self.best_tick, self.home_best, self.term_since, t, self.progress, self.window,
-            self.fallback_ticks, self.park_anywhere_ticks, self.fallback_radius, _AT_STATION,
+            self.fallback_ticks, self.park_anywhere_ticks, self.fallback_radius, self.to_station,
             prox.in_collision, r.reach, self.area)
         out = Verdicts([], [], [], [])
         if crowded.any():
@@ -129,13 +130,13 @@ class ProgressMonitor:
         giveup = self.stuck_count[i] >= self.give_up
         resolution = "escape"
         crowd = 2 * self.area if self.stuck_count[i] < self.give_up else 3 * self.area
-        if _RECHARGING[r.state[i]]:  # an escape costs the energy it came for: served here
+        if self.recharging[r.state[i]]:  # an escape costs the energy it came for: served here
             crowd = max(crowd, RECHARGE_CROWD * self.area)
         if r.reach[i] >= self.area and d <= crowd:
             resolution = "arrived_crowded"  # a crowd at a sink, dock or exchange point
-        elif giveup and r.state[i] == _EXPLORE:
+        elif giveup and self.exploring[r.state[i]]:
             resolution = "arrived_near" if d <= self.area else "gave_up_cell"
-        out.events.append(Event("stuck", i, (("state", State(r.state[i]).name.lower()),
+        out.events.append(Event("stuck", i, (("state", self.names[r.state[i]]),
                                              ("count", int(self.stuck_count[i])),
                                              ("goal_dist", float(d)),
                                              ("resolution", resolution))))

@@ -1,7 +1,8 @@
-"""The engine's per-robot arrays (what the compiled kernels read), derived from each robot's Mem.
+"""The engine's per-robot arrays (what the compiled kernels read), derived from each robot's view.
 
-A robot's memory (`Mem`, owned by the FSM) is the one owner of its task state. These arrays are
-a projection of it, written by `derive` and nowhere else, plus one refinement that needs the
+A robot's memory (owned by its controller) is the one owner of its task state. These arrays are
+a projection of its view (core/controller.py View), written by `derive` and nowhere else, plus
+one refinement that needs the
 swarm's positions: a relayer that has come within a metre of its gatherer steers at the gatherer
 itself rather than at the exchange point (`steer_followers`, at the start of every tick; a
 decision re-derives the robot's arrays, and with them its steering target, from its Mem).
@@ -13,8 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmlog.sim.controllers.thesis.memory import Mem
-from swarmlog.sim.core.types import State
+from swarmlog.sim.core.controller import View
 from swarmlog.sim.kernels import motion as kernels
 
 FOLLOW_RADIUS = 1.0  # m: a follower this close to its partner steers at the partner
@@ -23,7 +23,7 @@ FOLLOW_GAP = 0.12  # m between the two bodies' edges when a follower has closed 
 
 @dataclass
 class RobotArrays:
-    state: np.ndarray  # int64 State
+    state: np.ndarray  # int64 state code
     goal: np.ndarray  # (n, 2) steering target
     has_goal: np.ndarray
     reach: np.ndarray  # m: the target counts as reached this close
@@ -51,18 +51,18 @@ class RobotArrays:
                    mem_goal=np.zeros((n, 2)), mem_has_goal=np.zeros(n, bool),
                    mem_reach=np.full(n, reach))
 
-    def derive(self, i: int, m: Mem) -> None:
-        """Robot i's arrays from its memory: the only writer of these arrays but the follow pass."""
-        self.state[i] = int(m.state)
-        self.buffer_n[i] = len(m.buffer)
+    def derive(self, i: int, m: View) -> None:
+        """Robot i's arrays from its view: the only writer of these arrays but the follow pass."""
+        self.state[i] = m.state
+        self.buffer_n[i] = len(m.units)
         self.wake_at[i] = m.wake
         self.partner[i] = m.partner
         if (m.follow >= 0) != (self.follow[i] >= 0):
             self.followers += 1 if m.follow >= 0 else -1
         self.follow[i] = m.follow
-        self.want_partner[i] = m.state == State.EXCHANGE and m.phase == "" and m.partner >= 0
-        self.parked[i] = m.state == State.TERMINATE and m.phase == "parked"
-        self.waiting[i] = self.parked[i] or (m.state == State.AVAILABLE and m.goal is None)
+        self.want_partner[i] = m.want_partner
+        self.parked[i] = m.parked
+        self.waiting[i] = m.waiting
         if m.goal is None:
             self.has_goal[i] = self.mem_has_goal[i] = False
         else:

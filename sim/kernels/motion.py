@@ -88,7 +88,7 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
 
 @njit(cache=True)
 def wake_scan(pos, goal, has_goal, alive, reach, tail, battery, checked, state, wake_at, t,
-              lam, margin, reserve, dispatch_state, capacity):
+              lam, margin, reserve, decides, capacity):
     """Distance to goal, arrival, battery check (Alg. 6) and timers: who must decide this tick.
     A full battery is never low: it cannot do better (the robot goes anyway)."""
     n = pos.shape[0]
@@ -107,7 +107,7 @@ def wake_scan(pos, goal, has_goal, alive, reach, tail, battery, checked, state, 
             if (checked[state[i]] and battery[i] < lam * (d + tail[i]) * (1.0 + margin) + reserve
                     and battery[i] < capacity - 1e-9):
                 low[i] = True
-        if (state[i] == dispatch_state or (wake_at[i] >= 0 and wake_at[i] <= t)
+        if (decides[state[i]] or (wake_at[i] >= 0 and wake_at[i] <= t)
                 or arrived[i] or low[i]):
             wake[i] = True
     return dgoal, arrived, low, wake
@@ -300,7 +300,7 @@ def count_states(state_ticks, state):
 
 
 @njit(cache=True)
-def progress(has_goal, alive, escape_until, state, terminate_state, dgoal, best_d, best_tick,
+def progress(has_goal, alive, escape_until, state, going_home, dgoal, best_d, best_tick,
              home_best, term_since, t, prog, window, fallback_ticks, park_ticks, fallback_radius,
              at_station, front, reach, area):
     """Stuck detection: no 0.05 m of progress toward the goal within the window. Also the
@@ -323,7 +323,7 @@ def progress(has_goal, alive, escape_until, state, terminate_state, dgoal, best_
         if d < best_d[i] - prog:
             best_d[i] = d
             best_tick[i] = t
-        if state[i] == terminate_state:
+        if going_home[state[i]]:
             if d < home_best[i] - prog:
                 home_best[i] = d
                 term_since[i] = t

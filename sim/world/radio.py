@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmlog.sim.core.types import DELIVERED, DROPPED, SENT, Message, MessageRecord, Msg
 from swarmlog.sim.kernels import search
+from swarmlog.sim.world.messages import DELIVERED, DROPPED, SENT, Message, MessageRecord
 from swarmlog.sim.world.sensing import radio_neighbours
 
 
@@ -59,7 +59,7 @@ class Radio:
         self.active: list[_InFlight] = []
         self.next_id = 0
 
-    def send(self, type_: Msg, sender: int, addressee: int, tick: int, payload: tuple,
+    def send(self, type_: int, sender: int, addressee: int, tick: int, payload: tuple,
              transmit: bool = True, until: int = -1) -> MessageRecord:
         msg = Message(self.next_id, type_, sender, addressee, tick, payload)
         self.next_id += 1
@@ -73,7 +73,7 @@ class Radio:
         self.active.append(_InFlight(msg, np.array([sender], dtype=np.int64), seen, 0, until, hops))
         return MessageRecord(msg, -1, 0, SENT)
 
-    def retire(self, sender: int, type_: Msg) -> None:
+    def retire(self, sender: int, type_: int) -> None:
         """Stop spreading the persistent broadcasts of this type from this sender."""
         self.active = [f for f in self.active
                        if not (f.until >= 0 and f.msg.sender == sender and f.msg.type == type_)]

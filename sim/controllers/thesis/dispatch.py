@@ -36,7 +36,8 @@ from swarmlog.sim.controllers.thesis.moves import (
     run_low,
     step_aside,
 )
-from swarmlog.sim.core.types import Event, Msg, State
+from swarmlog.sim.controllers.thesis.vocabulary import MOVING_CHECKED, Msg, State
+from swarmlog.sim.core.types import Event
 
 IDLE_TOP_UP = 0.5  # a robot with nothing to do recharges first when below this share of E
 def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
@@ -247,8 +248,3 @@ _HANDLERS = {
     State.TERMINATE: _terminate,
     **energy.HANDLERS,
 }
-
-# states in which the battery is checked every tick while the robot moves (not recharge itself)
-MOVING_CHECKED = frozenset({State.EXPLORE, State.RECRUIT, State.EXCHANGE, State.TO_EXCHANGE,
-                            State.RELAY, State.DEPOSIT, State.TERMINATE, State.AVAILABLE,
-                            State.PATROL, State.SERVE})

@@ -43,7 +43,8 @@ from swarmlog.sim.controllers.thesis.moves import (
     go_sink,
     redispatch,
 )
-from swarmlog.sim.core.types import Event, Message, Msg, State
+from swarmlog.sim.controllers.thesis.vocabulary import Msg, State
+from swarmlog.sim.core.types import Event, Message
 
 OFFERING = "offer"  # a patrolling energy robot that has offered to come
 

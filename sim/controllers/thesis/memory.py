@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from dataclasses import replace as _dc_replace
-from typing import Protocol
 
 import numpy as np
 
-from swarmlog.sim.core.types import Event, Message, Msg, State
+from swarmlog.sim.controllers.thesis.vocabulary import State
+from swarmlog.sim.core.controller import CellQuery, Effects, HomeQuery, Obs  # noqa: F401 - the FSM's vocabulary
 from swarmlog.sim.kernels import search
 from swarmlog.sim.world.arena import STATION_CLEARANCE
 
@@ -58,30 +58,13 @@ class FsmParams:
     energy_wait_ticks: int = 100  # a robot low on energy waits this long for an offer
     energy_serve_ticks: int = 600  # an accepted energy robot must arrive within this
     dt: float = 0.1
+    robots: int = 0  # the swarm's size (fixed energy robots are its last chargers robots)
+    persist: bool = True  # relay-protocol messages stay in the swarm (comm.persist)
 
     @functools.cached_property
     def stations(self) -> tuple[Point, ...]:
         """Sinks, then docks: the places nobody parks or waits in the way of."""
         return Points(self.sinks + self.docks)
-
-
-class CellQuery(Protocol):
-    """Read-only view of the shared table of visited / claimed cells and of the blobs."""
-
-    def nearest(self, x: float, y: float, exclude: int = -1) -> int: ...
-    def centre(self, cell: int) -> Point: ...
-    def free_count(self) -> int: ...
-    def all_visited(self) -> bool: ...
-    def unvisited(self) -> int: ...
-    def blob_at(self, cell: int) -> int: ...
-    def handoff_cell(self, x: float, y: float, avoid: tuple[Point, ...]) -> int: ...
-
-
-class HomeQuery(Protocol):
-    """Read-only view of the home slots where robots park (sim/cells.py HomeSlots)."""
-
-    def choose(self, x: float, y: float) -> int: ...
-    def position(self, slot: int) -> Point: ...
 
 
 @dataclass(frozen=True)
@@ -136,50 +119,6 @@ class Mem:
     store: float = 0.0  # an energy robot's stored energy
     give: float = 0.0  # energy it has offered to its client
     client_at: Point | None = None  # where that client waits
-
-
-@dataclass(frozen=True)
-class Obs:
-    tick: int
-    x: float
-    y: float
-    battery: float
-    cells: CellQuery
-    home: HomeQuery | None = None
-    arrived: bool = False
-    battery_low: bool = False
-    inbox: tuple[Message, ...] = ()
-    partner_dist: float = math.inf
-    handoff: str = ""  # "ok" / "failed" (gatherer), "in" (relayer)
-    handoff_units: tuple[tuple[int, int], ...] = ()  # with "in": what the world moved to us
-    stuck_giveup: bool = False
-    make_way: Point | None = None  # parked: step aside for the stuck robot standing here
-    charged: bool = False  # an energy robot has topped this robot's battery up
-    free_section: int = -1  # a section no energy robot serves (chargers.mode = dynamic)
-    chargers_active: int = 0  # sections served: is asking for energy worth it
-
-
-@dataclass
-class Effects:
-    """What the world must do for this decision (applied by the engine in robot-id order)."""
-
-    send: list[tuple[Msg, int, tuple]] = field(default_factory=list)
-    claim: int = -1
-    release: int = -1
-    visit: int = -1
-    take_blob: int = -1
-    deposit: tuple[tuple[int, int], ...] = ()
-    deposit_role: str = ""
-    recharge: bool = False
-    handoff: int = -1
-    retire: bool = False  # the robot's own relay request is served or given up: stop spreading it
-    home_claim: int = -1  # take this home slot to park at
-    home_release: int = -1  # give this home slot back
-    give: tuple[int, float] | None = None  # energy robot: (robot, energy) to transfer
-    section_claim: int = -1  # become the energy robot of this section
-    section_release: int = -1
-    events: list[Event] = field(default_factory=list)
-    transitions: list[tuple[State, State, str]] = field(default_factory=list)
 
 
 def replace(obj, **changes):

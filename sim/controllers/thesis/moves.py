@@ -22,7 +22,8 @@ from swarmlog.sim.controllers.thesis.memory import (
     needed_energy,
     replace,
 )
-from swarmlog.sim.core.types import Event, Msg, State
+from swarmlog.sim.controllers.thesis.vocabulary import Msg, State
+from swarmlog.sim.core.types import Event
 
 
 class Redispatch(NamedTuple):

@@ -41,7 +41,8 @@ from swarmlog.sim.controllers.thesis.moves import (
     redispatch,
     step_aside,
 )
-from swarmlog.sim.core.types import Event, Message, Msg, State
+from swarmlog.sim.controllers.thesis.vocabulary import Msg, State
+from swarmlog.sim.core.types import Event, Message
 
 RECRUITING, CONFIRMING = "", "confirm"  # the gatherer's phases in `recruit`
 
@@ -227,7 +228,7 @@ def _next_applicant(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Me
         return replace(m, phase=CONFIRMING, partner=nxt.robot, applicants=rest,
                        wake=o.tick + p.confirm_ticks)
     _release_all(m, fx, [a.robot for a in m.applicants])
-    fx.retire = True
+    fx.retire = Msg.RELAY_REQUEST
     return go_sink(replace(m, applicants=(), partner=-1), o, p, fx, cause)
 
 
@@ -251,7 +252,7 @@ def _on_confirm(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
         _release_all(m, fx, [msg.sender])  # a confirmation we no longer wait for
         return m
     _release_all(m, fx, [a.robot for a in m.applicants])
-    fx.retire = True
+    fx.retire = Msg.RELAY_REQUEST
     xp = exchange_point(p, m)
     return enter(m, fx, State.EXCHANGE, "relayer_confirmed", goal=xp, reach=p.area_radius,
                      tail=dock_tail(p, xp), applicants=(),
@@ -369,7 +370,7 @@ def abandon(m: Mem, fx: Effects) -> Mem:
     """Leave the relay protocol (battery low): whoever counts on us is released."""
     if m.state == State.RECRUIT:
         _release_all(m, fx, [a.robot for a in m.applicants] + ([m.partner] if m.partner >= 0 else []))
-        fx.retire = True
+        fx.retire = Msg.RELAY_REQUEST
     elif m.state in (State.EXCHANGE, State.TO_EXCHANGE) and m.partner >= 0:
         _release_all(m, fx, [m.partner])
     elif m.state == State.AVAILABLE:

@@ -1,0 +1,76 @@
+"""Decoding a recording's channels into arrays and frames: the table channels (fsm, messages,
+events) through their schema's field list, the robot states through recorder/wire.py's bulk
+decoder, a run's consecutive ticks as a Batch."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+import polars as pl
+
+from swarmlog.recorder import codec, stream, wire
+from swarmlog.recorder.schema import CLASSES, ChannelSpec, columns
+
+_DTYPES = {"i32": pl.Int32, "i64": pl.Int64, "str": pl.String}
+
+
+def decode_table(channel: ChannelSpec, raw: list[bytes], vocabulary: dict) -> pl.DataFrame:
+    """The messages of a table channel (fsm, messages, events) as one frame: a `tick` column
+    and one column per repeated field of its schema, decoded as the schema's field list says
+    (integer codes named through the recording's vocabulary)."""
+    fields = columns(channel.message)
+    cls = CLASSES[channel.message]
+    ticks: list[int] = []
+    cols: dict[str, list] = {f.name: [] for f in fields}
+    first = fields[0].name
+    for data in raw:
+        m = cls.FromString(data)
+        ticks += [m.tick] * len(getattr(m, first))
+        for name, values in cols.items():
+            values += getattr(m, name)
+    out = {"tick": pl.Series(ticks, dtype=pl.Int64)}
+    for f in fields:
+        if f.column in _DTYPES:
+            out[f.name] = pl.Series(cols[f.name], dtype=_DTYPES[f.column])
+        else:
+            names = vocabulary[f.column]
+            out[f.name] = pl.Series([names[v] for v in cols[f.name]], dtype=pl.String)
+    return pl.DataFrame(out)
+
+
+def event_rows(events: pl.DataFrame, kind: str) -> list[tuple[int, int, dict]]:
+    """(tick, robot, data) of the events of one kind, data parsed from its JSON. Series masks:
+    eager and a few us each, where a DataFrame filter goes through polars' lazy engine."""
+    m = events["kind"] == kind
+    return [(t, r, json.loads(d)) for t, r, d in
+            zip(events["tick"].filter(m).to_list(), events["robot"].filter(m).to_list(),
+                events["data"].filter(m).to_list(), strict=True)]
+
+
+@dataclass
+class Batch:
+    """Consecutive ticks of a run: the unit metrics and the replay drawer take."""
+
+    ticks: np.ndarray
+    arrays: dict  # x, y, theta, battery, buffer, state: (ticks, robots)
+    events: pl.DataFrame
+    messages: pl.DataFrame
+
+
+def decode_robots(buf: np.ndarray, rows: np.ndarray, n: int) -> dict[str, np.ndarray]:
+    robots = wire.RobotRows(codec.decode_robot_states_lib)
+    robots.reserve(int(rows[:, 1].sum()) + len(rows) * stream.MESSAGE_HEADER, stream.MESSAGE_HEADER)
+    robots.add(buf, rows)
+    a = robots.arrays(n)
+    return {k: v.copy() for k, v in a.items()}  # its arrays are sized for the chunk, not a view
+
+
+def concat_arrays(parts: list[dict], n: int) -> dict[str, np.ndarray]:
+    dtypes = {"x": np.float32, "y": np.float32, "theta": np.float32, "battery": np.float32,
+              "buffer": np.uint16, "state": np.uint8}
+    out = {k: (np.concatenate([p[k] for p in parts]) if parts else np.zeros((0, n), d))
+           for k, d in dtypes.items()}
+    out["tick"] = np.concatenate([p["tick"] for p in parts]) if parts else np.zeros(0, np.int64)
+    return out

@@ -1,0 +1,120 @@
+"""What the engine learns at the start of a tick, before anyone decides: how far every robot
+moved and what that cost its battery (deaths included), the radio's deliveries, the faults and
+lapsed holdings due, and who must decide now with what it observes."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+
+import numpy as np
+
+from swarmlog.sim.core.apply import Notes
+from swarmlog.sim.core.controller import Obs
+from swarmlog.sim.core.progress import ticks_of
+from swarmlog.sim.core.types import Event, Message, Tick
+from swarmlog.sim.kernels import motion as kernels
+
+_NO_NOTES = Notes()
+
+
+class Observing:
+    """The engine's first half of a tick (mixed into Simulation, whose state it reads)."""
+
+    def _odometry(self, p64: np.ndarray, th64: np.ndarray, tk: Tick) -> None:
+        """Distance moved, angle turned and battery drained since the last tick (from the poses
+        the log holds); robots whose battery ran out die."""
+        first = self._pos32_prev is None
+        c = self.counters
+        empty = kernels.odometry(p64, p64 if first else self._pos32_prev, th64,
+                                 th64 if first else self._theta32_prev, self.senses[self.robots.state],
+                                 self.battery, self.alive, self.drain, self.cfg.energy.lambda_,
+                                 self.cfg.energy.per_radian, self.sense_cost, c.distance,
+                                 c.min_battery, first)
+        self._pos32_prev, self._theta32_prev = p64, th64
+        if not empty:
+            return
+        for i in np.flatnonzero(self.alive & (self.battery <= 0.0)).tolist():
+            self.battery[i] = 0.0
+            held = self.views[i].units
+            if self.recovery and held:
+                self.lapsing.append((tk.t + self.lease_ticks, i, held))
+            mem, fx = self.controller.kill(self.mems[i], tk.t)
+            self._apply(i, mem, fx, p64, tk)
+            self.alive[i] = False
+            c.dead += 1
+            c.units_lost += len(held)
+            c.min_battery[i] = 0.0
+
+    def _radio(self, pos: np.ndarray, tk: Tick) -> dict[int, list[Message]]:
+        """One hop for every message in flight; returns each robot's deliveries."""
+        inbox: dict[int, list[Message]] = {}
+        if self.radio.active:
+            deliveries, recs = self.radio.step(pos, self.can_hear & self.alive, tk.t)
+            tk.messages.extend(recs)
+            for r, m in deliveries:
+                inbox.setdefault(r, []).append(m)
+        return inbox
+
+    def _observations(self, pos: np.ndarray, inbox: dict[int, list[Message]]) -> Iterator[tuple[int, Obs]]:
+        """The robots that must decide this tick, in id order, with what they observe."""
+        r, e, t = self.robots, self.cfg.energy, self.tick
+        r.steer_followers(pos, self.cfg.robots.radius)
+        _, arrived, low, wake = kernels.wake_scan(
+            pos, r.goal, r.has_goal, self.alive, r.reach, r.tail, self.battery,
+            self.checked, r.state, r.wake_at, t, e.lambda_, e.margin, e.reserve, self.decides,
+            self.capacity)
+        pd: dict[int, float] = {}
+        if r.want_partner.any():
+            wp = np.flatnonzero(r.want_partner)
+            q = r.partner[wp]
+            d = np.hypot(pos[q, 0] - pos[wp, 0], pos[q, 1] - pos[wp, 1])
+            pd = dict(zip(wp.tolist(), d.tolist(), strict=True))
+            wake[wp[d <= self.transfer_range]] = True
+        if self.cells.free_count() > 0 and t % 10 == 0:
+            wake |= r.parked
+        wake &= self.alive
+        woken = np.flatnonzero(wake).tolist()
+        if inbox or self.notes:
+            woken = sorted(set(woken) | set(inbox) | set(self.notes))
+        free_section, active = -1, 0
+        if len(self.section_of):
+            free = np.flatnonzero(self.section_of < 0)
+            free_section = int(free[0]) if len(free) else -1
+            active = len(self.section_of) - len(free)
+        for i in woken:
+            if not self.alive[i]:
+                self.notes.pop(i, None)
+                continue
+            note = self.notes.pop(i, _NO_NOTES)
+            yield i, Obs(tick=t, x=float(pos[i, 0]), y=float(pos[i, 1]),
+                         battery=float(self.battery[i]), cells=self.cells, home=self.home,
+                         arrived=bool(arrived[i]) or note.arrived, battery_low=bool(low[i]),
+                         inbox=tuple(inbox.get(i, ())), partner_dist=pd.get(i, math.inf),
+                         handoff=note.handoff, handoff_units=note.handoff_units,
+                         stuck_giveup=note.giveup, make_way=note.make_way, charged=note.charged,
+                         free_section=free_section, chargers_active=active)
+
+    def _notice_losses(self, tk: Tick) -> None:
+        """recovery.enabled: a robot refreshes its entries in the shared table (the units it
+        holds, written when it sensed or received them) while it lives; once a dead robot's
+        lease lapses, the swarm reads its units as lost and their cells are visited again."""
+        while self.lapsing and self.lapsing[0][0] <= tk.t:
+            _, holder, units = self.lapsing.pop(0)
+            for colour, cell in units:
+                self.cells.revisit(cell, colour)
+                tk.events.append(Event("loss_noticed", holder, (("cell", cell), ("colour", colour))))
+
+    def _apply_faults(self, tk: Tick) -> None:
+        while self._faults_applied < len(self.faults):
+            f = self.faults[self._faults_applied]
+            if ticks_of(f.start, self.dt) > tk.t:
+                break
+            if f.kind == "mute":
+                self.can_hear[f.robot] = False
+            else:
+                self.drain[f.robot] = f.factor
+            tk.events.append(Event("fault", f.robot, (("kind", f.kind), ("factor", f.factor))))
+            self._faults_applied += 1
+
+    # ---------------------------------------------------------------- motion
