@@ -8,6 +8,7 @@ import numpy as np
 import polars as pl
 
 from swarmlog import SwarmlogError
+from swarmlog.levels import LEVEL_ORDER
 from swarmlog.metrics import stats
 from swarmlog.metrics.api import Measured
 from swarmlog.metrics.compute import ROBOT_METRICS, RUN_METRICS
@@ -44,9 +45,6 @@ def with_groups(df: pl.DataFrame, keys: list[str], column: str = "group") -> tup
     names = {t: group_name(keys, t) for t in group_values(df, keys)}
     return (df.with_columns(pl.Series(column, [names[t] for t in vals], dtype=pl.String)),
             list(names.values()))
-
-
-LEVEL_ORDER = {"emin": 0, "2emin": 1, "emax": 2, "tmin": 0, "2tmin": 1, "tmax": 2}
 
 
 def level_key(value: str) -> tuple:

@@ -4,6 +4,7 @@ the same thing (`strategy 0 (max energy)`, `distance per robot (m)`)."""
 
 from __future__ import annotations
 
+from swarmlog.levels import STRATEGY_NAMES
 from swarmlog.palette import TASK_LABELS
 
 KEY_NAMES = {"task.strategy": "strategy", "task.timeout": "timeout", "energy.level": "energy",
@@ -14,7 +15,7 @@ KEY_NAMES = {"task.strategy": "strategy", "task.timeout": "timeout", "energy.lev
              "comm.persist": "persistence", "controller": "controller"}
 AXIS_NAMES = {"task.timeout": "recruitment timeout", "energy.level": "battery capacity",
               "robots.count": "robots (N)", "task.strategy": "relayer choice"}
-VALUE_NAMES = {"task.strategy": {"0": "0 (max energy)", "1": "1 (nearest)"}}
+VALUE_NAMES = {"task.strategy": {str(k): f"{k} ({v.replace('_', ' ')})" for k, v in STRATEGY_NAMES.items()}}
 
 
 def key_name(key: str) -> str:

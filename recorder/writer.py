@@ -26,15 +26,7 @@ from swarmlog.recorder.schema import (
     SCHEMA_VERSION,
     WORLD,
 )
-from swarmlog.sim.config import (
-    STRATEGY_NAMES,
-    Config,
-    config_dict,
-    config_hash,
-    emin,
-    energy_capacity,
-    timeout_seconds,
-)
+from swarmlog.sim.config import Config, config_dict, config_hash
 from swarmlog.sim.core.controller import Vocabulary
 from swarmlog.sim.core.types import STATUS_NAMES, Event, TickOutput
 from swarmlog.sim.world.arena import World
@@ -62,10 +54,10 @@ def config_record(cfg: Config) -> dict:
         "config_hash": config_hash(cfg),
         "config": config_dict(cfg),
         "derived": {
-            "energy_capacity": energy_capacity(cfg),
-            "emin": emin(cfg),
-            "timeout_s": timeout_seconds(cfg),
-            "strategy_name": STRATEGY_NAMES[int(cfg.task.strategy)],
+            "energy_capacity": cfg.derived.energy_capacity,
+            "emin": cfg.derived.emin,
+            "timeout_s": cfg.derived.timeout_s,
+            "strategy_name": cfg.derived.strategy_name,
             "dt": cfg.run.dt,
             "robots": cfg.robots.count,
         },

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from swarmlog.sim import load_config
 from swarmlog.sim.controllers.thesis.dispatch import (
     Applicant,
-    FsmParams,
     Mem,
     Obs,
     Request,
@@ -19,16 +19,20 @@ from swarmlog.sim.controllers.thesis.dispatch import (
     needed_energy,
 )
 from swarmlog.sim.controllers.thesis.dispatch import Effects as Fx
+from swarmlog.sim.controllers.thesis.params import fsm_params
 from swarmlog.sim.controllers.thesis.vocabulary import Msg, State
 from swarmlog.sim.core.types import Message
 
-P = FsmParams(
+# the thesis default's parameters, with the numbers these tables are written for
+P = replace(
+    fsm_params(load_config(None, [])),
     capacity=84.85, lam=1.0, margin=0.2, reserve=1.0, buffer_capacity=1,
     sinks=((6.5, 0.5),), docks=((8.5, 0.5),), xps=((2.5, 7.5), (7.5, 7.5), (12.5, 7.5)),
     strategy=1, far_threshold=7.5, area_radius=0.5, reach=0.2, term_reach=0.2, side=15.0,
     keepout=0.8,
     timeout_ticks=100, sense_ticks=20, transfer_ticks=10, transfer_range=0.5,
     rendezvous_ticks=1200, confirm_ticks=20, standby_ticks=100, idle_ticks=10, charge_ticks=0,
+    store_capacity=0.0,
 )
 
 
@@ -65,6 +69,7 @@ def obs(x=7.5, y=3.0, battery=84.85, cells=None, tick=0, **kw):
 
 
 def mem(state=State.DISPATCH, **kw):
+    kw.setdefault("reach", 0.2)
     return Mem(id=kw.pop("id", 3), slot=(7.25, 0.5), state=state, **kw)
 
 

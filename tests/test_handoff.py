@@ -37,8 +37,9 @@ class HandOff(RuleBasedStateMachine):
         self.acks: list[int] = []
         self.deposited: list[tuple[int, int]] = []
         self.notes: dict[int, dict] = {G: {}, R: {}}
-        self.m = {G: Mem(id=G, slot=(7.0, 0.5), buffer=UNITS),
-                  R: Mem(id=R, slot=(8.0, 0.5), state=State.EXPLORE, goal=(7.5, 5.5), cell=82)}
+        self.m = {G: Mem(id=G, slot=(7.0, 0.5), reach=0.2, buffer=UNITS),
+                  R: Mem(id=R, slot=(8.0, 0.5), reach=0.2, state=State.EXPLORE, goal=(7.5, 5.5),
+                         cell=82)}
         self._decide(G, x=7.0, y=11.0)  # dispatch: full and far from the sink -> recruit
         assert self.m[G].state == State.RECRUIT
 

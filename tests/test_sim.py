@@ -12,7 +12,6 @@ from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
 from swarmlog.sim import Simulation, load_config
-from swarmlog.sim.config import energy_capacity
 from swarmlog.sim.controllers.thesis.vocabulary import State
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -109,7 +108,7 @@ def test_scaled_world_keeps_the_thesis_load_per_station(n):
     thesis = load_config(None, [])
     tile_sinks = {(x % 15.0, y % 15.0) for x, y in cfg.world.sinks}
     assert tile_sinks == {tuple(p) for p in thesis.world.sinks}  # the thesis's own layout
-    assert cfg.task.far_threshold == 7.5 and energy_capacity(cfg) == energy_capacity(thesis)
+    assert cfg.task.far_threshold == 7.5 and cfg.derived.energy_capacity == thesis.derived.energy_capacity
 
 
 def test_scaled_preset_builds_its_world():

@@ -13,7 +13,7 @@ import pytest
 from helpers import INTERRUPTIBLE
 
 from swarmlog.metrics import compare, measure
-from swarmlog.metrics.report import FIGURES, NAMES, report
+from swarmlog.metrics.report import FIGURES, report
 from swarmlog.recorder.reader import open_recording
 from swarmlog.sweep import load_experiment, sweep
 
@@ -130,7 +130,6 @@ def test_report_has_every_figure_and_equals_compare(smoke_runs, tmp_path):
         assert f"<td>{name}</td><td>{row['group']}</td><td>{row['n']}</td><td>{row['median']:.4g}</td>" in page
     t = tests.filter(pl.col("metric") == "distance").row(0, named=True)
     assert f"p = {t['p_value']:.3g}" in md and f"shift {t['shift']:+.3g}" in md
-    assert NAMES["S"] == "strategy"
     # the relay funnel against the two parameters the smoke grid varies, from the same runs
     assert (tmp_path / "rep/funnel_vs_strategy/relay_funnel.png").stat().st_size > 1000
     assert "funnel_vs_robots/relay_funnel.png" in md and "funnel_vs_timeout" not in md

@@ -29,6 +29,7 @@ from swarmlog.sim.config.models import (
     CommCfg,
     Config,
     ConfigError,
+    Derived,
     EnergyCfg,
     FaultCfg,
     NavCfg,
@@ -40,14 +41,13 @@ from swarmlog.sim.config.models import (
     TerminateCfg,
     WorldCfg,
 )
-from swarmlog.sim.config.resolve import comm_range, emin, energy_capacity, resolve, timeout_seconds
+from swarmlog.sim.config.resolve import resolve
 
 __all__ = [
     "DATA_DIR", "ENERGY_LEVELS", "MAX_CELLS", "MAX_TICKS", "STRATEGIES", "STRATEGY_NAMES",
     "THESIS_SCENARIO", "TIMEOUT_LEVELS", "ArenaCfg", "ChargersCfg", "CommCfg", "Config",
     "ConfigError", "EnergyCfg", "FaultCfg", "NavCfg", "RecoveryCfg", "RobotsCfg", "RunCfg",
     "SensorsCfg", "TaskCfg", "TerminateCfg", "WorldCfg", "apply_overrides", "bundled",
-    "comm_range", "config_dict", "config_hash", "defaults", "emin", "energy_capacity",
+    "Derived", "config_dict", "config_hash", "defaults",
     "find_file", "from_dict", "load_config", "parse_value", "read_toml", "resolve",
-    "timeout_seconds",
 ]

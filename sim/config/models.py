@@ -2,16 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
 
 from swarmlog import SwarmlogError
-
-ENERGY_LEVELS = {"emin": 1.0, "2emin": 2.0, "emax": 4.0}
-TIMEOUT_LEVELS = ("tmin", "2tmin", "tmax")
-STRATEGIES = {"max_energy": 0, "nearest": 1, "0": 0, "1": 1}
-STRATEGY_NAMES = {0: "max_energy", 1: "nearest"}
+from swarmlog.levels import ENERGY_LEVELS, STRATEGIES, STRATEGY_NAMES, TIMEOUT_LEVELS  # noqa: E402, F401
 
 MAX_CELLS = 1 << 24  # about 4,100 m x 4,100 m at 1 m cells (the 100,000-robot scaled world: 1,060 m)
 MAX_TICKS = 1 << 32
@@ -185,6 +182,17 @@ class FaultCfg(_Section):
     factor: Pos = 1.0
 
 
+@dataclass(frozen=True)
+class Derived:
+    """The values a resolved scenario derives from its keys, computed once (config/resolve.py)."""
+
+    emin: float  # E_min: energy.emin_diagonals x (a tile's) diagonal x lambda
+    energy_capacity: float  # a full battery, E, for energy.level
+    timeout_s: float  # the recruitment timeout T in seconds, for task.timeout
+    comm_range: float  # the radio range in metres ("global": past the arena's diagonal)
+    strategy_name: str
+
+
 class Config(_Section):
     """A whole scenario. Everything the simulation reads is here. No field has a default of its
     own: every scenario is read over data/scenarios/thesis.toml, the one source of the thesis's
@@ -204,6 +212,14 @@ class Config(_Section):
     recovery: RecoveryCfg
     chargers: ChargersCfg
     faults: list[FaultCfg]
+    _derived: Derived | None = PrivateAttr(default=None)
+
+    @property
+    def derived(self) -> Derived:
+        """What the resolved scenario derives (E_min, E, T in seconds, the radio range)."""
+        if self._derived is None:
+            raise ConfigError("an unresolved config: load it with load_config() or resolve() it")
+        return self._derived
 
     @model_validator(mode="after")
     def _consistent(self) -> Config:

@@ -9,8 +9,10 @@ from swarmlog.sim.config.models import (
     ENERGY_LEVELS,
     MAX_CELLS,
     MAX_TICKS,
+    STRATEGY_NAMES,
     Config,
     ConfigError,
+    Derived,
 )
 
 ROBOTS_PER_TILE = 20  # the thesis default's swarm on the thesis arena
@@ -59,6 +61,7 @@ def resolve(cfg: Config) -> Config:
         task = task.model_copy(update=dict(far_threshold=cfg.arena.tile / 2.0))
     out = cfg.model_copy(update=dict(task=task))
     _check_world(out)
+    out._derived = _derive(out)
     return out
 
 
@@ -94,27 +97,17 @@ def _check_world(cfg: Config) -> None:
         raise ConfigError("robots.radius: robots do not fit in the arena")
 
 
-def emin(cfg: Config) -> float:
-    """E_min = k * arena diagonal * lambda (k = energy.emin_diagonals, 2 in the thesis); in a
-    tiled world, the diagonal of one tile (every tile has its own dock)."""
-    return cfg.energy.emin_diagonals * math.sqrt(2.0) * cfg.arena.tile * cfg.energy.lambda_
-
-
-def energy_capacity(cfg: Config) -> float:
-    """Full battery E for the config's energy level."""
-    lvl = cfg.energy.level
-    return emin(cfg) * ENERGY_LEVELS[lvl] if isinstance(lvl, str) else float(lvl)
-
-
-def comm_range(cfg: Config) -> float:
-    """The radio range in metres ("global": beyond the arena's diagonal)."""
-    r = cfg.comm.range
-    return math.sqrt(2.0) * cfg.arena.side + 1.0 if r == "global" else float(r)
-
-
-def timeout_seconds(cfg: Config) -> float:
+def _derive(cfg: Config) -> Derived:
+    """Every derived value of a resolved scenario, once."""
+    e = cfg.energy
+    # E_min = k * arena diagonal * lambda (k = energy.emin_diagonals, 2 in the thesis); in a
+    # tiled world, the diagonal of one tile (every tile has its own dock)
+    emin = e.emin_diagonals * math.sqrt(2.0) * cfg.arena.tile * e.lambda_
+    capacity = emin * ENERGY_LEVELS[e.level] if isinstance(e.level, str) else float(e.level)
     t = cfg.task.timeout
-    if isinstance(t, str):
-        return {"tmin": cfg.task.tmin, "2tmin": 2 * cfg.task.tmin, "tmax": cfg.task.tmax}[t]
-    return float(t)
-
+    named = {"tmin": cfg.task.tmin, "2tmin": 2 * cfg.task.tmin, "tmax": cfg.task.tmax}
+    timeout = named[t] if isinstance(t, str) else float(t)
+    r = cfg.comm.range
+    comm = math.sqrt(2.0) * cfg.arena.side + 1.0 if r == "global" else float(r)
+    return Derived(emin=emin, energy_capacity=capacity, timeout_s=timeout, comm_range=comm,
+                   strategy_name=STRATEGY_NAMES[int(cfg.task.strategy)])

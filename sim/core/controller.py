@@ -31,9 +31,8 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from swarmlog import SwarmlogError
+from swarmlog.sim.config.models import Point
 from swarmlog.sim.core.types import Event, Message
-
-Point = tuple[float, float]
 
 
 @dataclass(frozen=True)

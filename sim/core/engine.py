@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmlog.sim.config import Config, comm_range, energy_capacity
+from swarmlog.sim.config import Config
 from swarmlog.sim.core.apply import Applying, Deposit, Notes  # noqa: F401 - Deposit: the server's rows
 from swarmlog.sim.core.controller import Controller, load_controller
 from swarmlog.sim.core.observe import Observing
@@ -82,7 +82,7 @@ class Simulation(Observing, Applying):
         self.sensors = ProximitySensors(cfg.sensors.proximity_count, cfg.sensors.proximity_range,
                                         cfg.robots.radius, self.world.side,
                                         cfg.nav.front_half_angle)
-        self.radio = Radio(n, comm_range(cfg), cfg.comm.hop_limit, cfg.comm.loss, rng_comm,
+        self.radio = Radio(n, cfg.derived.comm_range, cfg.comm.hop_limit, cfg.comm.loss, rng_comm,
                            self.world.side, max(1, ticks_of(cfg.comm.persist_period, self.dt)))
         self.persist = cfg.comm.persist
         self.transfer_range = cfg.task.transfer_range
@@ -98,7 +98,7 @@ class Simulation(Observing, Applying):
         self.decides = masks["decides"]
         self.robots = RobotArrays.create(n, cfg.nav.reach)
         self.monitor = ProgressMonitor(cfg, n, self.world.stations, rng_tie, self.vocabulary)
-        self.capacity = cap = energy_capacity(cfg)
+        self.capacity = cap = cfg.derived.energy_capacity
         # physical state the world owns (the FSM reads it through Obs)
         self.battery = np.full(n, cap, dtype=np.float64)
         self.alive = np.ones(n, dtype=bool)

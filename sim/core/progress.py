@@ -18,6 +18,7 @@ from swarmlog.sim.core.controller import Vocabulary
 from swarmlog.sim.core.robots import RobotArrays
 from swarmlog.sim.core.types import Event
 from swarmlog.sim.kernels import motion as kernels
+from swarmlog.sim.kernels.motion import CROWD_FAR, CROWD_NEAR
 from swarmlog.sim.world.sensing import Proximity
 
 RECHARGE_CROWD = 4  # x area_radius: a robot bound for the dock stuck this close is recharged
@@ -129,7 +130,7 @@ class ProgressMonitor:
         self.best_d[i] = np.inf
         giveup = self.stuck_count[i] >= self.give_up
         resolution = "escape"
-        crowd = 2 * self.area if self.stuck_count[i] < self.give_up else 3 * self.area
+        crowd = (CROWD_NEAR if self.stuck_count[i] < self.give_up else CROWD_FAR) * self.area
         if self.recharging[r.state[i]]:  # an escape costs the energy it came for: served here
             crowd = max(crowd, RECHARGE_CROWD * self.area)
         if r.reach[i] >= self.area and d <= crowd:

@@ -18,6 +18,12 @@ from numba import njit
 
 from swarmlog.sim.kernels.grid import block, cell_list
 
+WALL_RADIUS = 0.01  # m: the walls' half thickness (physics' segments, the field's repulsion)
+FULL = 1e-9  # energy units: a battery this close to its capacity is full (never low)
+# a robot bound for a sink or dock (or a meeting point) is served at the edge of its crowd:
+# within CROWD_NEAR x the station's area radius, or CROWD_FAR x with its way ahead blocked
+CROWD_NEAR, CROWD_FAR = 2, 3
+
 
 @njit(cache=True)
 def _sensor_index(bearing: float, step: float, n_sensors: int) -> int:
@@ -105,7 +111,7 @@ def wake_scan(pos, goal, has_goal, alive, reach, tail, battery, checked, state, 
             if d < reach[i]:
                 arrived[i] = True
             if (checked[state[i]] and battery[i] < lam * (d + tail[i]) * (1.0 + margin) + reserve
-                    and battery[i] < capacity - 1e-9):
+                    and battery[i] < capacity - FULL):
                 low[i] = True
         if (decides[state[i]] or (wake_at[i] >= 0 and wake_at[i] <= t)
                 or arrived[i] or low[i]):
@@ -173,7 +179,7 @@ def field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan)
                     rep[i] += s
                     rep[j] += s
     heading = np.zeros(n)
-    wall = radius + 0.01
+    wall = radius + WALL_RADIUS
     for i in range(n):
         x, y = pos[i, 0], pos[i, 1]
         for dist_w, wx, wy in ((x - wall, 1.0, 0.0), (side - wall - x, -1.0, 0.0),
@@ -314,7 +320,7 @@ def progress(has_goal, alive, escape_until, state, going_home, dgoal, best_d, be
     crowded = np.zeros(n, np.bool_)
     for i in range(n):
         if (has_goal[i] and alive[i] and at_station[state[i]] and reach[i] >= area
-                and (dgoal[i] <= 2 * area or (front[i] and dgoal[i] <= 3 * area))):
+                and (dgoal[i] <= CROWD_NEAR * area or (front[i] and dgoal[i] <= CROWD_FAR * area))):
             crowded[i] = True
         # tracked: moving toward a goal and not in an escape manoeuvre
         if not (has_goal[i] and alive[i] and escape_until[i] <= t):

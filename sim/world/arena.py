@@ -29,10 +29,6 @@ class World:
     home_tile: np.ndarray  # (h,)
 
     @property
-    def n_cells(self) -> int:
-        return self.grid * self.grid
-
-    @property
     def stations(self) -> np.ndarray:
         """Sinks, then docks, (k, 2) float64."""
         return np.vstack([self.sinks, self.docks]).astype(np.float64)

@@ -8,6 +8,8 @@ import numpy as np
 import pymunk
 import pymunk.batch as batch
 
+from swarmlog.sim.kernels.motion import WALL_RADIUS
+
 # pymunk's defaults are for pixel-sized worlds: it lets shapes overlap by 0.1 units before it
 # pushes them apart, which here is more than a robot's radius (robots driven into a wall went
 # through it, and through each other). 1 mm of slop, and overlaps removed within a few steps.
@@ -34,10 +36,9 @@ class Physics:
         space.gravity = (0.0, 0.0)
         space.collision_slop = COLLISION_SLOP
         space.collision_bias = COLLISION_BIAS
-        wall_r = 0.01
         corners = [(0, 0), (side, 0), (side, side), (0, side)]
         for a, b in zip(corners, corners[1:] + corners[:1], strict=True):
-            seg = pymunk.Segment(space.static_body, a, b, wall_r)
+            seg = pymunk.Segment(space.static_body, a, b, WALL_RADIUS)
             seg.friction = 0.0
             seg.elasticity = 0.0
             space.add(seg)

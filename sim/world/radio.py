@@ -9,7 +9,6 @@ import numpy as np
 
 from swarmlog.sim.kernels import search
 from swarmlog.sim.world.messages import DELIVERED, DROPPED, SENT, Message, MessageRecord
-from swarmlog.sim.world.sensing import radio_neighbours
 
 
 @dataclass
@@ -95,7 +94,7 @@ class Radio:
         full = tick % self.period == 0  # every holder offers its persistent messages again
         if not any(f.until < 0 or full or len(f.frontier) for f in self.active):
             return deliveries, records  # nothing can move this tick: no neighbourhoods needed
-        indptr, indices = radio_neighbours(pos, self.range, self.side)
+        indptr, indices = search.radio_pairs(pos, self.range, self.side)  # by id
         still: list[_InFlight] = []
         for f in self.active:
             if f.until >= 0:

@@ -1,4 +1,4 @@
-"""Proximity sensing (24 IR sensors) and radio neighbourhoods, through compiled cell lists."""
+"""Proximity sensing: 24 IR sensors a robot, through the compiled cell list (kernels/motion.py)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarmlog.sim.kernels import motion as kernels
-from swarmlog.sim.kernels import search
 
 
 @dataclass
@@ -34,7 +33,3 @@ class ProximitySensors:
         return Proximity(*kernels.proximity(pos, theta, self.radius, self.range, self.side,
                                             self.n_sensors, self.front_half_angle))
 
-
-def radio_neighbours(pos: np.ndarray, comm_range: float, side: float):
-    """CSR adjacency (indptr, indices) of robots within radio range, neighbours sorted by id."""
-    return search.radio_pairs(pos, comm_range, side)

@@ -10,16 +10,18 @@ from dataclasses import replace as _dc_replace
 
 import numpy as np
 
+from swarmlog.sim.config.models import Point
 from swarmlog.sim.controllers.thesis.vocabulary import State
 from swarmlog.sim.core.controller import CellQuery, Effects, HomeQuery, Obs  # noqa: F401 - the FSM's vocabulary
 from swarmlog.sim.kernels import search
 from swarmlog.sim.world.arena import STATION_CLEARANCE
 
-Point = tuple[float, float]
-
 
 @dataclass(frozen=True)
 class FsmParams:
+    """The thesis controller's parameters, every one from the resolved config (params.py
+    fsm_params): no copy of thesis.toml's numbers here."""
+
     capacity: float  # full battery E
     lam: float
     margin: float
@@ -45,21 +47,21 @@ class FsmParams:
     idle_ticks: int  # an idle robot with nothing to do looks again this often
     charge_ticks: int
     # the thesis's future work (section 5.3), each off in the thesis default
-    multi_collect: bool = False  # a relayer may collect from several gatherers if its room allows
-    exchange_dynamic: bool = False  # the gatherer picks the hand-off point (task.exchange)
-    exchange_fraction: float = 0.5  # of the way from the gatherer to its sink
-    chargers: int = 0  # energy robots (Task C, sim/energy.py): sections of the arena
-    chargers_dynamic: bool = False  # a recharged robot takes a free section (else fixed robots)
-    sections: tuple[tuple[Point, Point], ...] = ()  # each section's patrol waypoints
-    store_capacity: float = 0.0  # an energy robot's store, in energy units
-    refill_below: float = 0.25  # share of the store under which it refills at the dock
-    energy_rate: float = 5.0  # energy units per second transferred
-    energy_range: float = 0.6  # m from the robot it charges
-    energy_wait_ticks: int = 100  # a robot low on energy waits this long for an offer
-    energy_serve_ticks: int = 600  # an accepted energy robot must arrive within this
-    dt: float = 0.1
-    robots: int = 0  # the swarm's size (fixed energy robots are its last chargers robots)
-    persist: bool = True  # relay-protocol messages stay in the swarm (comm.persist)
+    multi_collect: bool  # a relayer may collect from several gatherers if its room allows
+    exchange_dynamic: bool  # the gatherer picks the hand-off point (task.exchange)
+    exchange_fraction: float  # of the way from the gatherer to its sink
+    chargers: int  # energy robots (Task C, sim/energy.py): sections of the arena
+    chargers_dynamic: bool  # a recharged robot takes a free section (else fixed robots)
+    sections: tuple[tuple[Point, Point], ...]  # each section's patrol waypoints
+    store_capacity: float  # an energy robot's store, in energy units
+    refill_below: float  # share of the store under which it refills at the dock
+    energy_rate: float  # energy units per second transferred
+    energy_range: float  # m from the robot it charges
+    energy_wait_ticks: int  # a robot low on energy waits this long for an offer
+    energy_serve_ticks: int  # an accepted energy robot must arrive within this
+    dt: float
+    robots: int  # the swarm's size (fixed energy robots are its last chargers robots)
+    persist: bool  # relay-protocol messages stay in the swarm (comm.persist)
 
     @functools.cached_property
     def stations(self) -> tuple[Point, ...]:
@@ -94,10 +96,10 @@ class Mem:
 
     id: int
     slot: Point  # its home slot (the start slot, then the one it parks at)
+    reach: float  # m: its goal counts as reached this close (nav.reach until a task sets it)
     state: State = State.DISPATCH
     home: int = -1  # the home slot it has taken to park at, -1 none
     goal: Point | None = None
-    reach: float = 0.2
     tail: float = 0.0  # distance from the goal on to a dock, for the battery check
     follow: int = -1  # partner to close in on near the exchange point
     wake: int = -1
@@ -134,6 +136,14 @@ def replace(obj, **changes):
             return _dc_replace(obj, **changes)  # let dataclasses raise its usual error
     d.update(changes)
     return new
+
+
+def request_id(m: Mem) -> int:
+    """The id of robot m's next request (relay or energy): unique in the run, its robot's in it."""
+    return m.id * REQUESTS_PER_ROBOT + m.requests_made
+
+
+REQUESTS_PER_ROBOT = 1_000_000
 
 
 def dist(a: Point, b: Point) -> float:

@@ -21,9 +21,11 @@ from swarmlog.sim.controllers.thesis.memory import (
     nearest,
     needed_energy,
     replace,
+    request_id,
 )
 from swarmlog.sim.controllers.thesis.vocabulary import Msg, State
 from swarmlog.sim.core.types import Event
+from swarmlog.sim.kernels.motion import FULL
 
 
 class Redispatch(NamedTuple):
@@ -59,7 +61,7 @@ def enter(m: Mem, fx: Effects, state: State, cause: str, **kw) -> Mem:
 def energy_ok(m: Mem, o: Obs, p: FsmParams, fx: Effects, goal: Point, tail: float) -> bool:
     if o.battery >= needed_energy(p, (o.x, o.y), goal, tail):
         return True
-    if o.battery >= p.capacity - 1e-9:
+    if o.battery >= p.capacity - FULL:
         # a full battery cannot do better: go anyway rather than recharge forever
         fx.events.append(Event("energy_insufficient", m.id, (("goal_x", goal[0]), ("goal_y", goal[1]))))
         return True
@@ -129,7 +131,7 @@ def worth_asking(p: FsmParams, pos: tuple[float, float]) -> bool:
 def ask_for_energy(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
     """Stop and ask for an energy robot (chargers on); the battery still reaches a dock from
     here (the check that failed counted the goal and a dock after it)."""
-    rid = m.id * 1_000_000 + m.requests_made
+    rid = request_id(m)
     need = p.capacity - o.battery
     until = o.tick + p.energy_wait_ticks
     fx.send.append((Msg.ENERGY_REQUEST, -1, (("request", rid), ("x", o.x), ("y", o.y),

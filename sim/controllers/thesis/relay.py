@@ -32,6 +32,7 @@ from swarmlog.sim.controllers.thesis.memory import (
     nearest,
     needed_energy,
     replace,
+    request_id,
 )
 from swarmlog.sim.controllers.thesis.moves import (
     dock_tail,
@@ -188,7 +189,7 @@ def start_recruit(m: Mem, o: Obs, p: FsmParams, fx: Effects, xi: int,
     """Broadcast a request and open the recruitment slot, here: applicants answer a gatherer
     that stays within their reach (docs/decisions.md, "Recruiting in place"). `at`: the
     hand-off point the gatherer picked (task.exchange = dynamic; xi is then -1)."""
-    rid = m.id * 1_000_000 + m.requests_made
+    rid = request_id(m)
     closes = o.tick + p.timeout_ticks
     expires = closes + p.standby_ticks
     payload = (("request", rid), ("xp", xi), ("closes", closes), ("expires", expires))
