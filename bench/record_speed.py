@@ -48,7 +48,7 @@ def sim_record(n: int, ticks: int, path: Path) -> tuple[float, int]:
     sim = Simulation(cfg)
     t0 = time.perf_counter()
     done = 0
-    with RecordingWriter(path, cfg, sim.world, sim.vocabulary) as w:
+    with RecordingWriter(path, cfg, sim.world, sim.controller) as w:
         for _ in range(ticks):
             if sim.done:
                 break

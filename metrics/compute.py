@@ -2,7 +2,8 @@
 
 Definitions (README, "Metrics"; the thesis's section 4.3):
 - distance: sum over ticks of the displacement between consecutive recorded poses;
-- time per task: ticks in each state x dt, grouped as the thesis's tasks (TASKS below);
+- time per task: ticks in each state x dt, grouped by the task the recording says each state
+  counts as (its vocabulary's `tasks`; TASKS below are the ones always reported);
 - zone time: ticks in the near half (y < side/2, the sink side) and in the far half;
 - throughput: units deposited at the sink by role (gatherer / relayer), from deposit events;
 - recharges: dock visits that recharged (recharge events).
@@ -19,17 +20,10 @@ import polars as pl
 from swarmlog.metrics.funnel import FUNNEL_ROBOT, FUNNEL_RUN, Funnel
 from swarmlog.recorder.reader import Recording, event_rows
 
-TASKS: dict[str, tuple[str, ...]] = {
-    "gatherer": ("explore", "sense"),
-    "relayer": ("to_exchange", "relay"),
-    "exchange": ("recruit", "exchange"),
-    "idle": ("available",),
-    "recharge": ("recharge", "wait_energy"),  # waiting for an energy robot (Task C) counts here
-    "deposition": ("deposit",),
-    "terminate": ("terminate",),
-    "dead": ("dead",),
-    "energy": ("patrol", "serve", "give_energy", "refill"),  # an energy robot's task (Task C)
-}
+# the tasks a robot's time is reported in (thesis section 4.3's, and the energy robots' of its
+# future work); which states count as which, the recording says (its vocabulary's `tasks`)
+TASKS = ("gatherer", "relayer", "exchange", "idle", "recharge", "deposition", "terminate", "dead",
+         "energy")
 ROLES = ("gatherer", "relayer")
 
 # the thesis's future work (docs/future-work.md): what each extension changes
@@ -196,10 +190,12 @@ def _energy_roles(robots: pl.DataFrame, transfers: int) -> dict:
 
 def _per_robot(rec: Recording, acc: _Run, dep: np.ndarray, rech: np.ndarray) -> pl.DataFrame:
     dt, n, ticks = rec.dt, acc.n, acc.ticks
-    col = {s: i for i, s in enumerate(rec.state_names)}
+    vocab = rec.vocabulary
+    tasks = np.array(vocab["tasks"], dtype=object)
     robot = {"robot": np.arange(n, dtype=np.int32), "distance": acc.dist}
-    for task, states in TASKS.items():  # (states a recording's vocabulary lacks: 0 ticks)
-        tk = sum((acc.counts[:, col[s]] for s in states if s in col), np.zeros(n, np.int64))
+    extra = [t for t in dict.fromkeys(vocab["tasks"]) if t not in TASKS]  # a controller's own
+    for task in (*TASKS, *extra):  # (a task no state counts as: 0 ticks)
+        tk = acc.counts[:, tasks == task].sum(axis=1)
         robot[f"time_{task}_s"] = tk * dt
         robot[f"frac_{task}"] = tk / ticks if ticks else np.zeros(n)
     robot["near_s"] = acc.near * dt
@@ -217,8 +213,9 @@ def _per_robot(rec: Recording, acc: _Run, dep: np.ndarray, rech: np.ndarray) -> 
         received[int(d["to"])] += float(d["energy"])
     robot["energy_given"], robot["energy_received"] = given, received
     robot["energy_robot"] = robot["time_energy_s"] > 0
-    robot["time_refill_s"] = (acc.counts[:, col["refill"]] * dt if "refill" in col
-                              else np.zeros(n))
+    # an energy robot's way to the dock to refill: its task's states bound for a dock to charge
+    refill = (tasks == "energy") & np.array(["recharging" in f for f in vocab["flags"]], dtype=bool)
+    robot["time_refill_s"] = acc.counts[:, refill].sum(axis=1) * dt
     return pl.DataFrame(robot)
 
 

@@ -17,6 +17,7 @@ def summarize(rec: Recording) -> dict:
     return {
         "path": str(rec.path),
         "scenario": rec.config.get("name", ""),
+        "controller": rec.controller,
         "seed": rec.seed,
         "swarmlog_version": rec.config_record.get("swarmlog_version"),
         "schema_version": rec.config_record.get("schema_version"),
@@ -60,6 +61,7 @@ def render(s: dict) -> str:
     lines = [
         f"path:        {s['path']}",
         f"scenario:    {s['scenario']} (seed {s['seed']}, config {s['config_hash']})",
+        f"controller:  {s['controller']['name']} {s['controller']['version']}",
         f"written by:  {s['library']} (schema v{s['schema_version']})",
         f"robots:      {s['robots']}   energy {s['energy']}   timeout {s['timeout']}"
         f"   strategy {s['strategy']}",

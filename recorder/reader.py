@@ -37,6 +37,8 @@ from swarmlog.recorder.schema import (
     ROBOT_ARRAYS,
     ROBOTS,
     SCHEMA_VERSION,
+    V1_FLAGS,
+    V1_MEANING,
     WORLD,
     ChannelSpec,
 )
@@ -115,9 +117,22 @@ class Recording:
             raise _fail(self.path, f"its /world message is not valid ({e})") from None
         return world
 
-    @property
+    @cached_property
     def vocabulary(self) -> dict:
-        return self.world["vocabulary"]
+        """The names behind the codes, and what each state means (`tasks`, `roles`, aligned
+        with `states`); a schema-1 recording's meanings are the thesis's (schema.V1_MEANING)."""
+        v = dict(self.world["vocabulary"])
+        if "tasks" not in v:
+            meaning = [V1_MEANING.get(s, (s, s)) for s in v["states"]]
+            v["tasks"], v["roles"] = [m[0] for m in meaning], [m[1] for m in meaning]
+            v["flags"] = [V1_FLAGS.get(s, []) for s in v["states"]]
+        return v
+
+    @property
+    def controller(self) -> dict:
+        """The controller that made the run: name and version (schema 1: the thesis's)."""
+        return self.config_record.get("controller") or {
+            "name": "thesis", "version": str(self.config_record.get("swarmlog_version", ""))}
 
     @property
     def state_names(self) -> list[str]:

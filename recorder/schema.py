@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: /config names the controller; /world's vocabulary says what each state means
 PROFILE = "swarmlog"
 PACKAGE = "swarmlog"
 
@@ -169,6 +169,23 @@ FSM = ChannelSpec("/fsm", "swarmlog.FsmTransitions", "protobuf", "protobuf")
 MESSAGES = ChannelSpec("/messages", "swarmlog.Messages", "protobuf", "protobuf")
 EVENTS = ChannelSpec("/events", "swarmlog.Events", "protobuf", "protobuf")
 CHANNELS = (CONFIG, WORLD, ROBOTS, FSM, MESSAGES, EVENTS)
+
+# What a schema-1 recording's states meant (it did not say: only the thesis's controller wrote
+# schema 1): the task each state's time counts as, and the role the replay shows. A schema-2
+# recording carries its controller's own in /world's vocabulary.
+V1_MEANING = {
+    "dispatch": ("idle", "gatherer"), "explore": ("gatherer", "gatherer"),
+    "sense": ("gatherer", "gatherer"), "recruit": ("exchange", "gatherer"),
+    "exchange": ("exchange", "gatherer"), "available": ("idle", "idle"),
+    "to_exchange": ("relayer", "relayer"), "relay": ("relayer", "relayer"),
+    "deposit": ("deposition", "gatherer"), "recharge": ("recharge", "recharge"),
+    "terminate": ("terminate", "done"), "dead": ("dead", "dead"),
+    "patrol": ("energy", "energy robot"), "serve": ("energy", "energy robot"),
+    "give_energy": ("energy", "energy robot"), "refill": ("energy", "energy robot"),
+    "wait_energy": ("recharge", "waits for energy"),
+}
+
+V1_FLAGS = {"recharge": ["recharging"], "refill": ["recharging"]}  # what the tools read of them
 
 META_RUN = "swarmlog"  # metadata record written at the start: config, seed, versions
 META_END = "swarmlog.end"  # metadata record written when the run is finished: outcome

@@ -27,17 +27,22 @@ from swarmlog.recorder.schema import (
     WORLD,
 )
 from swarmlog.sim.config import Config, config_dict, config_hash
-from swarmlog.sim.core.controller import Vocabulary
-from swarmlog.sim.core.types import STATUS_NAMES, Event, TickOutput
+from swarmlog.sim.core.controller import FLAGS, Vocabulary
+from swarmlog.sim.core.types import ENGINE_EVENTS, STATUS_NAMES, Event, TickOutput
 from swarmlog.sim.world.arena import World
 
 LIBRARY = f"swarmlog {__version__}"
 
 
 def vocabulary_record(v: Vocabulary) -> dict:
-    """The names behind a recording's codes, as the /world message carries them."""
-    return {"states": list(v.state_names), "message_types": list(v.messages),
-            "message_status": list(STATUS_NAMES), "event_kinds": list(v.events)}
+    """The names behind a recording's codes, as the /world message carries them, and what each
+    state means: the task its time counts as (metrics) and the role the replay shows."""
+    events = list(ENGINE_EVENTS) + [k for k in v.events if k not in ENGINE_EVENTS]
+    return {"states": list(v.state_names), "tasks": [s.task for s in v.states],
+            "roles": [s.role for s in v.states],
+            "flags": [[f for f in FLAGS if getattr(s, f)] for s in v.states],
+            "message_types": list(v.messages),
+            "message_status": list(STATUS_NAMES), "event_kinds": events}
 CHUNK_SIZE = 256 * 1024  # smaller chunks: a killed recording loses less
 ZSTD_LEVEL = -1  # negative: no Huffman-coded literals, decodes 1.4x faster than level 3 for 8% more bytes
 
@@ -46,9 +51,10 @@ def _dumps(obj) -> bytes:
     return json.dumps(obj, sort_keys=True, separators=(",", ":")).encode()
 
 
-def config_record(cfg: Config) -> dict:
+def config_record(cfg: Config, controller) -> dict:
     return {
         "swarmlog_version": __version__,
+        "controller": {"name": controller.name, "version": str(controller.version)},
         "schema_version": SCHEMA_VERSION,
         "seed": cfg.run.seed,
         "config_hash": config_hash(cfg),
@@ -94,7 +100,7 @@ class RecordingWriter:
     readable recording; before it, there is no file by that name (an existing one is replaced
     only then)."""
 
-    def __init__(self, path: str | Path, cfg: Config, world: World, vocabulary: Vocabulary,
+    def __init__(self, path: str | Path, cfg: Config, world: World, controller,
                  chunk_size: int = CHUNK_SIZE):
         self.path = Path(path)
         self.cfg = cfg
@@ -104,7 +110,7 @@ class RecordingWriter:
         # world): the file reaches the OS whole chunks at a time, flushed after each one
         self._file = open(starting, "wb", buffering=1 << 20)  # noqa: SIM115
         try:
-            self._preamble(cfg, world, vocabulary, chunk_size)
+            self._preamble(cfg, world, controller, chunk_size)
             os.replace(starting, self.path)
         except BaseException as e:
             _close_quietly(self._file)
@@ -118,7 +124,7 @@ class RecordingWriter:
         self.last_encoded: dict[str, bytes] = {}  # the last tick's fsm / messages / events payloads
         self.finished = False
 
-    def _preamble(self, cfg: Config, world: World, vocabulary: Vocabulary, chunk_size: int) -> None:
+    def _preamble(self, cfg: Config, world: World, controller, chunk_size: int) -> None:
         """Header, schemas, channels, the run's metadata, config and world, flushed."""
         self._w = McapWriter(self._file, PROFILE, LIBRARY, chunk_size, ZSTD_LEVEL)
         self._ids = {}
@@ -126,12 +132,13 @@ class RecordingWriter:
             sid = self._w.register_schema(ch.schema_name, ch.schema_encoding, ch.schema_data())
             self._ids[ch.topic] = self._w.register_channel(ch.topic, ch.message_encoding, sid,
                                                            {"schema_version": str(SCHEMA_VERSION)})
-        self.world = world_record(world, cfg, vocabulary)  # the /world message, as readers see it
-        rec = config_record(cfg)
+        self.world = world_record(world, cfg, controller.vocabulary)  # /world, as readers see it
+        rec = config_record(cfg, controller)
         self._w.add_metadata(META_RUN, {
             "config": json.dumps(rec["config"], sort_keys=True), "seed": str(cfg.run.seed),
             "swarmlog_version": __version__, "schema_version": str(SCHEMA_VERSION),
             "config_hash": rec["config_hash"], "scenario": cfg.name,
+            "controller": f"{controller.name} {controller.version}",
         })
         self._put(CONFIG.topic, 0, _dumps(rec))
         self._put(WORLD.topic, 0, _dumps(self.world))

@@ -30,7 +30,6 @@ from swarmlog.replay.style import (
     BLOB_COLOURS,
     FALLBACK,
     MESSAGE_COLOURS,
-    ROLE_OF_STATE,
     pack_rgba,
     state_palette,
 )
@@ -110,15 +109,16 @@ class Drawer(ArenaDrawing):
     batch; live streaming sends a batch every few ticks. State carried between batches: visited
     cells, remaining blobs, deposit totals, last state per robot, trail history."""
 
-    def __init__(self, stream: rr.RecordingStream, world: dict, state_names: list[str], dt: float,
+    def __init__(self, stream: rr.RecordingStream, world: dict, vocabulary: dict, dt: float,
                  opts: ReplayOptions, n_robots: int):
-        self.stream, self.world, self.names, self.dt, self.opts = stream, world, state_names, dt, opts
+        self.stream, self.world, self.dt, self.opts = stream, world, dt, opts
+        self.names, self.roles = vocabulary["states"], vocabulary["roles"]
         self.n = n_robots
         robots = np.arange(n_robots) if opts.robots is None else np.array(sorted(set(opts.robots)))
         if len(robots) and (robots.min() < 0 or robots.max() >= n_robots):
             raise ValueError(f"--robots: ids go from 0 to {n_robots - 1}")
         self.robots = robots
-        self.palette = pack_rgba(state_palette(state_names))
+        self.palette = pack_rgba(state_palette(vocabulary["tasks"]))
         self.radius = float(world["robot_radius"])
         g, c = world["grid"], world["cell"]
         self.grid, self.cell = g, c
@@ -203,7 +203,7 @@ class Drawer(ArenaDrawing):
             ch = np.flatnonzero(np.diff(s.astype(np.int16), prepend=self.last_state[i]))
             self.last_state[i] = s[-1]
             if len(ch):
-                labels = [f"{i} {ROLE_OF_STATE.get(names[v], names[v])}" for v in s[ch].tolist()]
+                labels = [f"{i} {self.roles[v]}" for v in s[ch].tolist()]
                 st.send_columns(path, indexes=times(ticks[ch], dt), columns=rr.Points2D.columns(labels=labels))
                 st.send_columns(f"/states/{i}", indexes=times(ticks[ch], dt),
                                 columns=rr.StateChange.columns(state=[names[v] for v in s[ch].tolist()]))
@@ -299,7 +299,7 @@ def send_recording(stream: rr.RecordingStream, rec: Recording, opts: ReplayOptio
     chunk for a big one (the drawer carries its state from batch to batch, as live does)."""
     if not rec.ticks:
         raise ValueError("the recording holds no ticks")
-    drawer = Drawer(stream, rec.world, rec.state_names, rec.dt, opts, rec.n_robots)
+    drawer = Drawer(stream, rec.world, rec.vocabulary, rec.dt, opts, rec.n_robots)
     if not drawer._window(np.arange(rec.ticks)).any():
         window = (f"from {opts.start:g} s on" if opts.end is None else
                   f"before {opts.end:g} s" if opts.start is None else

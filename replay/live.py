@@ -40,7 +40,7 @@ class LiveObserver:
         self.interval = interval
         self._gap = interval
         self._last_flush = time.perf_counter()
-        self.drawer = Drawer(stream, source.world, self.vocab["states"], source.cfg.run.dt,
+        self.drawer = Drawer(stream, source.world, self.vocab, source.cfg.run.dt,
                              opts or ReplayOptions(), source.cfg.robots.count)
         self._robots: list = []  # the ticks' outputs since the last batch
         self._events: list[bytes] = []

@@ -1,20 +1,13 @@
-"""One legend for every view: colours of FSM states, message types, blobs and roles. A state
-takes its task's colour (swarmlog/palette.py), as the report's figures colour the tasks."""
+"""One legend for every view: colours of states, message types, blobs and roles. A state takes
+its task's colour (swarmlog/palette.py), as the report's figures colour the tasks; which task
+a state counts as, the recording's vocabulary says."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from swarmlog.palette import TASK_COLOURS, TASK_OF_STATE
+from swarmlog.palette import OTHER, TASK_COLOURS
 
-STATE_COLOURS = {state: TASK_COLOURS[task] for state, task in TASK_OF_STATE.items()}
-ROLE_OF_STATE = {
-    "dispatch": "gatherer", "explore": "gatherer", "sense": "gatherer", "recruit": "gatherer",
-    "exchange": "gatherer", "deposit": "gatherer", "available": "idle", "to_exchange": "relayer",
-    "relay": "relayer", "recharge": "recharge", "terminate": "done", "dead": "dead",
-    "patrol": "energy robot", "serve": "energy robot", "give_energy": "energy robot",
-    "refill": "energy robot", "wait_energy": "waits for energy",
-}
 MESSAGE_COLOURS = {
     "relay_request": (255, 159, 67),
     "available_response": (160, 160, 160),
@@ -31,12 +24,13 @@ MESSAGE_COLOURS = {
     "energy_release": (120, 30, 80),
 }
 BLOB_COLOURS = {"red": (230, 57, 70), "green": (42, 157, 143), "blue": (69, 123, 157)}
-FALLBACK = (255, 0, 255)
+FALLBACK = OTHER
 
 
-def state_palette(names: list[str]) -> np.ndarray:
-    """(n_states, 4) uint8 RGBA indexed by the recording's state codes."""
-    return np.array([(*STATE_COLOURS.get(n, FALLBACK), 255) for n in names], dtype=np.uint8)
+def state_palette(tasks: list[str]) -> np.ndarray:
+    """(n_states, 4) uint8 RGBA indexed by the recording's state codes, from the task each
+    state counts as (its vocabulary's `tasks`)."""
+    return np.array([(*TASK_COLOURS.get(t, OTHER), 255) for t in tasks], dtype=np.uint8)
 
 
 def pack_rgba(rgba: np.ndarray) -> np.ndarray:

@@ -27,6 +27,7 @@ from swarmlog import (
     describe_os_error,
 )
 from swarmlog._help import install as _install_help
+from swarmlog.interrupts import INTERRUPTED, check, install
 
 _install_help()
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
@@ -56,12 +57,12 @@ def _errors(interrupted: str = "interrupted"):
     (while the command loads or works) as `interrupted` and exit 130."""
     try:
         yield
-    except SwarmlogError as e:
-        _fail(str(e), e)
-    except OSError as e:
-        _fail(describe_os_error(e), e)
     except KeyboardInterrupt:
         _interrupted(interrupted)
+    except (SwarmlogError, OSError) as e:
+        if INTERRUPTED.is_set():  # the failure came of the Ctrl-C
+            _interrupted(interrupted)
+        _fail(str(e) if isinstance(e, SwarmlogError) else describe_os_error(e), e)
 
 
 def _quiet_rerun() -> None:
@@ -123,6 +124,7 @@ def record(
     with _errors("interrupted before the recording started: nothing written"):
         from swarmlog.session import record as do_record
         from swarmlog.sim.config import config_hash, load_config
+        check()
         cfg = load_config(scenario, set_ or [], seed)
         out = output or Path(f"{cfg.name}-s{cfg.run.seed}.mcap")
         if (connect or serve) and not live:
@@ -186,6 +188,7 @@ def info(
     with _errors():
         from swarmlog.recorder.info import render, summarize
         from swarmlog.recorder.reader import open_recording
+        check()
         s = summarize(open_recording(recording))
     typer.echo(json.dumps(s, indent=2) if as_json else render(s))
     if not s["complete"]:
@@ -259,6 +262,7 @@ def metrics(
     with _errors():
         from swarmlog.metrics import compare, measure
         from swarmlog.metrics.report_table import print_compare, print_table
+        check()
         if output is not None:
             _writable_file(output, "--output", TABLE_SUFFIXES)
         if plot is not None and not compare_:
@@ -312,6 +316,7 @@ def replay(
         _quiet_rerun()
         from swarmlog.replay import replay as do_replay
         from swarmlog.replay.entities import Playback, ReplayOptions
+        check()
         if sum(x is not None and x is not False for x in (save, connect, serve or None)) > 1:
             raise SwarmlogError("choose one of --save, --serve and --connect")
         if save is not None:
@@ -355,6 +360,7 @@ def sweep(
     with _errors():
         from swarmlog.sweep import load_experiment
         from swarmlog.sweep import sweep as do_sweep
+        check()
         exp = load_experiment(experiment)
         with _progress(f"sweep {exp.name}") as progress:
             res = do_sweep(exp, output, jobs=jobs, dask=dask, progress=progress,
@@ -378,6 +384,7 @@ def report(
     self-contained page) and report.md (with PNG figures) in DIR."""
     with _errors():
         from swarmlog.metrics.report import report as do_report
+        check()
         with _progress("measuring") as progress:
             path = do_report(runs, output, jobs=jobs, progress=progress)
     typer.echo(f"report -> {path.with_suffix('.html')} and {path}")
@@ -385,7 +392,6 @@ def report(
 
 def run() -> None:
     """Console entry point: an unexpected failure is still one line (the traceback with --debug)."""
-    from swarmlog.interrupts import install
     install()
     try:
         app()
@@ -397,6 +403,9 @@ def run() -> None:
         typer.echo("interrupted", err=True)
         raise SystemExit(EXIT_INTERRUPTED) from None
     except Exception as e:  # noqa: BLE001
+        if INTERRUPTED.is_set():  # a library turned the Ctrl-C into an error of its own
+            typer.echo("interrupted", err=True)
+            raise SystemExit(EXIT_INTERRUPTED) from None
         if _state["debug"]:
             raise
         typer.echo(f"error: internal error: {type(e).__name__}: {e} (run with --debug for the traceback)",

@@ -3,9 +3,10 @@
 Some libraries catch every exception, KeyboardInterrupt included, in code a command runs while
 it loads (imports, compiled-kernel caches): a Ctrl-C raised there vanishes. The command's
 SIGINT handler (`install`, for the `swarmlog` command only: a library must not take a
-process's signals) sets `INTERRUPTED` and then raises as Python would; the places that start
-long work (`sim/driver.py` `sigint_sets`, the sweep's dispatcher) look at the flag, so a
-swallowed Ctrl-C still stops them.
+process's signals) sets `INTERRUPTED` and then raises as Python would, but not inside an import
+(there it would come out as an ImportError with a traceback): the command raises it at its next
+`check()`, after its imports. The places that start long work (`sim/core/driver.py`
+`sigint_sets`, the sweep's dispatcher) look at the flag, so a swallowed Ctrl-C still stops them.
 """
 
 from __future__ import annotations
@@ -16,9 +17,28 @@ import threading
 INTERRUPTED = threading.Event()
 
 
+def _importing(frame) -> bool:
+    """Is this frame (or one it was called from) importing a module? A KeyboardInterrupt raised
+    there may come out as an ImportError (numba's C extensions turn it into one, and print its
+    traceback on the way)."""
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
+
+
 def _on_sigint(signum, frame) -> None:
     INTERRUPTED.set()
+    if _importing(frame):
+        return  # taken at the next check() (or by the run loop's stop flag)
     raise KeyboardInterrupt
+
+
+def check() -> None:
+    """Raise KeyboardInterrupt if the command got a Ctrl-C it has not acted on yet."""
+    if INTERRUPTED.is_set():
+        raise KeyboardInterrupt
 
 
 def install() -> None:

@@ -1,5 +1,6 @@
-"""One palette for every view: a colour per task (and so per FSM state) and per role, the same
-in the report's figures (metrics/figures.py) and in the Rerun replay (replay/style.py)."""
+"""One palette for every view: a colour per task and per role, the same in the report's figures
+(metrics/figures.py) and in the Rerun replay (replay/style.py). A state takes its task's colour:
+which task a state counts as, its recording says (the controller's vocabulary)."""
 
 from __future__ import annotations
 
@@ -25,14 +26,7 @@ TASK_LABELS = {
 }
 # the two roles a deposit is made in
 ROLE_COLOURS = {"gatherer": TASK_COLOURS["gatherer"], "relayer": TASK_COLOURS["relayer"]}
-# FSM state -> the task it belongs to (dispatch lasts no time)
-TASK_OF_STATE = {
-    "dispatch": "idle", "explore": "gatherer", "sense": "gatherer", "recruit": "exchange",
-    "exchange": "exchange", "available": "idle", "to_exchange": "relayer", "relay": "relayer",
-    "deposit": "deposition", "recharge": "recharge", "terminate": "terminate", "dead": "dead",
-    "patrol": "energy", "serve": "energy", "give_energy": "energy", "refill": "energy",
-    "wait_energy": "recharge",
-}
+OTHER = (255, 0, 255)  # a task no colour is given to (a controller's own)
 
 
 def mpl(rgb: tuple[int, int, int], alpha: float = 1.0) -> tuple[float, float, float, float]:

@@ -58,7 +58,7 @@ def record(cfg: Config, path: str | Path, force: bool = False,
     t0 = time.perf_counter()
     with sigint_sets(threading.Event()) as stop:
         sim = Simulation(cfg)
-        with RecordingWriter(path, cfg, sim.world, sim.vocabulary) as writer:
+        with RecordingWriter(path, cfg, sim.world, sim.controller) as writer:
             chain: list[Observer] = [writer, *observers, *(make(writer) for make in attach)]
             if progress is not None:
                 chain.append(Progress(progress, sim.max_ticks))

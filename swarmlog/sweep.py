@@ -35,6 +35,7 @@ import polars as pl
 from swarmlog import SwarmlogError, cannot_write, describe_os_error, os_cause
 from swarmlog.interrupts import INTERRUPTED
 from swarmlog.sim.config import ConfigError, config_hash, find_file, load_config
+from swarmlog.sim.core.controller import load_controller
 from swarmlog.workers import Died, WorkerPool
 
 INDEX = "index.parquet"
@@ -115,9 +116,11 @@ def load_experiment(path: str | Path) -> Experiment:
     exp = Experiment(data.get("name", p.stem), scenario, dict(axes), dict(data.get("set", {})), seeds)
     try:
         exp.jobs()[:1]
-        load_config(scenario, [f"{k}={_toml_value(v[0])}" for k, v in axes.items()]
-                    + [f"{k}={_toml_value(v)}" for k, v in exp.fixed.items()])
-    except ConfigError as e:
+        first = load_config(scenario, [f"{k}={_toml_value(v[0])}" for k, v in axes.items()]
+                            + [f"{k}={_toml_value(v)}" for k, v in exp.fixed.items()])
+        for name in {first.controller, *map(str, axes.get("controller", []))}:
+            load_controller(name)  # every controller the grid names loads: a typo fails here
+    except SwarmlogError as e:
         raise SwarmlogError(f"{p}: {e}") from None
     return exp
 

@@ -16,6 +16,7 @@ from swarmlog.recorder.reader import open_recording
 from swarmlog.session import record
 from swarmlog.sim import load_config
 from swarmlog.sim.controllers.thesis.vocabulary import STATE_NAMES
+from swarmlog.sim.controllers.thesis.vocabulary import VOCABULARY as THESIS_VOCABULARY
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -41,9 +42,11 @@ def test_metrics_equal_the_simulators_own_counters(tmp_path, overrides, seed):
     assert m.per_run["dead_robots"] == c.dead and m.per_run["units_lost"] == c.units_lost
     assert m.per_run["units_sensed"] == c.units_sensed
     assert m.per_run["stuck_events"] == c.stuck
-    col = {s: i for i, s in enumerate(STATE_NAMES)}
-    for task, states in TASKS.items():
-        ticks = sum(c.state_ticks[:, col[s]] for s in states)
+    # the simulator's own state counts, grouped by the tasks its controller declares
+    tasks = [s.task for s in THESIS_VOCABULARY.states]
+    for task in TASKS:
+        ticks = sum((c.state_ticks[:, k] for k, t in enumerate(tasks) if t == task),
+                    np.zeros(len(c.distance), np.int64))
         assert np.array_equal(np.rint(r[f"time_{task}_s"].to_numpy() / cfg.run.dt), ticks), task
     np.testing.assert_allclose(r["distance"].to_numpy(), c.distance, rtol=1e-9, atol=0)
     assert m.per_run["outcome"] == res.outcome

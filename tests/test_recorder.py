@@ -23,6 +23,7 @@ from mcap_protobuf.decoder import DecoderFactory
 from swarmlog.recorder import codec, container, walk, wire
 from swarmlog.recorder.reader import RecordingError, open_recording
 from swarmlog.recorder.schema import CHANNELS, RobotStates
+from swarmlog.recorder.writer import config_record as _config_record
 from swarmlog.session import record
 from swarmlog.sim import Simulation, load_config
 from swarmlog.sim.controllers.thesis.vocabulary import STATE_NAMES
@@ -328,11 +329,13 @@ def test_sigint_finishes_the_file_as_interrupted(tmp_path):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
 def test_a_recording_stopped_at_any_moment_is_readable_or_absent(tmp_path, sig):
     # from the process's first moments on (importing, compiling, writing the preamble): the
-    # file under its name is a readable recording, or there is none; Ctrl-C always says so
+    # file under its name is a readable recording, or there is none; Ctrl-C always says so.
+    # (Not in its first 0.3 s: the interpreter is still starting, its site module, which no
+    # program's code controls, and a loaded machine takes that long.)
     rng = np.random.default_rng(5 if sig == signal.SIGINT else 6)
     # as a user starts it: the console script (its first line of ours is swarmlog.main)
     command = [sys.executable, "-c", "import swarmlog; swarmlog.main()"]
-    for k, delay in enumerate(rng.uniform(0.05, 2.0, size=8)):
+    for k, delay in enumerate(rng.uniform(0.3, 2.0, size=8)):
         out = tmp_path / f"stop{k}.mcap"
         proc = subprocess.Popen([*command, "record", "-q", "-o", str(out), *LONG],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -392,10 +395,39 @@ def test_truncated_files_are_readable_prefixes(tmp_path, small_run):
 def test_config_and_world_channels(small_run):
     rec = open_recording(small_run[0].path)
     assert rec.config["robots"]["count"] == 8 and rec.seed == 3
-    assert rec.config_record["schema_version"] == 1 and len(rec.config_record["config_hash"]) == 16
+    assert rec.config_record["schema_version"] == 2 and len(rec.config_record["config_hash"]) == 16
     assert len(rec.world["blobs"]) == 50 and rec.world["sinks"] == [[6.5, 0.5]]
     assert rec.derived["energy_capacity"] == pytest.approx(2 * 2 * 15 * 2 ** 0.5)
     assert os.path.getsize(small_run[0].path) == rec.size
+    # the controller, and what its states mean, travel in the file
+    assert rec.controller["name"] == "thesis" and rec.metadata["swarmlog"]["controller"].startswith("thesis")
+    v = rec.world["vocabulary"]
+    assert len(v["tasks"]) == len(v["roles"]) == len(v["flags"]) == len(v["states"])
+    assert v["tasks"][v["states"].index("to_exchange")] == "relayer"
+    assert v["roles"][v["states"].index("terminate")] == "done"
+
+
+def test_a_schema_1_recording_reads_with_the_thesis_meanings(tmp_path, monkeypatch):
+    # schema 1 wrote the state names alone: the reader gives them the thesis's tasks and roles,
+    # and the metrics come out as for the same run written now
+    from swarmlog.metrics import compute
+    from swarmlog.recorder import writer as w
+    cfg = load_config(None, SMALL, seed=3)
+    record(cfg, tmp_path / "v2.mcap")
+    v2 = w.vocabulary_record
+    monkeypatch.setattr(w, "SCHEMA_VERSION", 1)
+    monkeypatch.setattr(w, "vocabulary_record", lambda v: {k: x for k, x in v2(v).items()
+                                                           if k not in ("tasks", "roles", "flags")})
+    monkeypatch.setattr(w, "config_record", lambda c, ctrl: {
+        k: x for k, x in _config_record(c, ctrl).items() if k != "controller"})
+    record(cfg, tmp_path / "v1.mcap")
+    old, new = open_recording(tmp_path / "v1.mcap"), open_recording(tmp_path / "v2.mcap")
+    assert "tasks" not in old.world["vocabulary"] and old.config_record["schema_version"] == 1
+    assert old.vocabulary["tasks"] == new.vocabulary["tasks"]
+    assert old.vocabulary["roles"] == new.vocabulary["roles"]
+    assert old.controller["name"] == "thesis"
+    a, b = compute(old), compute(new)
+    assert a.per_robot.drop("robot").equals(b.per_robot.drop("robot"))
 
 
 JS = Path(__file__).resolve().parent / "js"

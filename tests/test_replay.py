@@ -53,7 +53,7 @@ def test_replay_to_rrd_matches_the_recording(mcap, tmp_path):
     a = rec.robot_arrays()
     data = read_rrd(rrd)
     assert info["ticks"] == rec.ticks
-    palette = pack_rgba(state_palette(rec.state_names))
+    palette = pack_rgba(state_palette(rec.vocabulary["tasks"]))
     for i in range(rec.n_robots):
         ent = data[f"/world/robots/{i}"]
         ticks, pos = ent["Points2D:positions"]

@@ -199,6 +199,7 @@ class Config(_Section):
     numbers (`from_dict`)."""
 
     name: str
+    controller: Annotated[str, Field(min_length=1)]  # a bundled name or "package.module:Class"
     run: RunCfg
     arena: ArenaCfg
     world: WorldCfg

@@ -51,6 +51,9 @@ class StateInfo:
     exploring: bool = False  # bound for a cell it gives up after enough stuck escapes
 
 
+FLAGS = ("checked", "decides", "senses", "to_station", "recharging", "going_home", "exploring")
+
+
 @dataclass(frozen=True)
 class Vocabulary:
     """What a controller's codes mean: states (by code), message types, event kinds."""
@@ -66,9 +69,7 @@ class Vocabulary:
     @functools.cached_property
     def masks(self) -> dict[str, np.ndarray]:
         """A boolean array by state code for each flag of StateInfo."""
-        flags = ("checked", "decides", "senses", "to_station", "recharging", "going_home",
-                 "exploring")
-        return {f: np.array([getattr(s, f) for s in self.states], dtype=bool) for f in flags}
+        return {f: np.array([getattr(s, f) for s in self.states], dtype=bool) for f in FLAGS}
 
 
 class View(NamedTuple):

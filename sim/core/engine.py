@@ -56,7 +56,7 @@ _NO_FIELD = np.zeros(0)
 
 class Simulation(Observing, Applying):
     """One run. `step()` advances one control tick and returns what happened in it. The
-    controller is the thesis's unless another is given."""
+    controller is the one the config names (cfg.controller) unless another is given."""
 
     def __init__(self, cfg: Config, controller: Controller | None = None):
         self.cfg = cfg
@@ -65,7 +65,7 @@ class Simulation(Observing, Applying):
         rng_world, rng_comm, rng_tie, _ = (np.random.default_rng(s)
                                            for s in np.random.SeedSequence(cfg.run.seed).spawn(4))
         self.world: World = build_world(cfg, rng_world)
-        self.controller = ctrl = controller or load_controller("thesis")
+        self.controller = ctrl = controller or load_controller(cfg.controller)
         self.vocabulary = ctrl.vocabulary
         self.params = ctrl.params(cfg, self.world)
         self._build(cfg, rng_comm, rng_tie)

@@ -18,6 +18,11 @@ from swarmlog.sim.world.messages import (  # noqa: F401 - what a tick puts out
     lookup,
 )
 
+# the event kinds the engine itself writes (a controller's vocabulary adds its own)
+ENGINE_EVENTS = ("cell_claimed", "cell_released", "cell_visited", "data_transferred",
+                 "handoff_failed", "deposit", "recharge", "stuck", "fault", "run_end",
+                 "loss_noticed", "energy_transferred")
+
 
 @dataclass(frozen=True)
 class Transition:
