@@ -32,6 +32,7 @@ ROBOT_COLUMNS = (("robot", "robot"), ("distance", "distance m"),
                  ("deposits_gatherer", "dep. gatherer"), ("deposits_relayer", "dep. relayer"),
                  ("recharges", "recharges"), ("time_terminate_s", "parked s"))
 PAD = 3  # a column's cell padding and rule
+MAX_VARIED = 3  # varied config keys shown before the metrics
 
 
 def console() -> Console:
@@ -105,13 +106,14 @@ def print_table(df: pl.DataFrame, per: str, m=None, con: Console | None = None) 
     """The runs (or robots) table: file, varied config values, seed, then the metrics."""
     con = con or console()
     cols: list[tuple[str, list[str]]] = [("run", run_names(df["path"].to_list()))]
-    for c in varied(df):
-        cols.append((key_name(c[4:]), [fmt(v) for v in df[c].to_list()]))
+    values = [(key_name(c[4:]), [fmt(v) for v in df[c].to_list()]) for c in varied(df)]
+    cols += values[:MAX_VARIED]
     if df["seed"].n_unique() > 1:
         cols.append(("seed", [fmt(v) for v in df["seed"].to_list()]))
     for c, header in (RUN_COLUMNS if per == "run" else ROBOT_COLUMNS):
         if c in df.columns:
             cols.append((header, [fmt(v) for v in df[c].to_list()]))
+    cols += values[MAX_VARIED:]  # more varied keys than fit first: after the metrics
     note = ""
     if "complete" in df.columns and not df["complete"].all():
         note = "some recordings are incomplete: measured on their readable part"

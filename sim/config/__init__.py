@@ -39,6 +39,7 @@ from swarmlog.sim.config.models import (
     SensorsCfg,
     TaskCfg,
     TerminateCfg,
+    ThresholdCfg,
     WorldCfg,
 )
 from swarmlog.sim.config.resolve import resolve
@@ -47,7 +48,7 @@ __all__ = [
     "DATA_DIR", "ENERGY_LEVELS", "MAX_CELLS", "MAX_TICKS", "STRATEGIES", "STRATEGY_NAMES",
     "THESIS_SCENARIO", "TIMEOUT_LEVELS", "ArenaCfg", "ChargersCfg", "CommCfg", "Config",
     "ConfigError", "EnergyCfg", "FaultCfg", "NavCfg", "RecoveryCfg", "RobotsCfg", "RunCfg",
-    "SensorsCfg", "TaskCfg", "TerminateCfg", "WorldCfg", "apply_overrides", "bundled",
+    "SensorsCfg", "TaskCfg", "TerminateCfg", "ThresholdCfg", "WorldCfg", "apply_overrides", "bundled",
     "Derived", "config_dict", "config_hash", "defaults",
     "find_file", "from_dict", "load_config", "parse_value", "read_toml", "resolve",
 ]

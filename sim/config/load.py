@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import tomllib
+import typing
 from pathlib import Path
 from typing import Any
 
@@ -50,7 +51,8 @@ def _check_key(key: str) -> None:
             raise ConfigError(f"--set {key}: unknown key {part!r}; {where} has "
                               f"{', '.join(sorted(fields))}")
         ann = fields[part].annotation
-        model = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else None
+        options = (ann, *typing.get_args(ann))  # an optional section: its model among them
+        model = next((a for a in options if isinstance(a, type) and issubclass(a, BaseModel)), None)
 
 
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
@@ -112,7 +114,9 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
 
 
 def config_dict(cfg: Config) -> dict:
-    return cfg.model_dump(mode="json", by_alias=True)
+    """The resolved scenario, every key (an absent optional section is left out)."""
+    return cfg.model_dump(mode="json", by_alias=True,
+                          exclude={"threshold"} if cfg.threshold is None else None)
 
 
 def config_hash(cfg: Config) -> str:

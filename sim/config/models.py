@@ -155,6 +155,17 @@ class RecoveryCfg(_Section):
     lease: Pos
 
 
+class ThresholdCfg(_Section):
+    """The response-threshold controller's thresholds (controller = "threshold"): robot i
+    volunteers to relay with probability s^2 / (s^2 + theta_i^2), s the open requests it can
+    serve. theta_i is `thresholds[i]` when given, else `mean` x (1 +- `spread`), drawn once per
+    robot from the run's seed."""
+
+    mean: Pos
+    spread: Annotated[float, Field(ge=0, lt=1)]
+    thresholds: list[Pos]  # per robot; [] to draw them from mean and spread
+
+
 class ChargersCfg(_Section):
     """Future work, Task C: energy robots (sim/energy.py)."""
 
@@ -213,6 +224,8 @@ class Config(_Section):
     recovery: RecoveryCfg
     chargers: ChargersCfg
     faults: list[FaultCfg]
+    # the response-threshold controller's section: absent (None, and not recorded) for others
+    threshold: ThresholdCfg | None = None
     _derived: Derived | None = PrivateAttr(default=None)
 
     @property

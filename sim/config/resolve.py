@@ -95,6 +95,10 @@ def _check_world(cfg: Config) -> None:
                           f"gather (robots.count = {cfg.robots.count})")
     if 2 * cfg.robots.radius >= side:
         raise ConfigError("robots.radius: robots do not fit in the arena")
+    t = cfg.threshold
+    if t is not None and t.thresholds and len(t.thresholds) != cfg.robots.count:
+        raise ConfigError(f"threshold.thresholds: {len(t.thresholds)} thresholds for "
+                          f"{cfg.robots.count} robots (give one each, or [] to draw them)")
 
 
 def _derive(cfg: Config) -> Derived:

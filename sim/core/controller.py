@@ -25,6 +25,8 @@ from __future__ import annotations
 import functools
 import importlib
 import math
+import os
+import sys
 from dataclasses import dataclass, field
 from typing import NamedTuple, Protocol
 
@@ -170,26 +172,35 @@ class Controller(Protocol):
 
 
 # the bundled controllers by name; a user's own is given as "package.module:Class"
-BUNDLED = {"thesis": "swarmlog.sim.controllers.thesis:ThesisController"}
+BUNDLED = {"thesis": "swarmlog.sim.controllers.thesis:ThesisController",
+           "threshold": "swarmlog.sim.controllers.threshold:ThresholdController"}
 
 
 def load_controller(spec: str) -> Controller:
     """The controller a scenario names: a bundled name, or "package.module:Class" (imported
-    now, from wherever Python finds it)."""
+    now, from wherever Python finds it, the current folder included)."""
     target = BUNDLED.get(spec, spec)
     module, sep, cls = target.partition(":")
     if not sep or not module or not cls:
         raise SwarmlogError(f"controller {spec!r}: not a bundled controller "
                             f"({', '.join(sorted(BUNDLED))}) nor 'package.module:Class'")
+    added = spec not in BUNDLED and os.getcwd() not in sys.path
+    if added:  # a user's module beside their scenario, as `python -m` would find it
+        sys.path.append(os.getcwd())
     try:
         obj = getattr(importlib.import_module(module), cls)
     except (ImportError, AttributeError) as e:
         raise SwarmlogError(f"controller {spec!r}: cannot load it ({type(e).__name__}: {e})") from None
-    ctrl = obj() if isinstance(obj, type) else obj
+    finally:
+        if added:
+            sys.path.remove(os.getcwd())
     missing = [m for m in ("name", "version", "vocabulary", "params", "initial", "decide", "kill",
                            "hand_over", "takes_handoff", "view", "persist_until")
-               if not hasattr(ctrl, m)]
+               if not hasattr(obj, m)]
     if missing:
         raise SwarmlogError(f"controller {spec!r}: not a controller (no {', '.join(missing)}; "
                             "see docs/controllers.md)")
-    return ctrl
+    try:
+        return obj() if isinstance(obj, type) else obj
+    except Exception as e:  # noqa: BLE001 - a user's class: whatever it raises is one line
+        raise SwarmlogError(f"controller {spec!r}: cannot create it ({type(e).__name__}: {e})") from None

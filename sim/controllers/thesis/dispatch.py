@@ -66,7 +66,7 @@ def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
         return go_sink(m, o, p, fx, "buffer_full" if held >= p.buffer_capacity else "no_cells_left")
     if m.relayed and held > 0:  # relayed data goes to the sink (a collecting relayer, released)
         return go_sink(m, o, p, fx, "relaying")
-    if held == 0 and relay.can_serve(m, o, p):
+    if held == 0 and relay.volunteers(m, o, p):
         return relay.start_available(m, o, p, fx, "relay_request_heard")
     cell = o.cells.nearest(o.x, o.y, m.avoid_cell)
     m = replace(m, avoid_cell=-1)
@@ -230,7 +230,7 @@ def _terminate(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     if m.phase == "" and o.arrived:
         return replace(m, phase="parked", goal=None)
     if m.phase == "parked" and not m.buffer:
-        if o.cells.free_count() > 0 or relay.can_serve(m, o, p):
+        if o.cells.free_count() > 0 or relay.volunteers(m, o, p):
             return dispatch(m, o, p, fx, "work_appeared")
     return m
 

@@ -62,6 +62,8 @@ class FsmParams:
     dt: float
     robots: int  # the swarm's size (fixed energy robots are its last chargers robots)
     persist: bool  # relay-protocol messages stay in the swarm (comm.persist)
+    seed: int  # the run's seed (the response-threshold controller's draws)
+    thresholds: tuple[float, ...] | None  # per robot: the response-threshold model's; None: the thesis
 
     @functools.cached_property
     def stations(self) -> tuple[Point, ...]:

@@ -29,7 +29,7 @@ def fsm_params(cfg: Config) -> FsmParams:
         store_capacity=ch.store * d.energy_capacity, refill_below=ch.refill_below,
         energy_rate=ch.rate, energy_range=ch.range, energy_wait_ticks=ticks_of(ch.wait, dt),
         energy_serve_ticks=ticks_of(ch.serve_timeout, dt), dt=dt, robots=cfg.robots.count,
-        persist=cfg.comm.persist,
+        persist=cfg.comm.persist, seed=cfg.run.seed, thresholds=None,
     )
 
 

@@ -81,6 +81,32 @@ def can_serve(m: Mem, o: Obs, p: FsmParams) -> bool:
     return bool(_servable(m, o, p))
 
 
+def volunteers(m: Mem, o: Obs, p: FsmParams) -> bool:
+    """Does robot m take up relaying now? The thesis's rule: whenever it can serve an open
+    request. The response-threshold model's (p.thresholds): with probability
+    s^2 / (s^2 + theta^2), s the open requests it can serve, theta its threshold."""
+    s = len(_servable(m, o, p))
+    return s > 0 and (p.thresholds is None or responds(p, m.id, s, 2 * o.tick))
+
+
+def responds(p: FsmParams, robot: int, s: int, key: int) -> bool:
+    """A response-threshold draw: uniform in [0, 1) from (seed, robot, key), under T(s)."""
+    theta = p.thresholds[robot]
+    return uniform(p.seed, robot, key) < s * s / (s * s + theta * theta)
+
+
+def uniform(seed: int, robot: int, key: int) -> float:
+    """A deterministic draw in [0, 1) (splitmix64 of the three): the same run, the same draws,
+    with no random state in a memory."""
+    z = (seed * 0x9E3779B97F4A7C15 + robot * 0xBF58476D1CE4E5B9 + key * 0x94D049BB133111EB) & MASK
+    for mul, shift in ((0xBF58476D1CE4E5B9, 30), (0x94D049BB133111EB, 27)):
+        z = ((z ^ (z >> shift)) * mul) & MASK
+    return ((z ^ (z >> 31)) >> 11) / float(1 << 53)
+
+
+MASK = (1 << 64) - 1
+
+
 def _standby(m: Mem, tick: int) -> list[Request]:
     """Requests this robot applied to whose gatherer may still choose it."""
     answered = set(m.answered)
@@ -90,8 +116,11 @@ def _standby(m: Mem, tick: int) -> list[Request]:
 # -- relayer side ------------------------------------------------------------------------------
 def _answer(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     answered = set(m.answered)
-    for r in _servable(m, o, p):
+    servable = _servable(m, o, p)
+    for r in servable:
         if r.id not in answered:
+            if p.thresholds is not None and not responds(p, m.id, len(servable), 2 * r.id + 1):
+                continue  # the response-threshold model: this request did not move it
             payload = (("request", r.id), ("energy", float(o.battery)),
                        ("dist", dist((o.x, o.y), _relay_trip(p, r)[0])))
             if m.buffer:  # a relayer already holding data says how much more it can take
@@ -302,7 +331,7 @@ def _on_request(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
     m = replace(m, heard=tuple(sorted(m.heard + (req,), key=lambda r: r.id)))
     if m.state == State.AVAILABLE:
         return _wait(_answer(m, o, p, fx), o, p)
-    if m.state == State.TERMINATE and m.phase == "parked" and not m.buffer and can_serve(m, o, p):
+    if m.state == State.TERMINATE and m.phase == "parked" and not m.buffer and volunteers(m, o, p):
         return redispatch(m, "relay_request_heard")
     return m
 
