@@ -13,6 +13,7 @@ from swarmlog.metrics import figures
 from swarmlog.metrics.api import Measured, expand_paths, measure
 from swarmlog.metrics.compare import compare, describe_test, level_key, levels, with_groups
 from swarmlog.metrics.labels import metric_name
+from swarmlog.metrics.report_controllers import controller_sections
 from swarmlog.metrics.report_doc import Block, render_html, render_md
 from swarmlog.metrics.report_future import future_sections
 
@@ -254,6 +255,7 @@ def report(items, out: str | Path, jobs: int = 2, progress=None) -> Path:
         doc += _slice_blocks(s)
     doc += relay_sections(m, out)
     doc += future_sections(m, out)
+    doc += controller_sections(m, out)
     doc += [Block("h2", "Run groups"),
             Block("p", "Runs that differ only by their seed, with the hash of their config "
                        "without the seed."), Block("table", df=run_groups(m))]

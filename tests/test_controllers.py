@@ -116,3 +116,19 @@ def test_a_controller_that_cannot_load_is_one_line():
                        capture_output=True, text=True)
     assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
     assert "controller 'no.such:Thing': cannot load it" in r.stderr
+
+
+def test_the_report_compares_the_controllers(tmp_path):
+    from dataclasses import replace
+
+    from swarmlog.metrics.report import report
+    from swarmlog.sweep import load_experiment, sweep
+    exp = load_experiment("controllers")
+    assert len(exp.jobs()) == 180 and set(exp.axes["controller"]) == {"thesis", "threshold"}
+    small = replace(exp, seeds=[0, 1], axes={**exp.axes, "energy.level": ["emin"], "robots.count": [10]})
+    res = sweep(small, tmp_path / "runs", jobs=2)
+    assert res.done == 4 and res.failed == 0
+    md = report([tmp_path / "runs"], tmp_path / "rep", jobs=1).read_text()
+    assert "## Thesis allocation vs response threshold (thesis vs threshold)" in md
+    assert (tmp_path / "rep/controllers_emin.svg").stat().st_size > 1000
+    assert "| emin | 10 | completion time (s), per run |" in md
