@@ -15,6 +15,7 @@ from swarmlog.metrics.compare import compare, describe_test, level_key, levels, 
 from swarmlog.metrics.labels import metric_name
 from swarmlog.metrics.report_controllers import controller_sections
 from swarmlog.metrics.report_doc import Block, render_html, render_md
+from swarmlog.metrics.report_findings import findings_sections
 from swarmlog.metrics.report_future import future_sections
 
 PARAMS = {"T": "task.timeout", "E": "energy.level", "N": "robots.count", "S": "task.strategy"}
@@ -253,6 +254,7 @@ def report(items, out: str | Path, jobs: int = 2, progress=None) -> Path:
         doc.append(Block("list", items=[f"unreadable: {p}: {e}" for p, e in m.errors]))
     for s in slices(m, out):
         doc += _slice_blocks(s)
+    doc += findings_sections(m)
     doc += relay_sections(m, out)
     doc += future_sections(m, out)
     doc += controller_sections(m, out)

@@ -3,7 +3,7 @@ read recordings (metrics/), which never import sim/: their names, their values a
 
 from __future__ import annotations
 
-ENERGY_LEVELS = {"emin": 1.0, "2emin": 2.0, "emax": 4.0}  # multiples of E_min
+ENERGY_LEVELS = ("emin", "2emin", "emax")  # E_min, 2 E_min, energy.emax x E_min
 TIMEOUT_LEVELS = ("tmin", "2tmin", "tmax")
 STRATEGY_NAMES = {0: "max_energy", 1: "nearest"}
 STRATEGIES = {"max_energy": 0, "nearest": 1, "0": 0, "1": 1}

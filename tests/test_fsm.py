@@ -395,3 +395,26 @@ def test_terminate_takes_the_home_slot_the_table_gives_and_gives_it_back():
     assert fx.home_claim == 4
     woken, fx2 = decide(replace(out, phase="parked", goal=None), obs(cells=Cells()), P)
     assert woken.state == State.EXPLORE and fx2.home_release == 4 and woken.home == -1
+
+
+@pytest.mark.parametrize("answer_one, first, after_release", [(True, [2], [1]), (False, [1, 2], [])])
+def test_an_idle_robot_applies_to_one_request_at_a_time(answer_one, first, after_release):
+    # thesis 3.4.3 (Available/Idle): it answers a gatherer and stays until that gatherer has
+    # chosen; task.answer = every applies to every open request at once
+    p = replace(P, answer_one=answer_one)
+    cells = Cells(free=(), all_visited=False)  # nothing to explore: it stays available
+    reqs = (Request(1, 1, 0, 150, 250), Request(2, 2, 2, 80, 120))  # 2's slot closes first
+    out, fx = decide(mem(State.AVAILABLE, heard=reqs, wake=10), obs(tick=10, cells=cells), p)
+    assert out.state == State.AVAILABLE and sends(fx, Msg.AVAILABLE_RESPONSE) == first
+    out2, fx2 = decide(out, obs(tick=20, cells=cells, inbox=(msg(Msg.RELAY_RELEASE, 2, 3, request=2),)), p)
+    assert out2.state == State.AVAILABLE and sends(fx2, Msg.AVAILABLE_RESPONSE) == after_release
+    if answer_one:  # the end of a standby frees it as a release does
+        out3, fx3 = decide(out, obs(tick=120, cells=cells), p)
+        assert sends(fx3, Msg.AVAILABLE_RESPONSE) == [1] and 2 not in [r.id for r in out3.heard]
+        # the response-threshold model's stimulus is every request it could serve (two here)
+        assert len(_servable_requests(out, obs(tick=10, cells=cells), p)) == 2
+
+
+def _servable_requests(m, o, p):
+    from swarmlog.sim.controllers.thesis.relay import _servable
+    return _servable(m, o, p)

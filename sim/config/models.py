@@ -101,6 +101,8 @@ class EnergyCfg(_Section):
     charge_time: NonNeg
     per_radian: NonNeg
     sensing: NonNeg
+    emax: Annotated[float, Field(gt=2)]  # the level emax, in E_min: the thesis has E_max >> 2 E_min
+
 
     @field_validator("level")
     @classmethod
@@ -132,6 +134,7 @@ class TaskCfg(_Section):
     multi_collect: bool  # future work: a relayer may collect from several gatherers (room allowing)
     exchange: Literal["fixed", "dynamic"]  # future work: dynamic = the gatherer picks the point
     exchange_fraction: Annotated[float, Field(gt=0, lt=1)]
+    answer: Literal["one", "every"]  # an available robot applies to one open request at a time
 
     @field_validator("strategy")
     @classmethod

@@ -107,7 +107,8 @@ def _derive(cfg: Config) -> Derived:
     # E_min = k * arena diagonal * lambda (k = energy.emin_diagonals, 2 in the thesis); in a
     # tiled world, the diagonal of one tile (every tile has its own dock)
     emin = e.emin_diagonals * math.sqrt(2.0) * cfg.arena.tile * e.lambda_
-    capacity = emin * ENERGY_LEVELS[e.level] if isinstance(e.level, str) else float(e.level)
+    multiple = dict(zip(ENERGY_LEVELS, (1.0, 2.0, e.emax), strict=True))
+    capacity = emin * multiple[e.level] if isinstance(e.level, str) else float(e.level)
     t = cfg.task.timeout
     named = {"tmin": cfg.task.tmin, "2tmin": 2 * cfg.task.tmin, "tmax": cfg.task.tmax}
     timeout = named[t] if isinstance(t, str) else float(t)

@@ -48,6 +48,7 @@ class FsmParams:
     charge_ticks: int
     # the thesis's future work (section 5.3), each off in the thesis default
     multi_collect: bool  # a relayer may collect from several gatherers if its room allows
+    answer_one: bool  # an available robot applies to one open request at a time (task.answer)
     exchange_dynamic: bool  # the gatherer picks the hand-off point (task.exchange)
     exchange_fraction: float  # of the way from the gatherer to its sink
     chargers: int  # energy robots (Task C, sim/energy.py): sections of the arena

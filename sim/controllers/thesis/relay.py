@@ -6,7 +6,8 @@ its `relay_confirm`; on a decline, a withdrawal or silence, accept the next appl
 runners-up are still on standby) -> once confirmed, release the rest and drive to the exchange
 point (`exchange`) -> `data_transfer`, hand-off.
 
-Relayer: `available` (the thesis's idle state: answer every open request it can serve, wait) ->
+Relayer: `available` (the thesis's idle state: apply to the oldest open request it can serve,
+or with task.answer = every to all of them, and wait) ->
 on an accept, confirm it, withdraw its other applications (`relay_withdraw`) and drive to the
 exchange point (`to_exchange`) -> receive the data, `relay` it to the sink. Applicants not
 chosen stay available until released or until the request's standby ends; a robot with nothing
@@ -115,11 +116,19 @@ def _standby(m: Mem, tick: int) -> list[Request]:
 
 # -- relayer side ------------------------------------------------------------------------------
 def _answer(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
+    """Apply to the open requests this robot can serve: to every one (task.answer = every),
+    or (one, the thesis's idle state) to the oldest, and to the next only once that gatherer
+    has released it or its standby has ended."""
     answered = set(m.answered)
     servable = _servable(m, o, p)
+    stimulus = len(servable)  # the response-threshold model's s: every request it could serve
+    if p.answer_one:
+        if _standby(m, o.tick):
+            return m
+        servable = sorted(servable, key=lambda r: (r.closes, r.id))
     for r in servable:
         if r.id not in answered:
-            if p.thresholds is not None and not responds(p, m.id, len(servable), 2 * r.id + 1):
+            if p.thresholds is not None and not responds(p, m.id, stimulus, 2 * r.id + 1):
                 continue  # the response-threshold model: this request did not move it
             payload = (("request", r.id), ("energy", float(o.battery)),
                        ("dist", dist((o.x, o.y), _relay_trip(p, r)[0])))
@@ -127,6 +136,8 @@ def _answer(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
                 payload += (("room", room(m, p)),)
             fx.send.append((Msg.AVAILABLE_RESPONSE, r.gatherer, payload))
             answered.add(r.id)
+            if p.answer_one:
+                break
     return replace(m, answered=tuple(sorted(answered)))
 
 
