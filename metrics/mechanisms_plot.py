@@ -123,7 +123,7 @@ def sources(sets: dict, out: Path) -> list[Path]:
         ax.set_title(f"{name}: {a.height} applications", fontsize=9)
         ax.tick_params(axis="x", rotation=30)
         ax.legend(fontsize=8, frameon=False)
-    axes[0, 0].set_ylabel("share of applications, by the task just completed")
+    axes[0, 0].set_ylabel("share of applications,\nby the task just completed")
     return save_figure(fig, out / "sources")
 
 
@@ -145,8 +145,9 @@ def strategy(sets: dict, out: Path) -> list[Path]:
         ax1.text(j, same, f"{same:.0%}", ha="center", va="bottom", fontsize=9)
         for s, marker in (("0", "o"), ("1", "^")):
             cc = c.filter(pl.col("S") == s)
+            cc = cc.sample(min(cc.height, 1500), seed=0) if cc.height else cc  # a readable cloud
             ax2.scatter(cc["passed_dist"] - cc["chosen_dist"], cc["chosen_energy"] - cc["passed_energy"],
-                        s=4, alpha=0.35, color=_c(j), marker=marker,
+                        s=4, alpha=0.35, color=_c(j), marker=marker, rasterized=True,
                         label=f"{name}, strategy {s}")
     ax0.set_xlabel("applicants at the slot's end (6 = 6 or more)")
     ax0.set_ylabel("share of requests")

@@ -41,7 +41,7 @@ def _by_seed_block(m: Measured) -> list[tuple[str, Measured]]:
 def _variant_keys(m: Measured) -> list[str]:
     """The settings besides the grid's four that differ between the runs (not the seed, not
     the run's own name)."""
-    skip = set(GRID) | {"cfg:run.seed", "cfg:name"}
+    skip = set(GRID) | {"cfg:run.seed", "cfg:seed", "cfg:name"}
     return [k for k in m.runs.columns if k.startswith("cfg:") and k not in skip
             and m.runs[k].fill_null(UNSET).n_unique() > 1]
 

@@ -102,3 +102,21 @@ def test_the_table_follows_what_the_runs_show():
     # relayers at a third of the deposits: "relayers deposit most" is opposite
     dominate = next(i for i, f in enumerate(FINDINGS) if f.kind == "above" and f.figure == "4.12")
     assert falls["outcome"][dominate] == "opposite"
+
+
+def test_variants_are_judged_apart_never_pooled():
+    from swarmlog.metrics.report_findings import findings_sections
+    a, b = _grid(plant=20.0), _grid(plant=-20.0)
+    tag = lambda m, v: Measured(m.robots.with_columns(pl.col("path") + v),  # noqa: E731
+                                m.runs.with_columns(pl.col("path") + v, pl.lit(v).alias("cfg:task.answer")),
+                                [], [], None)
+    both = Measured(pl.concat([tag(a, "one").robots, tag(b, "every").robots]),
+                    pl.concat([tag(a, "one").runs, tag(b, "every").runs]), [], [], None)
+    tables = [blk.df for blk in findings_sections(both) if blk.kind == "table"]
+    assert len(tables) == 1 and {"task.answer=one", "task.answer=every"} <= set(tables[0].columns)
+    row = next(i for i, f in enumerate(FINDINGS) if f.figure == "4.6")
+    assert tables[0]["task.answer=one"][row] == "reproduced"
+    assert tables[0]["task.answer=every"][row] == "opposite"
+    # one grid alone: the pooled table, no variant columns
+    alone = [blk.df for blk in findings_sections(a) if blk.kind == "table"]
+    assert len(alone) == 1 and "outcome" in alone[0].columns
