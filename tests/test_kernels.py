@@ -102,3 +102,15 @@ def test_nearest_keeps_no_array_per_throwaway_tuple():
     assert kept < 20_000  # 500 more arrays of 20 points kept would be 160 kB and more
     pts = memory.Points(((1.0, 2.0),) * 20)
     assert pts.xy is pts.xy and memory.nearest(pts, (0.0, 0.0)) == memory.nearest(tuple(pts), (0.0, 0.0))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 40), st.integers(0, 40)), min_size=4, max_size=30),
+       st.lists(st.tuples(st.floats(-3, 43), st.floats(-3, 43)), min_size=1, max_size=50))
+def test_a_cells_nearest_station_candidates_give_the_full_scans_answer(stations, probes):
+    # stations on a half-metre lattice make ties and cell-edge cases common
+    from swarmlog.sim.controllers.thesis.memory import Points, dist, nearest
+    pts = Points((x / 2, y / 2) for x, y in stations)
+    for p in probes + [(x / 2, y / 2) for x, y in stations[:5]]:
+        want = min(range(len(pts)), key=lambda i: (dist(p, pts[i]), i))
+        assert nearest(pts, p) == (want, dist(p, pts[want]))
