@@ -1,12 +1,16 @@
-"""Simulator speed for N = 20, 200, 1,000, 10,000, against pymunk's own step in the same run.
+"""Simulator speed for N = 20, 200, 1,000, 2,000 (and 10,000), against pymunk's own step in the
+same run.
 
-Usage: python bench/sim_speed.py [--ticks T] [--sizes 20,200,1000,10000]
+Usage: python bench/sim_speed.py [--sizes 20,200,1000,2000] [--ticks T]
 
-For each N it runs the scaled thesis world (data/scenarios/scaled.toml; N = 20 is the thesis
-arena) for T ticks after a short warm-up and prints: simulated seconds per wall second (x real
-time), microseconds per robot-tick, the microseconds per robot-tick of a bare pymunk space with
-the same bodies stepped the same way (the baseline), and the ratio of the two. Ratios hold across
-machines; absolute figures drift.
+The windows of issue #23: the thesis world (N = 20) over a whole run; the scaled thesis world
+(data/scenarios/scaled.toml) over its first 100 s at N = 200, 30 s at N = 1,000, 20 s at
+N = 2,000, and a whole run at N = 10,000 (add it to --sizes: several minutes). Every run starts
+at tick 0, after a few ticks of a small world have loaded the compiled kernels. Printed: simulated
+seconds per wall second (x real time), microseconds per robot-tick, the microseconds per
+robot-tick of a bare pymunk space with the same bodies stepped the same way (the baseline), and
+the ratio of the two. Ratios hold across machines; absolute figures drift. No recording is
+written: this is the tick alone.
 """
 
 from __future__ import annotations
@@ -40,12 +44,20 @@ def baseline_us_per_rt(sim: Simulation, ticks: int) -> float:
     return (time.perf_counter() - t0) / ticks / sim.n * 1e6
 
 
-def measure(n: int, ticks: int, warmup: int) -> dict:
+WINDOWS = {20: None, 200: 1000, 1000: 300, 2000: 200, 10000: None}  # ticks; None: the whole run
+
+
+def warm() -> None:
+    """Load the compiled kernels (numba's cache) before anything is timed."""
+    sim = Simulation(load_config(DATA_DIR / "scenarios" / "scaled.toml", ["robots.count=40"], seed=0))
+    for _ in range(20):
+        sim.step()
+
+
+def measure(n: int, ticks: int) -> dict:
     path = None if n == 20 else DATA_DIR / "scenarios" / "scaled.toml"
     cfg = load_config(path, [f"robots.count={n}"], seed=0)
     sim = Simulation(cfg)
-    for _ in range(warmup):
-        sim.step()
     t0 = time.perf_counter()
     done = 0
     for _ in range(ticks):
@@ -62,20 +74,21 @@ def measure(n: int, ticks: int, warmup: int) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--sizes", default="20,200,1000,10000")
-    ap.add_argument("--ticks", type=int, default=0, help="ticks per size (default: by size)")
+    ap.add_argument("--sizes", default="20,200,1000,2000")
+    ap.add_argument("--ticks", type=int, default=0, help="ticks per size (default: issue #23's windows)")
     args = ap.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
+    warm()
     print(f"{'N':>6} {'ticks':>6} {'x real time':>12} {'us/robot-tick':>14} {'pymunk us/rt':>13} {'ratio':>7}")
     rows = []
     for n in sizes:
-        ticks = args.ticks or {20: 3000, 200: 600, 1000: 200, 10000: 40}.get(n, 100)
-        r = measure(n, ticks, warmup=max(5, ticks // 10))
+        ticks = args.ticks or WINDOWS.get(n) or 10**9
+        r = measure(n, ticks)
         rows.append(r)
         print(f"{r['n']:>6} {r['ticks']:>6} {r['rt']:>12.1f} {r['us_rt']:>14.2f} {r['base']:>13.3f} {r['ratio']:>7.1f}")
     by = {r["n"]: r for r in rows}
-    if 200 in by and 10000 in by:
-        print(f"us/robot-tick N=10000 vs N=200: {by[10000]['us_rt'] / by[200]['us_rt']:.2f}x (target <= 2)")
+    if 1000 in by and 10000 in by:
+        print(f"us/robot-tick N=10000 vs N=1000: {by[10000]['us_rt'] / by[1000]['us_rt']:.2f}x (target <= 1.5)")
 
 
 if __name__ == "__main__":

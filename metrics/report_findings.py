@@ -25,7 +25,7 @@ UNSET = "(unset)"  # a key a recording's version did not have
 
 def _subset(m: Measured, mask: pl.Series) -> Measured:
     paths = m.runs.filter(mask)["path"]
-    return Measured(m.robots.filter(pl.col("path").is_in(paths)), m.runs.filter(mask), [],
+    return Measured(m.robots.filter(pl.col("path").is_in(paths.to_list())), m.runs.filter(mask), [],
                     m.config_keys, None)
 
 

@@ -23,7 +23,6 @@ from typing import BinaryIO
 
 import numpy as np
 import zstandard
-from isal import isal_zlib
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
@@ -41,20 +40,19 @@ from mcap.records import (
 )
 from numba import njit
 
+from swarmlog.recorder.layout import (  # noqa: F401 - the layout, shared with the reader
+    CHUNK_HEAD,
+    INDEX_ENTRY,
+    MAGIC,
+    MESSAGE_FIXED,
+    MESSAGE_HEADER,
+    OP_MESSAGE,
+    OP_MESSAGE_INDEX,
+    RECORD_PREFIX,
+    TICK_MESSAGES,
+    crc32,
+)
 from swarmlog.recorder.wire import max_payload, put_robot_states
-
-MAGIC = b"\x89MCAP0\r\n"
-OP_MESSAGE = int(Opcode.MESSAGE)  # plain ints: the kernels see them as constants
-OP_MESSAGE_INDEX = int(Opcode.MESSAGE_INDEX)
-RECORD_PREFIX = 9  # every record: opcode (1) + content length (8)
-MESSAGE_FIXED = 22  # a message's content before its data: channel 2, sequence 4, log and publish time 8 + 8
-MESSAGE_HEADER = RECORD_PREFIX + MESSAGE_FIXED
-INDEX_ENTRY = 16  # a message-index entry: log time 8 + offset 8
-TICK_MESSAGES = 4  # records a tick may write: robot states, fsm, messages, events
-# a chunk record's fixed head: message start and end time, uncompressed size, CRC, and the
-# length of the compression name that follows
-CHUNK_HEAD = struct.Struct("<QQQII")
-crc32 = isal_zlib.crc32  # the zlib CRC-32 MCAP uses, about 15x faster than zlib's here
 
 
 # -- kernels: message records in a chunk buffer ---------------------------------------------

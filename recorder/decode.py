@@ -6,20 +6,24 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import polars as pl
 
-from swarmlog.recorder import codec, stream, wire
+from swarmlog.recorder import codec
+from swarmlog.recorder.layout import MESSAGE_HEADER
 from swarmlog.recorder.schema import CLASSES, ChannelSpec, columns
 
-_DTYPES = {"i32": pl.Int32, "i64": pl.Int64, "str": pl.String}
+if TYPE_CHECKING:  # polars and the compiled decoder load when a table is first decoded
+    import polars as pl
 
 
 def decode_table(channel: ChannelSpec, raw: list[bytes], vocabulary: dict) -> pl.DataFrame:
     """The messages of a table channel (fsm, messages, events) as one frame: a `tick` column
     and one column per repeated field of its schema, decoded as the schema's field list says
     (integer codes named through the recording's vocabulary)."""
+    import polars as pl
+    dtypes = {"i32": pl.Int32, "i64": pl.Int64, "str": pl.String}
     fields = columns(channel.message)
     cls = CLASSES[channel.message]
     ticks: list[int] = []
@@ -32,8 +36,8 @@ def decode_table(channel: ChannelSpec, raw: list[bytes], vocabulary: dict) -> pl
             values += getattr(m, name)
     out = {"tick": pl.Series(ticks, dtype=pl.Int64)}
     for f in fields:
-        if f.column in _DTYPES:
-            out[f.name] = pl.Series(cols[f.name], dtype=_DTYPES[f.column])
+        if f.column in dtypes:
+            out[f.name] = pl.Series(cols[f.name], dtype=dtypes[f.column])
         else:
             names = vocabulary[f.column]
             out[f.name] = pl.Series([names[v] for v in cols[f.name]], dtype=pl.String)
@@ -60,8 +64,9 @@ class Batch:
 
 
 def decode_robots(buf: np.ndarray, rows: np.ndarray, n: int) -> dict[str, np.ndarray]:
+    from swarmlog.recorder import wire
     robots = wire.RobotRows(codec.decode_robot_states_lib)
-    robots.reserve(int(rows[:, 1].sum()) + len(rows) * stream.MESSAGE_HEADER, stream.MESSAGE_HEADER)
+    robots.reserve(int(rows[:, 1].sum()) + len(rows) * MESSAGE_HEADER, MESSAGE_HEADER)
     robots.add(buf, rows)
     a = robots.arrays(n)
     return {k: v.copy() for k, v in a.items()}  # its arrays are sized for the chunk, not a view

@@ -13,12 +13,12 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import polars as pl
 
 from swarmlog import SwarmlogError
-from swarmlog.recorder import codec, stream, walk, wire
+from swarmlog.recorder import codec, stream, walk
 from swarmlog.recorder.decode import (  # noqa: F401 - the reader's public decoders
     Batch,
     concat_arrays,
@@ -26,6 +26,7 @@ from swarmlog.recorder.decode import (  # noqa: F401 - the reader's public decod
     decode_table,
     event_rows,
 )
+from swarmlog.recorder.layout import MESSAGE_HEADER
 from swarmlog.recorder.schema import (
     CONFIG,
     DISK_FULL,
@@ -42,6 +43,11 @@ from swarmlog.recorder.schema import (
     WORLD,
     ChannelSpec,
 )
+
+if TYPE_CHECKING:  # loaded when first used: `swarmlog info` needs neither
+    import polars as pl
+
+    from swarmlog.recorder import wire
 
 MAX_CHANNELS = 10_000
 MAX_SCHEMA_BYTES = 16 * 1024 * 1024
@@ -190,7 +196,21 @@ class Recording:
         if self.lazy:
             return self._channel(ROBOTS.topic, lambda: concat_arrays(
                 [dict(b.arrays, tick=b.ticks) for b in self.iter_batches()], self.n_robots))
-        return self._channel(ROBOTS.topic, lambda: self._robot_rows.arrays(self.n_robots))
+        return self._channel(ROBOTS.topic, lambda: self._decoded_robots().arrays(self.n_robots))
+
+    def _decoded_robots(self) -> wire.RobotRows:
+        """The robot states, decoded while the file was read, or now from its payloads (a
+        recording opened with robots=False)."""
+        if self._robot_rows is None:
+            from swarmlog.recorder import wire
+            rows = wire.RobotRows(codec.decode_robot_states_lib)
+            segments = self._raw[ROBOTS.topic].segments if ROBOTS.topic in self._raw else []
+            rows.reserve(sum(int(r[:, 1].sum()) + len(r) * MESSAGE_HEADER for _, r in segments),
+                         MESSAGE_HEADER)
+            for buf, r in segments:
+                rows.add(buf, r)
+            self._robot_rows = rows
+        return self._robot_rows
 
     def iter_batches(self) -> Iterator[Batch]:
         """The run in consecutive batches of whole ticks: robot arrays, events and messages.
@@ -226,6 +246,7 @@ class Recording:
 
     def robot_states(self) -> pl.DataFrame:
         """Long format: one row per tick and robot. `state` is the index into `state_names`."""
+        import polars as pl
         a = self.robot_arrays()
         t, n = a["x"].shape
         return pl.DataFrame({
@@ -260,10 +281,11 @@ def _fail(path: Path, why: str) -> RecordingError:
 LAZY_BYTES = 256 * 1024 * 1024  # files larger than this are read chunk by chunk
 
 
-def open_recording(path: str | Path, lazy: bool | None = None) -> Recording:
+def open_recording(path: str | Path, lazy: bool | None = None, robots: bool = True) -> Recording:
     """Open a swarmlog MCAP file. Raises RecordingError with one clear line if it cannot.
     A file over LAZY_BYTES (or any with lazy=True) is indexed, not read: its data is read a
-    chunk at a time as it is used, so memory stays bounded whatever the file's size."""
+    chunk at a time as it is used, so memory stays bounded whatever the file's size. With
+    robots=False the robot states are decoded only when asked for (`swarmlog info`)."""
     path = Path(path)
     if not path.exists():
         raise _fail(path, "no such file")
@@ -279,7 +301,7 @@ def open_recording(path: str | Path, lazy: bool | None = None) -> Recording:
             data = f.read()
     except OSError as e:
         raise _fail(path, f"cannot be read ({e.strerror or e})") from None
-    return _scan(path, data)
+    return _scan(path, data, robots)
 
 
 def _check_chunk(chunk) -> None:
@@ -359,11 +381,14 @@ def _recording(path: Path, size: int, found: walk.Scan, info: dict[str, ChannelI
                      world_json=world_raw[0], channels=info, metadata=metadata, **rest)
 
 
-def _scan(path: Path, data: bytes) -> Recording:
-    try:
+def _scan(path: Path, data: bytes, robots_now: bool = True) -> Recording:
+    robots = None
+    if robots_now:  # while each chunk is in cache
+        from swarmlog.recorder import wire
         robots = wire.RobotRows(codec.decode_robot_states_lib)
-        found = walk.scan(data, _check_chunk, {ROBOTS.topic: robots}, _check_header,
-                          max_total=IN_MEMORY_BYTES)
+    try:
+        found = walk.scan(data, _check_chunk, {ROBOTS.topic: robots} if robots else {},
+                          _check_header, max_total=IN_MEMORY_BYTES)
     except walk.TooLarge:  # its chunks would decode to too much at once: a chunk at a time
         del data
         return _open_lazy(path, path.stat().st_size)

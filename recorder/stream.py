@@ -21,7 +21,7 @@ import numpy as np
 from mcap.opcode import Opcode
 from mcap.records import Chunk, Footer
 
-from swarmlog.recorder.container import CHUNK_HEAD, MAGIC, MESSAGE_HEADER, OP_MESSAGE, RECORD_PREFIX
+from swarmlog.recorder.layout import CHUNK_HEAD, MAGIC, MESSAGE_HEADER, OP_MESSAGE, RECORD_PREFIX
 from swarmlog.recorder.walk import (
     McapDamage,
     Opener,

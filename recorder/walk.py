@@ -11,6 +11,7 @@ out compactly. The first damage stops the walk: everything before it is kept.
 from __future__ import annotations
 
 import struct
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from io import BytesIO
@@ -20,9 +21,8 @@ import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Footer, Header, Metadata, Schema
-from numba import njit
 
-from swarmlog.recorder.container import (
+from swarmlog.recorder.layout import (
     CHUNK_HEAD,
     MAGIC,
     MESSAGE_FIXED,
@@ -37,74 +37,84 @@ OVER_BUDGET = -(1 << 62)  # what _split_chunk returns when a chunk holds more re
 
 
 # -- kernels: a chunk's records ---------------------------------------------------------------
-@njit(cache=True, inline="always")
-def _u64_at(buf, pos):
-    v = np.int64(0)
-    for b in range(8):
-        v |= np.int64(buf[pos + b]) << (8 * b)
-    return v
+# In plain Python and numpy here; the compiled twins (recorder/walk_jit.py) take over for files
+# whose chunks hold more than JIT_BYTES, or in a process that has numba loaded already. Both
+# give the same rows (tests/test_recorder.py runs the corpus of bad files through both).
+JIT_BYTES = 32 << 20
+COMPILED: bool | None = None  # None: by size and by numba's presence; True / False: always (tests)
 
 
-@njit(cache=True, nogil=True)
-def _split_chunk(buf, out):
-    """Walk the records of an uncompressed chunk. Rows of `out`: opcode, start of the
-    record's content, its length; for messages also channel and log time, and the content
-    start moved past the message header. Returns the row count, -1 - rows if a record
-    overruns the chunk, or OVER_BUDGET if the chunk holds more records than `out` has rows."""
-    i, k, end = 0, 0, buf.size
+def use_compiled(big: bool) -> bool:
+    return COMPILED if COMPILED is not None else big or "numba" in sys.modules
+
+_RECORD = struct.Struct("<BQ")  # opcode, content length
+_CHANNEL = struct.Struct("<H")
+_LOG_TIME = struct.Struct("<q")  # read as int64, as the compiled kernel reads it
+_LENGTH_LIMIT = 1 << 63  # a length the compiled kernel reads as negative
+
+
+def _split_chunk(buf: np.ndarray, out: np.ndarray) -> int:
+    """walk_jit.split_chunk in Python: rows of opcode, content start, length (messages: past
+    their header, with channel and log time); the row count, -1 - rows where a record overruns
+    the chunk, OVER_BUDGET past `out`'s rows."""
+    i, end, cap = 0, buf.size, out.shape[0]
+    rows: list[tuple[int, int, int, int, int]] = []
+    code = None
     while i < end:
-        if k >= out.shape[0]:
-            return OVER_BUDGET
+        if len(rows) >= cap:
+            code = OVER_BUDGET
+            break
         if i + RECORD_PREFIX > end:
-            return -1 - k
-        length = _u64_at(buf, i + 1)
-        if length < 0 or length > end - i - RECORD_PREFIX:
-            return -1 - k
-        op = buf[i]
-        out[k, 0] = op
-        out[k, 1] = i + RECORD_PREFIX
-        out[k, 2] = length
+            code = -1 - len(rows)
+            break
+        op, length = _RECORD.unpack_from(buf, i)
+        if length >= _LENGTH_LIMIT or length > end - i - RECORD_PREFIX:
+            code = -1 - len(rows)
+            break
         if op == OP_MESSAGE:
             if length < MESSAGE_FIXED:
-                return -1 - k
-            out[k, 3] = np.int64(buf[i + 9]) | (np.int64(buf[i + 10]) << 8)
-            out[k, 4] = _u64_at(buf, i + 15)
-            out[k, 1] = i + MESSAGE_HEADER
-            out[k, 2] = length - MESSAGE_FIXED
-        k += 1
+                code = -1 - len(rows)
+                break
+            rows.append((op, i + MESSAGE_HEADER, length - MESSAGE_FIXED,
+                         _CHANNEL.unpack_from(buf, i + 9)[0], _LOG_TIME.unpack_from(buf, i + 15)[0]))
+        else:
+            rows.append((op, i + RECORD_PREFIX, length, 0, 0))
         i += RECORD_PREFIX + length
-    return k
+    if rows:
+        got = np.array(rows, dtype=np.int64)
+        out[:len(rows), :3] = got[:, :3]
+        msg = got[:, 0] == OP_MESSAGE
+        out[:len(rows), 3:][msg] = got[msg, 3:]
+    return len(rows) if code is None else code
 
 
-@njit(cache=True, nogil=True)
-def group_messages(rows):
+def group_messages(rows: np.ndarray):
     """The message rows of a split chunk grouped by channel, file order kept within each:
-    (rows of content start, length, log time; channel ids ascending; group bounds)."""
-    top = 0
-    for j in range(len(rows)):
-        if rows[j, 0] == OP_MESSAGE and rows[j, 3] > top:
-            top = rows[j, 3]
-    count = np.zeros(top + 1, np.int64)
-    k = 0
-    for j in range(len(rows)):
-        if rows[j, 0] == OP_MESSAGE:
-            count[rows[j, 3]] += 1
-            k += 1
-    chans = np.flatnonzero(count)
+    (rows of content start, length, log time; channel ids ascending; group bounds; the count
+    of other records)."""
+    msg = rows[rows[:, 0] == OP_MESSAGE]
+    if use_compiled(len(msg) > 4096):
+        from swarmlog.recorder.walk_jit import group_messages as compiled
+        return compiled(np.ascontiguousarray(rows))
+    by = msg[np.argsort(msg[:, 3], kind="stable")]
+    chans, counts = np.unique(by[:, 3], return_counts=True)
     bounds = np.zeros(len(chans) + 1, np.int64)
-    at = np.zeros(top + 1, np.int64)
-    for g in range(len(chans)):
-        at[chans[g]] = bounds[g]
-        bounds[g + 1] = bounds[g] + count[chans[g]]
-    out = np.empty((k, 3), np.int64)
-    for j in range(len(rows)):
-        if rows[j, 0] == OP_MESSAGE:
-            q = at[rows[j, 3]]
-            out[q, 0] = rows[j, 1]
-            out[q, 1] = rows[j, 2]
-            out[q, 2] = rows[j, 4]
-            at[rows[j, 3]] = q + 1
-    return out, chans, bounds, len(rows) - k
+    np.cumsum(counts, out=bounds[1:])
+    return (np.ascontiguousarray(by[:, [1, 2, 4]]), chans.astype(np.int64), bounds,
+            len(rows) - len(msg))
+
+
+def _gather(buf: np.ndarray, rows: np.ndarray):
+    """Copy the payloads (rows of start, length) out of a chunk into one compact buffer;
+    returns it and the rows in it."""
+    if use_compiled(len(rows) > 4096):
+        from swarmlog.recorder.walk_jit import gather as compiled
+        return compiled(buf, np.ascontiguousarray(rows))
+    n = rows[:, 1]
+    at = np.zeros(len(rows), np.int64)
+    np.cumsum(n[:-1], out=at[1:])
+    idx = np.repeat(rows[:, 0] - at, n) + np.arange(int(n.sum()), dtype=np.int64)
+    return buf[idx], np.stack([at, n.astype(np.int64)], axis=1)
 
 
 # -- the walk -------------------------------------------------------------------------------
@@ -119,22 +129,6 @@ class Refused(Exception):
 
 class TooLarge(Exception):  # noqa: N818 - a signal to the caller, not an error
     """The chunks of a file held in memory would decode to more than the caller's budget."""
-
-
-@njit(cache=True, nogil=True)
-def _gather(buf, rows):
-    """Copy the payloads (rows of start, length) out of a chunk into one compact buffer;
-    returns it and the rows in it."""
-    out = np.empty(rows[:, 1].sum(), np.uint8)
-    moved = np.empty((len(rows), 2), np.int64)
-    p = 0
-    for k in range(len(rows)):
-        s, n = rows[k, 0], rows[k, 1]
-        out[p:p + n] = buf[s:s + n]
-        moved[k, 0] = p
-        moved[k, 1] = n
-        p += n
-    return out, moved
 
 
 @dataclass
@@ -219,6 +213,8 @@ class Opener:
         # rows for every record a chunk of that size could hold, up to the records budget
         self.rows = np.empty((min(size // RECORD_PREFIX + 1, MAX_CHUNK_RECORDS + 1), 5), np.int64)
         self.zstd = zstandard.ZstdDecompressor()
+        # compiled kernels for a big file, or where numba is loaded anyway
+        self.compiled = use_compiled(sum(c.uncompressed_size for c in chunks) > JIT_BYTES)
 
     def _decompress(self, chunk: Chunk) -> np.ndarray:
         size = chunk.uncompressed_size
@@ -260,7 +256,11 @@ class Opener:
             return self.buf[:0], self.rows[:0], str(e)
         except Exception as e:  # noqa: BLE001 - zstd / lz4 errors on damaged data
             return self.buf[:0], self.rows[:0], f"{type(e).__name__}: {e}"
-        k = _split_chunk(buf, self.rows)
+        if self.compiled:
+            from swarmlog.recorder.walk_jit import split_chunk
+            k = split_chunk(buf, self.rows)
+        else:
+            k = _split_chunk(buf, self.rows)
         if k == OVER_BUDGET:
             raise Refused(f"a chunk holds more than {MAX_CHUNK_RECORDS:,} records (swarmlog "
                           "writes a few thousand a chunk): refused")

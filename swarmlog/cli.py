@@ -189,7 +189,7 @@ def info(
         from swarmlog.recorder.info import render, summarize
         from swarmlog.recorder.reader import open_recording
         check()
-        s = summarize(open_recording(recording))
+        s = summarize(open_recording(recording, robots=False))
     typer.echo(json.dumps(s, indent=2) if as_json else render(s))
     if not s["complete"]:
         typer.echo(f"warning: {recording} is incomplete ({s['problem']})", err=True)

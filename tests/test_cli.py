@@ -174,3 +174,15 @@ def test_scenario_descriptions_are_whole_sentences_about_this_repository():
             continue
         assert text.endswith("."), text
         assert "SPEC" not in text and "issue" not in text, text
+
+
+def test_info_loads_neither_numba_nor_polars(runs):
+    # `swarmlog info` on a small file walks it in plain Python (recorder/walk.py) and reads
+    # the outcome from the end record: no compiled kernels to load, no frames to build
+    path = sorted(runs.glob("*.mcap"))[0]
+    code = ("import sys; from swarmlog import main; sys.argv = ['swarmlog', 'info', sys.argv[1]]\n"
+            "try:\n    main()\nexcept SystemExit as e:\n    assert not e.code, e.code\n"
+            "print('LOADED', sorted(m for m in ('numba', 'polars', 'scipy') if m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "outcome:" in r.stdout and "LOADED []" in r.stdout, r.stdout

@@ -294,3 +294,34 @@ def test_a_fast_draining_robot_dies_and_its_data_is_reported_lost(tmp_path):
     assert m.per_run["units_lost"] == res.counters.units_lost
     sensed, deposited = m.per_run["units_sensed"], m.per_run["units_deposited"]
     assert deposited + m.per_run["units_lost"] == sensed  # nothing vanishes unreported
+
+
+def _scan_of(p: Path):
+    """What a reader makes of a file: its one-line refusal, or its channels, counts, payload
+    digests, robot arrays and problem."""
+    import hashlib
+    try:
+        rec = open_recording(p)
+    except RecordingError as e:
+        return ("refused", str(e))
+    payloads = {t: hashlib.sha256(b"".join(rec._payloads(t))).hexdigest()
+                for t in sorted(rec.channels) if t != "/robots/state"}
+    try:
+        robots = {k: v.tobytes() for k, v in sorted(rec.robot_arrays().items())}
+    except SwarmlogError as e:
+        robots = str(e)
+    return (rec.complete, rec.problem, {t: (c.count, c.first_ns, c.last_ns) for t, c in rec.channels.items()},
+            payloads, robots)
+
+
+def test_the_plain_and_the_compiled_walk_read_every_file_alike(base, tmp_path, monkeypatch):
+    # a small file read by `swarmlog info` walks its chunks in Python (no numba to load);
+    # a big one, or any process with numba loaded, in the compiled kernels: the same answer
+    from swarmlog.recorder import walk
+    corpus = [base, *build_corpus(base, tmp_path / "corpus")]
+    seen = {}
+    for mode in (False, True):
+        monkeypatch.setattr(walk, "COMPILED", mode)
+        seen[mode] = [_scan_of(p) for p in corpus]
+    assert seen[False] == seen[True]
+    assert sum(s[0] == "refused" for s in seen[False]) >= 10 and seen[False][0][0] is True

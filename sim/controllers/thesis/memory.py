@@ -153,56 +153,25 @@ def dist(a: Point, b: Point) -> float:
     return math.hypot(a[0] - b[0], a[1] - b[1])
 
 
-_FEW = 3  # stations: up to this many, a plain scan; above, the scan runs over a cell's candidates
-_MANY = 16  # a plain tuple of more than this many: a compiled pass narrows the candidates first
-_CELL = 1.0  # m: the side of the cells whose nearest-station candidates are kept
+_MANY = 16  # stations: above this many, a compiled pass narrows the candidates first
 
 
 class Points(tuple):
     """A fixed set of points (a world's sinks, docks, exchange points), a tuple that keeps its
-    own (k, 2) array and, per 1 m cell asked about, the points that can be the nearest to some
-    point of that cell (the stations never move, so a cell's candidates never change)."""
+    own (k, 2) array for the compiled narrowing in `nearest`."""
 
     @functools.cached_property
     def xy(self) -> np.ndarray:
         return np.asarray(self, dtype=np.float64).reshape(-1, 2)
 
-    @functools.cached_property
-    def _by_cell(self) -> dict[tuple[int, int], list[int]]:
-        return {}
-
-    def candidates(self, x: float, y: float) -> list[int]:
-        """Ascending indices of every point that is the nearest (or tied for it) to some point
-        of the cell holding (x, y): whatever is nearest to (x, y) is among them."""
-        key = (math.floor(x / _CELL), math.floor(y / _CELL))
-        got = self._by_cell.get(key)
-        if got is None:
-            got = self._by_cell[key] = _cell_candidates(self.xy, key)
-        return got
-
-
-def _cell_candidates(xy: np.ndarray, key: tuple[int, int]) -> list[int]:
-    """A point can be the nearest to some point of the cell only if its least distance to the
-    cell is at most the smallest greatest distance of any point to it (with a hair of slack
-    for rounding): every point at the nearest distance from any point of the cell passes."""
-    lo = np.array(key, dtype=np.float64) * _CELL
-    hi = lo + _CELL
-    near = np.hypot(*np.maximum(np.maximum(lo - xy, xy - hi), 0.0).T)
-    far = np.hypot(*np.maximum(np.abs(xy - lo), np.abs(xy - hi)).T)
-    bound = far.min() * (1 + 1e-9) + 1e-9
-    return np.flatnonzero(near <= bound).tolist()
-
 
 def nearest(points: tuple[Point, ...], p: Point) -> tuple[int, float]:
-    """Index of the nearest point (ties: lowest index) and its distance. The exact scan below
-    runs over a superset of the points at the nearest distance (a cell's candidates, or in a
-    plain tuple of many the compiled narrowing's): the same answer, to the bit, as the scan over
-    all."""
-    cand: range | list[int] = range(len(points))
-    if isinstance(points, Points) and len(points) > _FEW:
-        cand = points.candidates(p[0], p[1])
-    elif len(points) > _MANY:
-        xy = np.asarray(points, dtype=np.float64)
+    """Index of the nearest point (ties: lowest index) and its distance. In a tiled world's
+    many stations numpy first keeps the points within a hair of the nearest, and the exact
+    scan below runs over those alone (same answer, to the bit, as the scan over all)."""
+    cand: range | np.ndarray = range(len(points))
+    if len(points) > _MANY:
+        xy = points.xy if isinstance(points, Points) else np.asarray(points, dtype=np.float64)
         cand = search.near_candidates(xy, float(p[0]), float(p[1])).tolist()
     best, bd = 0, math.inf
     for i in cand:
