@@ -17,9 +17,10 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
+from swarmlog.levels import GRID_PARAMS as PARAMS
 from swarmlog.metrics.api import measure
 from swarmlog.metrics.compare import level_key
-from swarmlog.metrics.report import FIGURES, NAMES, PARAMS
+from swarmlog.metrics.report import FIGURES, NAMES
 
 FUNNEL = ("applicants_per_request", "accepts_delivered", "handoffs_per_request",
           "first_choice_success", "fallback_success", "relayer_share")

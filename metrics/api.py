@@ -73,6 +73,20 @@ class Measured:
     config_keys: list[str] = field(default_factory=list)
     throughput: pl.DataFrame | None = None  # path, time_s, role, cumulative: every deposit
 
+    def where(self, held: dict[str, str]) -> Measured:
+        """The runs (and their robots) whose config holds these values (`energy.level`: `emin`)."""
+        robots, runs = self.robots, self.runs
+        for k, v in held.items():
+            robots = robots.filter(pl.col(f"cfg:{k}") == v)
+            runs = runs.filter(pl.col(f"cfg:{k}") == v)
+        return Measured(robots, runs, [], self.config_keys, None)
+
+    def of_runs(self, mask: pl.Series) -> Measured:
+        """The runs a boolean mask over `runs` keeps, and their robots."""
+        runs = self.runs.filter(mask)
+        return Measured(self.robots.filter(pl.col("path").is_in(runs["path"].to_list())), runs, [],
+                        self.config_keys, None)
+
 
 def _config_frame(cfg: dict, height: int) -> pl.DataFrame:
     return pl.DataFrame({f"cfg:{k}": [str(v)] * height for k, v in cfg.items()})

@@ -63,7 +63,7 @@ def levels(m: Measured, key: str) -> list[str]:
     return sorted(set(m.runs[col].drop_nulls().to_list()), key=level_key)
 
 
-def _finite(df: pl.DataFrame, metric: str) -> np.ndarray:
+def finite(df: pl.DataFrame, metric: str) -> np.ndarray:
     v = df[metric].drop_nulls().cast(pl.Float64).to_numpy()
     return v[np.isfinite(v)]
 
@@ -76,17 +76,19 @@ def _samples(m: Measured, keys: list[str], metrics: tuple[str, ...] | None = Non
         for metric in names:
             if metric not in df.columns or (metrics is not None and metric not in metrics):
                 continue
-            samples = [_finite(df.filter(pl.col("group") == g), metric) for g in groups]
+            samples = [finite(df.filter(pl.col("group") == g), metric) for g in groups]
             if any(len(v) for v in samples):
                 yield scope, metric, groups, samples
 
 
-def _per_run(df: pl.DataFrame, metric: str, groups: list[str]) -> list[np.ndarray]:
-    """One value per run and group: the median over the run's robots (robot metrics)."""
-    agg = (df.select("group", "path", pl.col(metric).cast(pl.Float64))
+def per_run(df: pl.DataFrame, metric: str, groups: list[str], column: str = "group",
+            mean: bool = False) -> list[np.ndarray]:
+    """One value per run and group (the groups named in `column`): a robot metric reduced to
+    the median over the run's robots (its mean with `mean`, for a count of a few)."""
+    agg = (df.select(column, "path", pl.col(metric).cast(pl.Float64))
            .drop_nulls().filter(pl.col(metric).is_finite())
-           .group_by("group", "path").agg(pl.col(metric).median()))
-    return [np.sort(agg.filter(pl.col("group") == g)[metric].to_numpy()) for g in groups]
+           .group_by(column, "path").agg(pl.col(metric).mean() if mean else pl.col(metric).median()))
+    return [np.sort(agg.filter(pl.col(column) == g)[metric].to_numpy()) for g in groups]
 
 
 def compare(m: Measured, keys: list[str], metrics: tuple[str, ...] | None = None,
@@ -102,7 +104,7 @@ def compare(m: Measured, keys: list[str], metrics: tuple[str, ...] | None = None
     for scope, metric, groups, samples in _samples(m, keys, metrics):
         if scope not in scopes:
             continue
-        runs = _per_run(robots, metric, groups) if scope == "robot" else samples
+        runs = per_run(robots, metric, groups) if scope == "robot" else samples
         for g, v, r in zip(groups, samples, runs, strict=True):
             q1, med, q3 = (np.percentile(v, [25, 50, 75]) if len(v) else (np.nan,) * 3)
             rows.append({"scope": scope, "metric": metric, "group": g, "n": len(v),

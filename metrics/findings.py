@@ -30,11 +30,11 @@ import numpy as np
 import polars as pl
 from scipy import stats as sps
 
+from swarmlog.levels import GRID_PARAMS
 from swarmlog.metrics import stats
 from swarmlog.metrics.api import Measured
-from swarmlog.metrics.compare import level_key
+from swarmlog.metrics.compare import finite, level_key, per_run
 
-PARAMS = {"T": "task.timeout", "E": "energy.level", "N": "robots.count", "S": "task.strategy"}
 MEAN_OVER_ROBOTS = ("recharges",)  # counts of a few: a run's median over robots cannot move
 MARGINAL = 0.10  # a "marginal" change, and the band of "no impact": 10% of the first level's median
 OUTCOMES = ("reproduced", "partly", "not reproduced", "opposite")
@@ -127,17 +127,12 @@ def derived_runs(m: Measured) -> pl.DataFrame:
 
 
 def _values(frame: pl.DataFrame, metric: str, scope: str, key: str, levels: list[str]) -> list[np.ndarray]:
-    """One value per run and level (a robot metric: the run's median over its robots)."""
+    """One value per run and level (a robot metric: the run's median over its robots, its mean
+    for a count of a few), as `compare` tests them."""
     col = f"cfg:{key}"
     if scope == "robot":
-        agg = pl.col(metric).cast(pl.Float64)
-        agg = agg.mean() if metric in MEAN_OVER_ROBOTS else agg.median()
-        frame = frame.group_by("path", col).agg(agg)
-    out = []
-    for v in levels:
-        x = frame.filter(pl.col(col) == v)[metric].drop_nulls().cast(pl.Float64).to_numpy()
-        out.append(np.sort(x[np.isfinite(x)]))
-    return out
+        return per_run(frame, metric, levels, column=col, mean=metric in MEAN_OVER_ROBOTS)
+    return [np.sort(finite(frame.filter(pl.col(col) == v), metric)) for v in levels]
 
 
 def judge(kind: str, shift: float, lo: float, hi: float, p: float | None, base: float,
@@ -181,7 +176,7 @@ def _level_test(values: np.ndarray, bound: float) -> tuple[float, float]:
     med = float(np.median(values))
     if np.all(d == 0):
         return med, 1.0
-    return med, float(sps.wilcoxon(d[d != 0]).pvalue) if np.count_nonzero(d) >= 1 else 1.0
+    return med, float(sps.wilcoxon(d[d != 0]).pvalue)
 
 
 def outcome(kind: str, groups: list[np.ndarray], p: float | None, level: int | None = None,
@@ -202,10 +197,10 @@ def evaluate(m: Measured) -> pl.DataFrame:
     runs = derived_runs(m)
     rows, groups = [], []
     for f in FINDINGS:
-        key = PARAMS[f.varied]
+        key = GRID_PARAMS[f.varied]
         frame = m.robots if f.scope == "robot" else runs
         for k, v in f.held.items():
-            frame = frame.filter(pl.col(f"cfg:{PARAMS[k]}") == v)
+            frame = frame.filter(pl.col(f"cfg:{GRID_PARAMS[k]}") == v)
         lv = sorted(set(frame[f"cfg:{key}"].to_list()), key=level_key) if frame.height else []
         vals = _values(frame, f.metric, f.scope, key, lv) if lv else []
         test, p = stats.rank_test(vals) if len(vals) >= 2 else ("none", None)
@@ -234,7 +229,7 @@ def best_setting(m: Measured, runs: pl.DataFrame) -> dict:
     and recharge time, more deposition by relayers, fewer recharges): its rank among the grid's
     settings by the mean of its ranks on the four (medians over runs); reproduced at rank 1,
     partly in the best quarter."""
-    keys = [f"cfg:{PARAMS[k]}" for k in "ETNS"]
+    keys = [f"cfg:{GRID_PARAMS[k]}" for k in "ETNS"]
     if not all(k in runs.columns for k in keys):
         return {"figure": "4.3.4", "claim": BEST_CLAIM,
                 "slice": "all settings", "outcome": "not reproduced", "medians": "no grid"}
@@ -245,10 +240,10 @@ def best_setting(m: Measured, runs: pl.DataFrame) -> dict:
     score = (per["distance_iqr"].rank() + per["idle_recharge"].rank()
              + (-per["relayer_share"]).rank() + per["recharges_mean"].rank()) / 4
     per = per.with_columns(score=score).sort("score")
-    target = [BEST[k] for k in "ETNS"]
-    at = [tuple(r) for r in per.select(keys).iter_rows()].index(tuple(target)) + 1 \
-        if tuple(target) in [tuple(r) for r in per.select(keys).iter_rows()] else per.height + 1
-    best = dict(zip("ETNS", per.select(keys).row(0), strict=True))
+    settings = list(per.select(keys).iter_rows())
+    target = tuple(BEST[k] for k in "ETNS")
+    at = settings.index(target) + 1 if target in settings else per.height + 1
+    best = dict(zip("ETNS", settings[0], strict=True))
     outcome = "reproduced" if at == 1 else ("partly" if at <= max(1, per.height // 4) else "not reproduced")
     return {"figure": "4.3.4", "claim": BEST_CLAIM,
             "slice": f"all {per.height} settings", "metric": "mean rank of 4 criteria",

@@ -31,11 +31,11 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
+from swarmlog.levels import GRID_PARAMS
 from swarmlog.metrics.api import expand_paths
 from swarmlog.recorder.reader import open_recording
 
-KEYS = {"E": ("energy", "level"), "T": ("task", "timeout"), "N": ("robots", "count"),
-        "S": ("task", "strategy")}
+KEYS = {k: tuple(v.split(".")) for k, v in GRID_PARAMS.items()}  # the grid's four, as config paths
 TABLES = ("unit", "request", "wait", "application", "choice", "budget")
 WAITING = ("recruit", "exchange")  # a gatherer waiting for its relayer
 

@@ -9,6 +9,7 @@ from pathlib import Path
 import polars as pl
 
 from swarmlog import SwarmlogError, cannot_write
+from swarmlog.levels import GRID_PARAMS
 from swarmlog.metrics import figures
 from swarmlog.metrics.api import Measured, expand_paths, measure
 from swarmlog.metrics.compare import compare, describe_test, level_key, levels, with_groups
@@ -18,7 +19,6 @@ from swarmlog.metrics.report_doc import Block, render_html, render_md
 from swarmlog.metrics.report_findings import findings_sections
 from swarmlog.metrics.report_future import future_sections
 
-PARAMS = {"T": "task.timeout", "E": "energy.level", "N": "robots.count", "S": "task.strategy"}
 NAMES = {"T": "timeout", "E": "energy", "N": "robots", "S": "strategy"}
 
 FIGURES = {  # metric group -> (columns, thesis figures, {varied: held})
@@ -104,7 +104,7 @@ def caption(group: str, number: str, varied: str, held: dict, robots: int, runs:
 
 def _filter(df: pl.DataFrame, held: dict) -> pl.DataFrame:
     for k, v in held.items():
-        df = df.filter(pl.col(f"cfg:{PARAMS[k]}") == v)
+        df = df.filter(pl.col(f"cfg:{GRID_PARAMS[k]}") == v)
     return df
 
 
@@ -112,7 +112,7 @@ def slices(m: Measured, out: Path) -> list[Slice]:
     res = []
     for group, (cols, figs, table) in FIGURES.items():
         for varied, held in table.items():
-            key = PARAMS[varied]
+            key = GRID_PARAMS[varied]
             robots = _filter(m.robots, held)
             runs = _filter(m.runs, held)
             levels = sorted(set(robots[f"cfg:{key}"].to_list()) if robots.height else set(),

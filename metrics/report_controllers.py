@@ -31,14 +31,6 @@ INTRO = ("The thesis's dynamic task allocation against Bonabeau, Theraulaz and D
          "under 0.05.")
 
 
-def _slice(m: Measured, held: dict[str, str]) -> Measured:
-    robots, runs = m.robots, m.runs
-    for k, v in held.items():
-        robots = robots.filter(pl.col(f"cfg:{k}") == v)
-        runs = runs.filter(pl.col(f"cfg:{k}") == v)
-    return Measured(robots, runs, [], m.config_keys, None)
-
-
 def _figure(m: Measured, controllers: list[str], energy: str, sizes: list[str], path: Path) -> list[Path]:
     """One panel per metric: a box per controller at each swarm size, at one energy level."""
     plt = plt_agg()
@@ -76,7 +68,7 @@ def controller_sections(m: Measured, out: Path) -> list[Block]:
     wanted = tuple(c for _, c in METRICS)
     for e in energies:
         for n in sizes:
-            sub = _slice(m, {SLICES[0]: e, SLICES[1]: n})
+            sub = m.where({SLICES[0]: e, SLICES[1]: n})
             if sub.runs.height == 0:
                 continue
             summary, t = compare(sub, [KEY], metrics=wanted)

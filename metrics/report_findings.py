@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import polars as pl
 
+from swarmlog.levels import GRID_PARAMS
 from swarmlog.metrics.api import Measured
 from swarmlog.metrics.findings import OUTCOME_RULE, OUTCOMES, counts, evaluate
 from swarmlog.metrics.report_doc import Block
@@ -19,14 +20,8 @@ INTRO = ("Every verdict and direction bullet of thesis section 4.3 (figures 4.4-
          "gives the mechanism behind each that does not come out. ")
 
 
-GRID = ("cfg:energy.level", "cfg:task.timeout", "cfg:robots.count", "cfg:task.strategy")
+GRID = tuple(f"cfg:{k}" for k in GRID_PARAMS.values())
 UNSET = "(unset)"  # a key a recording's version did not have
-
-
-def _subset(m: Measured, mask: pl.Series) -> Measured:
-    paths = m.runs.filter(mask)["path"]
-    return Measured(m.robots.filter(pl.col("path").is_in(paths.to_list())), m.runs.filter(mask), [],
-                    m.config_keys, None)
 
 
 def _by_seed_block(m: Measured) -> list[tuple[str, Measured]]:
@@ -34,7 +29,7 @@ def _by_seed_block(m: Measured) -> list[tuple[str, Measured]]:
     names = sorted(set(block.to_list()))
     if len(names) < 2:
         return []
-    return [(f"seeds {b * SEED_BLOCK}-{b * SEED_BLOCK + SEED_BLOCK - 1}", _subset(m, block == b))
+    return [(f"seeds {b * SEED_BLOCK}-{b * SEED_BLOCK + SEED_BLOCK - 1}", m.of_runs(block == b))
             for b in names]
 
 
@@ -50,7 +45,7 @@ def _by_variant(m: Measured, keys: list[str]) -> list[tuple[str, Measured]]:
     label = pl.concat_str([pl.lit(k[4:] + "=") + pl.col(k).cast(pl.String).fill_null(UNSET)
                            for k in keys], separator=", ")
     names = m.runs.select(label.alias("v"))["v"]
-    return [(v, _subset(m, names == v)) for v in sorted(set(names.to_list()))]
+    return [(v, m.of_runs(names == v)) for v in sorted(set(names.to_list()))]
 
 
 def _side_by_side(table: pl.DataFrame, parts: list[tuple[str, Measured]], first: str | None):

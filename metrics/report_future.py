@@ -117,14 +117,6 @@ def experiment_runs(m: Measured, ext: Extension) -> Measured | None:
     return Measured(robots, runs, [], m.config_keys, None)
 
 
-def _subset(m: Measured, held: dict[str, str]) -> Measured:
-    robots, runs = m.robots, m.runs
-    for k, v in held.items():
-        robots = robots.filter(pl.col(f"cfg:{k}") == v)
-        runs = runs.filter(pl.col(f"cfg:{k}") == v)
-    return Measured(robots, runs, [], m.config_keys, None)
-
-
 def _figure(sub: Measured, ext: Extension, keys: list[str], path: Path) -> list[Path]:
     """The extension's metrics side by side, one panel each, one box per group."""
     plt = plt_agg()
@@ -179,7 +171,7 @@ def future_sections(m: Measured, out: Path) -> list[Block]:
         held_at = [{}] if not splits else [{splits[0]: v} for v in levels(exp, splits[0])]
         doc += [Block("h2", f"Future work: {ext.name}"), Block("p", ext.about)]
         for held in held_at:
-            sub = _subset(exp, held)
+            sub = exp.where(held)
             wanted = tuple(c for _, c, _ in ext.metrics)
             summary, tests = compare(sub, keys, metrics=wanted)
             scope_of = {c: s for s, c, _ in ext.metrics}
