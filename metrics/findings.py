@@ -227,8 +227,8 @@ def _slice(f: Finding) -> str:
 def best_setting(m: Measured, runs: pl.DataFrame) -> dict:
     """Thesis 4.3.4: the best setting (table 4.18) by its criteria (equal distances, less idle
     and recharge time, more deposition by relayers, fewer recharges): its rank among the grid's
-    settings by the mean of its ranks on the four (medians over runs); reproduced at rank 1,
-    partly in the best quarter."""
+    settings by the mean of its ranks on the four (medians over runs; settings that tie share
+    a rank); reproduced at rank 1, partly in the best quarter."""
     keys = [f"cfg:{GRID_PARAMS[k]}" for k in "ETNS"]
     if not all(k in runs.columns for k in keys):
         return {"figure": "4.3.4", "claim": BEST_CLAIM,
@@ -239,11 +239,14 @@ def best_setting(m: Measured, runs: pl.DataFrame) -> dict:
                 pl.col("relayer_share").median(), pl.col("recharges_mean").median()))
     score = (per["distance_iqr"].rank() + per["idle_recharge"].rank()
              + (-per["relayer_share"]).rank() + per["recharges_mean"].rank()) / 4
-    per = per.with_columns(score=score).sort("score")
-    settings = list(per.select(keys).iter_rows())
+    # ties share a rank (1 + the settings that score strictly better), and the best among ties
+    # is the first in level order: nothing depends on the order polars groups in
+    scored = sorted(zip(score.to_list(), per.select(keys).iter_rows(), strict=True),
+                    key=lambda r: (r[0], [level_key(str(v)) for v in r[1]]))
     target = tuple(BEST[k] for k in "ETNS")
-    at = settings.index(target) + 1 if target in settings else per.height + 1
-    best = dict(zip("ETNS", settings[0], strict=True))
+    mine = [sc for sc, setting in scored if setting == target]
+    at = 1 + sum(sc < mine[0] for sc, _ in scored) if mine else per.height + 1
+    best = dict(zip("ETNS", scored[0][1], strict=True))
     outcome = "reproduced" if at == 1 else ("partly" if at <= max(1, per.height // 4) else "not reproduced")
     return {"figure": "4.3.4", "claim": BEST_CLAIM,
             "slice": f"all {per.height} settings", "metric": "mean rank of 4 criteria",

@@ -120,3 +120,21 @@ def test_variants_are_judged_apart_never_pooled():
     # one grid alone: the pooled table, no variant columns
     alone = [blk.df for blk in findings_sections(a) if blk.kind == "table"]
     assert len(alone) == 1 and "outcome" in alone[0].columns
+
+
+def test_settings_that_tie_share_the_best_settings_rank_whatever_the_row_order():
+    # every setting scores the same: the thesis's best ties for first, and the best named is
+    # the first in level order, however the runs happen to be ordered (polars groups in no
+    # fixed order)
+    m = _grid(plant=0.0)
+    flat = {"relayer_share": 0.3, "distance": 100.0, "recharges": 1, "frac_idle": 0.1,
+            "frac_recharge": 0.1, "frac_deposition": 0.1}
+    runs = m.runs.with_columns(pl.lit(flat["relayer_share"]).alias("relayer_share"))
+    robots = m.robots.with_columns(**{k: pl.lit(v) for k, v in flat.items() if k in m.robots.columns})
+    rows = []
+    for seed in range(4):
+        shuffled = Measured(robots.sample(fraction=1.0, shuffle=True, seed=seed),
+                            runs.sample(fraction=1.0, shuffle=True, seed=seed), [], [], None)
+        rows.append(evaluate(shuffled).row(-1, named=True))
+    assert {r["medians"] for r in rows} == {"its rank 1 of 54; best here: E=emin, T=tmin, N=10, S=0"}
+    assert {r["outcome"] for r in rows} == {"reproduced"}
