@@ -17,6 +17,8 @@ from swarmlog.recorder.schema import CLASSES, ChannelSpec, columns
 if TYPE_CHECKING:  # polars and the compiled decoder load when a table is first decoded
     import polars as pl
 
+    from swarmlog.recorder import wire
+
 
 def decode_table(channel: ChannelSpec, raw: list[bytes], vocabulary: dict) -> pl.DataFrame:
     """The messages of a table channel (fsm, messages, events) as one frame: a `tick` column
@@ -63,12 +65,21 @@ class Batch:
     messages: pl.DataFrame
 
 
-def decode_robots(buf: np.ndarray, rows: np.ndarray, n: int) -> dict[str, np.ndarray]:
+def robot_rows(segments=()) -> wire.RobotRows:
+    """The bulk decoder of the robot states (recorder/wire.py), fed the (chunk, rows) segments
+    given: none for a reader that feeds it chunk by chunk itself."""
     from swarmlog.recorder import wire
     robots = wire.RobotRows(codec.decode_robot_states_lib)
-    robots.reserve(int(rows[:, 1].sum()) + len(rows) * MESSAGE_HEADER, MESSAGE_HEADER)
-    robots.add(buf, rows)
-    a = robots.arrays(n)
+    if segments:
+        robots.reserve(sum(int(r[:, 1].sum()) + len(r) * MESSAGE_HEADER for _, r in segments),
+                       MESSAGE_HEADER)
+        for buf, r in segments:
+            robots.add(buf, r)
+    return robots
+
+
+def decode_robots(buf: np.ndarray, rows: np.ndarray, n: int) -> dict[str, np.ndarray]:
+    a = robot_rows([(buf, rows)]).arrays(n)
     return {k: v.copy() for k, v in a.items()}  # its arrays are sized for the chunk, not a view
 
 

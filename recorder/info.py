@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from swarmlog.recorder.reader import Recording
-from swarmlog.recorder.schema import META_END
 
 
 def summarize(rec: Recording) -> dict:
@@ -31,9 +30,7 @@ def summarize(rec: Recording) -> dict:
         "future_work": future_work(rec.config),
         "ticks": n_ticks,
         "duration_s": round(n_ticks * dt, 3),
-        # a finished file's end record says it (the writer writes the run_end event's outcome
-        # there), without decoding the events
-        "outcome": rec.metadata[META_END]["outcome"] if rec.complete else rec.outcome,
+        "outcome": rec.outcome,
         "complete": rec.complete,
         "problem": rec.problem,
         "size_bytes": rec.size,

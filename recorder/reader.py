@@ -18,15 +18,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from swarmlog import SwarmlogError
-from swarmlog.recorder import codec, stream, walk
+from swarmlog.recorder import stream, walk
 from swarmlog.recorder.decode import (  # noqa: F401 - the reader's public decoders
     Batch,
     concat_arrays,
     decode_robots,
     decode_table,
     event_rows,
+    robot_rows,
 )
-from swarmlog.recorder.layout import MESSAGE_HEADER
 from swarmlog.recorder.schema import (
     CONFIG,
     DISK_FULL,
@@ -147,7 +147,7 @@ class Recording:
     @cached_property
     def outcome(self) -> str:
         """completed / timeout / all_dead / interrupted, or incomplete when it never ended."""
-        if self.lazy:  # the end record says it (a run that never ended has none)
+        if self.lazy or self.complete:  # its end record says it (the run_end event's outcome)
             return self.metadata.get(META_END, {}).get("outcome", "incomplete")
         ends = event_rows(self.events(), "run_end")
         return ends[-1][2]["outcome"] if ends else "incomplete"
@@ -202,14 +202,8 @@ class Recording:
         """The robot states, decoded while the file was read, or now from its payloads (a
         recording opened with robots=False)."""
         if self._robot_rows is None:
-            from swarmlog.recorder import wire
-            rows = wire.RobotRows(codec.decode_robot_states_lib)
-            segments = self._raw[ROBOTS.topic].segments if ROBOTS.topic in self._raw else []
-            rows.reserve(sum(int(r[:, 1].sum()) + len(r) * MESSAGE_HEADER for _, r in segments),
-                         MESSAGE_HEADER)
-            for buf, r in segments:
-                rows.add(buf, r)
-            self._robot_rows = rows
+            raw = self._raw.get(ROBOTS.topic)
+            self._robot_rows = robot_rows(raw.segments if raw is not None else ())
         return self._robot_rows
 
     def iter_batches(self) -> Iterator[Batch]:
@@ -382,10 +376,7 @@ def _recording(path: Path, size: int, found: walk.Scan, info: dict[str, ChannelI
 
 
 def _scan(path: Path, data: bytes, robots_now: bool = True) -> Recording:
-    robots = None
-    if robots_now:  # while each chunk is in cache
-        from swarmlog.recorder import wire
-        robots = wire.RobotRows(codec.decode_robot_states_lib)
+    robots = robot_rows() if robots_now else None  # decoding while each chunk is in cache
     try:
         found = walk.scan(data, _check_chunk, {ROBOTS.topic: robots} if robots else {},
                           _check_header, max_total=IN_MEMORY_BYTES)
