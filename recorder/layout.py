@@ -21,3 +21,4 @@ TICK_MESSAGES = 4  # records a tick may write: robot states, fsm, messages, even
 # length of the compression name that follows
 CHUNK_HEAD = struct.Struct("<QQQII")
 crc32 = isal_zlib.crc32  # the zlib CRC-32 MCAP uses, about 15x faster than zlib's here
+OVER_BUDGET = -(1 << 62)  # a chunk split: more records than the rows it was given (refused)

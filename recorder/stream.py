@@ -21,15 +21,14 @@ import numpy as np
 from mcap.opcode import Opcode
 from mcap.records import Chunk, Footer
 
-from swarmlog.recorder.layout import CHUNK_HEAD, MAGIC, MESSAGE_HEADER, OP_MESSAGE, RECORD_PREFIX
+from swarmlog.recorder.layout import CHUNK_HEAD, MAGIC, MESSAGE_HEADER, RECORD_PREFIX
 from swarmlog.recorder.walk import (
     McapDamage,
     Opener,
     Refused,
     Scan,
-    definition,
+    file_chunk,
     file_record,
-    group_messages,
     parse_record,
 )
 
@@ -156,11 +155,7 @@ def iter_chunks(f: BinaryIO, index: Index) -> Iterator[tuple[np.ndarray, dict[in
             yield opener.buf[:0], {}, "a chunk is cut short"
             return
         buf, rows, problem = opener.open(chunk)
-        msgs, chans, bounds, others = group_messages(rows)
-        if others:
-            for op, start, length in rows[rows[:, 0] != OP_MESSAGE][:, :3].tolist():
-                if op in (Opcode.SCHEMA, Opcode.CHANNEL):
-                    definition(index.scan, op, memoryview(buf)[start:start + length])
+        msgs, chans, bounds = file_chunk(buf, rows, index.scan, opener.compiled)
         groups = {ch: msgs[lo:hi] for ch, lo, hi in
                   zip(chans.tolist(), bounds[:-1].tolist(), bounds[1:].tolist(), strict=True)}
         yield buf, groups, problem

@@ -28,24 +28,25 @@ from swarmlog.recorder.layout import (
     MESSAGE_FIXED,
     MESSAGE_HEADER,
     OP_MESSAGE,
+    OVER_BUDGET,
     RECORD_PREFIX,
     crc32,
 )
 
 MAX_CHUNK_RECORDS = 200_000  # a swarmlog chunk (256 KiB) holds at most ~8,500 records
-OVER_BUDGET = -(1 << 62)  # what _split_chunk returns when a chunk holds more records than that
 
 
 # -- kernels: a chunk's records ---------------------------------------------------------------
 # In plain Python and numpy here; the compiled twins (recorder/walk_jit.py) take over for files
 # whose chunks hold more than JIT_BYTES, or in a process that has numba loaded already. Both
-# give the same rows (tests/test_recorder.py runs the corpus of bad files through both).
+# give the same rows (tests/test_hardening.py reads the corpus of bad files through both).
 JIT_BYTES = 32 << 20
 COMPILED: bool | None = None  # None: by size and by numba's presence; True / False: always (tests)
 
 
 def use_compiled(big: bool) -> bool:
     return COMPILED if COMPILED is not None else big or "numba" in sys.modules
+
 
 _RECORD = struct.Struct("<BQ")  # opcode, content length
 _CHANNEL = struct.Struct("<H")
@@ -88,14 +89,14 @@ def _split_chunk(buf: np.ndarray, out: np.ndarray) -> int:
     return len(rows) if code is None else code
 
 
-def group_messages(rows: np.ndarray):
+def group_messages(rows: np.ndarray, compiled: bool):
     """The message rows of a split chunk grouped by channel, file order kept within each:
     (rows of content start, length, log time; channel ids ascending; group bounds; the count
     of other records)."""
+    if compiled:
+        from swarmlog.recorder.walk_jit import group_messages as kernel
+        return kernel(np.ascontiguousarray(rows))
     msg = rows[rows[:, 0] == OP_MESSAGE]
-    if use_compiled(len(msg) > 4096):
-        from swarmlog.recorder.walk_jit import group_messages as compiled
-        return compiled(np.ascontiguousarray(rows))
     by = msg[np.argsort(msg[:, 3], kind="stable")]
     chans, counts = np.unique(by[:, 3], return_counts=True)
     bounds = np.zeros(len(chans) + 1, np.int64)
@@ -104,12 +105,23 @@ def group_messages(rows: np.ndarray):
             len(rows) - len(msg))
 
 
-def _gather(buf: np.ndarray, rows: np.ndarray):
+def file_chunk(buf: np.ndarray, rows: np.ndarray, out: Scan, compiled: bool):
+    """One opened chunk: its schemas and channels filed into `out` (the first with an id
+    wins), its messages grouped by channel: (rows, channel ids, group bounds)."""
+    msgs, chans, bounds, others = group_messages(rows, compiled)
+    if others:
+        for op, start, length in rows[rows[:, 0] != OP_MESSAGE][:, :3].tolist():
+            if op in (Opcode.SCHEMA, Opcode.CHANNEL):
+                definition(out, op, memoryview(buf)[start:start + length])
+    return msgs, chans, bounds
+
+
+def _gather(buf: np.ndarray, rows: np.ndarray, compiled: bool):
     """Copy the payloads (rows of start, length) out of a chunk into one compact buffer;
     returns it and the rows in it."""
-    if use_compiled(len(rows) > 4096):
-        from swarmlog.recorder.walk_jit import gather as compiled
-        return compiled(buf, np.ascontiguousarray(rows))
+    if compiled:
+        from swarmlog.recorder.walk_jit import gather as kernel
+        return kernel(buf, np.ascontiguousarray(rows))
     n = rows[:, 1]
     at = np.zeros(len(rows), np.int64)
     np.cumsum(n[:-1], out=at[1:])
@@ -139,11 +151,11 @@ class MessageSegments:
     times: list[np.ndarray] = field(default_factory=list)
     segments: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
 
-    def add(self, buf: np.ndarray, rows: np.ndarray, keep: bool = True) -> None:
+    def add(self, buf: np.ndarray, rows: np.ndarray, keep: bool, compiled: bool) -> None:
         """rows: (content start, content length, log time) in `buf`, a chunk."""
         self.times.append(rows[:, 2])
         if keep:
-            self.segments.append(_gather(buf, rows))
+            self.segments.append(_gather(buf, rows, compiled))
 
     @property
     def count(self) -> int:
@@ -315,9 +327,10 @@ def scan(data: bytes, check_chunk=None, bulk: dict | None = None, check_header=N
     bulk = bulk or {}
     for decoder in bulk.values():
         decoder.reserve(total, MESSAGE_HEADER)
-    for buf, rows, problem in map(Opener(chunks).open, chunks):
+    opener = Opener(chunks)
+    for buf, rows, problem in map(opener.open, chunks):
         try:
-            _take(buf, rows, out, bulk)
+            _take(buf, rows, out, bulk, opener.compiled)
         except Exception as e:  # noqa: BLE001 - a damaged record must never become a traceback
             problem = problem or f"a record in a chunk: {type(e).__name__}: {e}"
         if problem:  # the first damage in file order: nothing after it is used
@@ -360,18 +373,15 @@ def _walk(data: bytes, out: Scan, chunks: list[Chunk], check_header, check_chunk
         # reader needs none of them (it reads every chunk in file order)
 
 
-def _take(buf: np.ndarray, rows: np.ndarray, out: Scan, bulk: dict) -> None:
+def _take(buf: np.ndarray, rows: np.ndarray, out: Scan, bulk: dict, compiled: bool) -> None:
     """File the records of one opened chunk: schemas and channels, then messages."""
-    msgs, chans, bounds, others = group_messages(rows)
-    if others:
-        for op, start, length in rows[rows[:, 0] != OP_MESSAGE][:, :3].tolist():
-            if op in (Opcode.SCHEMA, Opcode.CHANNEL):
-                definition(out, op, memoryview(buf)[start:start + length])
+    msgs, chans, bounds = file_chunk(buf, rows, out, compiled)
     for ch, lo, hi in zip(chans.tolist(), bounds[:-1].tolist(), bounds[1:].tolist(),
                           strict=True):
         part = msgs[lo:hi]
         c = out.channels.get(ch)
         decoder = bulk.get(c.topic) if c is not None else None
-        out.messages.setdefault(ch, MessageSegments()).add(buf, part, keep=decoder is None)
+        out.messages.setdefault(ch, MessageSegments()).add(buf, part, keep=decoder is None,
+                                                           compiled=compiled)
         if decoder is not None:
             decoder.add(buf, part)

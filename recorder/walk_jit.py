@@ -8,9 +8,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from swarmlog.recorder.layout import MESSAGE_FIXED, MESSAGE_HEADER, OP_MESSAGE, RECORD_PREFIX
-
-OVER_BUDGET = -(1 << 62)  # what split_chunk returns when a chunk holds more records than `out`
+from swarmlog.recorder.layout import (
+    MESSAGE_FIXED,
+    MESSAGE_HEADER,
+    OP_MESSAGE,
+    OVER_BUDGET,
+    RECORD_PREFIX,
+)
 
 
 @njit(cache=True, inline="always")
