@@ -33,7 +33,7 @@ import polars as pl
 
 from swarmlog.levels import GRID_PARAMS
 from swarmlog.metrics.api import expand_paths
-from swarmlog.recorder.reader import open_recording
+from swarmlog.recorder.reader import event_rows, open_recording
 
 KEYS = {k: tuple(v.split(".")) for k, v in GRID_PARAMS.items()}  # the grid's four, as config paths
 TABLES = ("unit", "request", "wait", "application", "choice", "budget")
@@ -57,10 +57,8 @@ def _payload(s: str) -> dict:
 
 
 def units(rec, ev: pl.DataFrame) -> pl.DataFrame:
-    dep = ev.filter(pl.col("kind") == "deposit")
     cells, roles, ticks = [], [], []
-    for tick, data in zip(dep["tick"], dep["data"], strict=True):
-        d = _payload(data)
+    for tick, _, d in event_rows(ev, "deposit"):
         for c in str(d.get("cells", "")).split(","):
             if c.strip():
                 cells.append(int(c))
