@@ -6,9 +6,14 @@ for a small file read by a process that has no other use for numba."""
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
-from swarmlog.recorder.layout import (
+from swarmlog.numba_setup import prepare
+
+prepare()  # before numba loads anything: the CLI's processes skip its BLAS probe
+
+from numba import njit  # noqa: E402
+
+from swarmlog.recorder.layout import (  # noqa: E402
     MESSAGE_FIXED,
     MESSAGE_HEADER,
     OP_MESSAGE,

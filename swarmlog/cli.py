@@ -25,6 +25,7 @@ from swarmlog import (
     __version__,
     cannot_write,
     describe_os_error,
+    numba_setup,
 )
 from swarmlog._help import install as _install_help
 from swarmlog.interrupts import INTERRUPTED, check, install
@@ -82,6 +83,7 @@ def main(debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks on
          version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
                                                help="Print the version and exit.")] = False) -> None:
     _state["debug"] = debug
+    os.environ.setdefault(numba_setup.ENV, "off")  # no kernel of ours needs numba's BLAS probe
 
 
 def _writable_file(path: Path, what: str, suffixes: tuple[str, ...] | None = None) -> None:

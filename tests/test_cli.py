@@ -186,3 +186,25 @@ def test_info_loads_neither_numba_nor_polars(runs):
     r = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "outcome:" in r.stdout and "LOADED []" in r.stdout, r.stdout
+
+
+def test_record_skips_numbas_blas_probe_and_scipy_still_works(tmp_path):
+    # numba's first compiled call imports scipy.linalg to look for BLAS, which no kernel of
+    # ours uses: the CLI turns the probe off (swarmlog/numba_setup.py); a library user, or
+    # SWARMLOG_NUMBA_BLAS=on, keeps numba as it is; scipy itself still imports afterwards
+    code = ("import sys; from swarmlog import main\n"
+            "sys.argv = ['swarmlog', 'record', '-o', sys.argv[1], '--force', '--set', 'run.time_limit=2']\n"
+            "try:\n    main()\nexcept SystemExit as e:\n    assert not e.code, e.code\n"
+            "print('LINALG', 'scipy.linalg' in sys.modules)\n"
+            "from scipy import stats; print('P', stats.mannwhitneyu([1, 2, 3], [4, 5, 6]).pvalue)")
+    env = {k: v for k, v in os.environ.items() if k != "SWARMLOG_NUMBA_BLAS"}
+    seen = {}
+    for blas in ("", "on"):
+        out = tmp_path / f"t{blas}.mcap"
+        r = subprocess.run([sys.executable, "-c", code, str(out)], capture_output=True, text=True,
+                           env=env | ({"SWARMLOG_NUMBA_BLAS": blas} if blas else {}))
+        assert r.returncode == 0, r.stderr
+        assert "P 0.1" in r.stdout, r.stdout
+        seen[blas] = "LINALG True" in r.stdout
+    assert seen == {"": False, "on": True}
+    assert (tmp_path / "t.mcap").read_bytes() == (tmp_path / "ton.mcap").read_bytes()

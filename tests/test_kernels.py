@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numba import njit
 
 from swarmlog.sim.kernels import motion as kernels
 from swarmlog.sim.kernels import search
+from swarmlog.sim.kernels.grid import block, cell_list
 
 
 def ref_proximity(pos, theta, r, rng, side, n_s, front_half):
@@ -114,3 +116,72 @@ def test_a_cells_nearest_station_candidates_give_the_full_scans_answer(stations,
     for p in probes + [(x / 2, y / 2) for x, y in stations[:5]]:
         want = min(range(len(pts)), key=lambda i: (dist(p, pts[i]), i))
         assert nearest(pts, p) == (want, dist(p, pts[want]))
+
+
+
+@njit
+def ref_field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan):
+    """The field as the recorded runs computed it: the pair sums in the order of a walk over
+    a cell list of one cell per robot (block row by row, then id), compiled as the kernel is
+    (the same hypot and atan2 to the bit)."""
+    n = pos.shape[0]
+    fx, fy, rep = np.zeros(n), np.zeros(n), np.zeros(n)
+    contact = 2 * radius
+    span = max(field_range - contact, 1e-9)
+    ncell, cx, cy, counts, order = cell_list(pos, side, field_range)
+    cells = np.empty(9, np.int64)
+    for i in range(n):
+        for q in range(block(cx[i], cy[i], ncell, cells)):
+            for k in range(counts[cells[q]], counts[cells[q] + 1]):
+                j = order[k]
+                if j <= i:
+                    continue
+                dx, dy = pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]
+                d = math.hypot(dx, dy)
+                if d >= field_range or d == 0.0:
+                    continue
+                s = k_rep * min(1.0, (field_range - d) / span)
+                ux, uy = dx / d, dy / d
+                fx[i] += s * (ux - k_tan * uy)
+                fy[i] += s * (uy + k_tan * ux)
+                fx[j] += s * (-ux + k_tan * uy)
+                fy[j] += s * (-uy - k_tan * ux)
+                rep[i] += s
+                rep[j] += s
+    heading = np.zeros(n)
+    wall = radius + kernels.WALL_RADIUS
+    for i in range(n):
+        x, y = pos[i, 0], pos[i, 1]
+        for dist_w, wx, wy in ((x - wall, 1.0, 0.0), (side - wall - x, -1.0, 0.0),
+                               (y - wall, 0.0, 1.0), (side - wall - y, 0.0, -1.0)):
+            if dist_w < field_range - contact:
+                s = k_rep * (field_range - contact - dist_w) / span
+                fx[i] += s * wx
+                fy[i] += s * wy
+        if has_goal[i]:
+            gx, gy = goal[i, 0] - x, goal[i, 1] - y
+            g = math.hypot(gx, gy)
+            if g > 0.0:
+                fx[i] += gx / g
+                fy[i] += gy / g
+        heading[i] = math.atan2(fy[i], fx[i])
+    return heading, rep
+
+
+@pytest.mark.parametrize("n, side, seed", [(2, 1.0, 0), (40, 3.0, 1), (300, 30.0, 2), (250, 9.0, 3)])
+def test_field_sums_are_bit_identical_to_the_walk_over_one_cell_per_robot(n, side, seed):
+    # the pairs come from a finer cell list, then are put back in the coarse walk's order:
+    # floating-point sums depend on that order, so the headings must match to the bit; half
+    # the robots crowd one corner (many robots per coarse cell, as at a sink or a dock)
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(0, side, (n, 2))
+    pos[: n // 2] = rng.uniform(0, min(side, 2.0), (n // 2, 2))
+    goal = rng.uniform(0, side, (n, 2))
+    has_goal = rng.random(n) < 0.7
+    args = (pos, goal, has_goal, 0.085, 0.6, side, 1.5, 0.5)
+    heading, rep = kernels.field_headings(*args)
+    want_heading, want_rep = ref_field_headings(*args)
+    assert np.array_equal(rep, want_rep) and np.array_equal(heading, want_heading)
+    shuffled = kernels.field_headings(pos[::-1].copy(), goal[::-1].copy(), has_goal[::-1].copy(),
+                                      *args[3:])[1][::-1]
+    assert not np.array_equal(shuffled, rep) or n < 40  # the order does change the bits

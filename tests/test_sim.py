@@ -177,3 +177,27 @@ def test_scaled_worlds_complete_without_jams(n, energy, strategy, seed):
     assert sim.counters.dead == 0 and sim.counters.units_lost == 0
     worst = max((e.get("count") for o in outs for e in o.events if e.kind == "stuck"), default=0)
     assert worst <= MAX_STUCK_DETECTIONS, f"a robot was stuck {worst} times on one goal"
+
+
+@pytest.mark.parametrize("keep", [30, 3000, 9000])
+def test_nearest_cell_index_breaks_ties_by_id_and_skips_the_excluded_cell(keep):
+    # queries on cell corners and edges: several free cells at the same distance, the lowest
+    # id wins; the excluded cell is never the answer (the block walk opens blocks in any
+    # order of equal bounds, the answer is the least (distance, id))
+    from swarmlog.sim.world.cells import CellTable
+    cfg = load_config(ROOT / "data/scenarios/scaled.toml", ["robots.count=1000"], seed=0)
+    table = CellTable(Simulation(cfg).world)
+    rng = np.random.default_rng(keep)
+    for cell in rng.choice(table.n, size=table.n - keep, replace=False):
+        table.visit(int(cell))
+    ids = np.flatnonzero(table.free)
+    for _ in range(60):
+        a, b = rng.choice(ids, 2)
+        x, y = (table.cx[a] + table.cx[b]) / 2, (table.cy[a] + table.cy[b]) / 2
+        if rng.random() < 0.5:
+            x, y = x + table.cell / 2, y - table.cell / 2  # a corner of four cells
+        exclude = int(rng.choice(ids)) if rng.random() < 0.5 else -1
+        rest = ids[ids != exclude]
+        d2 = (table.cx[rest] - x) ** 2 + (table.cy[rest] - y) ** 2
+        want = int(rest[np.flatnonzero(d2 == d2.min())].min())
+        assert table.nearest(x, y, exclude) == want

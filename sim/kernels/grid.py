@@ -7,14 +7,25 @@ import math
 import numpy as np
 from numba import njit
 
+FINE = 2.0  # per_side of a fine cell list: up to 4 cells per robot
+
 
 @njit(cache=True)
-def cell_list(pos, side, min_cell):
+def grid_side(n, side, min_cell, per_side):
+    """Cells along a side of the cell list: no smaller than `min_cell` and at most
+    per_side x sqrt(N) + 1 of them (so building the list stays O(N))."""
+    return max(1, min(int(side / min_cell), int(per_side * math.sqrt(n)) + 1))
+
+
+@njit(cache=True)
+def cell_list(pos, side, min_cell, per_side=1.0):
     """Uniform grid over the arena, cells no smaller than `min_cell` (so neighbours within it
-    are in the 3x3 block) and about one per robot (so building it is O(N)). Returns
-    (ncell, cx, cy, start, order): robots of cell c are order[start[c]:start[c+1]], by id."""
+    are in the 3x3 block): about one per robot (per_side 1), or up to per_side**2 per robot
+    (a fine list: fewer far robots to look at in a crowd; the array of cell starts grows as
+    per_side**2 x N). Returns (ncell, cx, cy, start, order): robots of cell c are
+    order[start[c]:start[c+1]], by id."""
     n = pos.shape[0]
-    ncell = max(1, min(int(side / min_cell), int(math.sqrt(n)) + 1))
+    ncell = grid_side(n, side, min_cell, per_side)
     cell_size = side / ncell
     cx = np.empty(n, np.int64)
     cy = np.empty(n, np.int64)

@@ -16,7 +16,7 @@ import math
 import numpy as np
 from numba import njit
 
-from swarmlog.sim.kernels.grid import block, cell_list
+from swarmlog.sim.kernels.grid import FINE, block, cell_list, grid_side
 
 WALL_RADIUS = 0.01  # m: the walls' half thickness (physics' segments, the field's repulsion)
 FULL = 1e-9  # energy units: a battery this close to its capacity is full (never low)
@@ -37,7 +37,8 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
     """Sensor hits of every robot: (in_collision, front, angle_sum, away), thesis Alg. 2.
 
     A sensor reads > 0 when another robot's body or a wall is within `sensor_range` of the
-    body's edge in its sector. Robot pairs come from a uniform cell list (cell = reach).
+    body's edge in its sector. Robot pairs come from a fine uniform cell list (cells no
+    smaller than the reach; a hit is a hit in whatever order the pairs are seen).
     """
     n = pos.shape[0]
     step = 2 * math.pi / n_sensors
@@ -45,7 +46,7 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
     reach = 2 * radius + sensor_range
     reach2 = reach * reach
     if n > 1:
-        ncell, cx, cy, counts, order = cell_list(pos, side, reach)
+        ncell, cx, cy, counts, order = cell_list(pos, side, reach, FINE)
         cells = np.empty(9, np.int64)
         for i in range(n):
             for q in range(block(cx[i], cy[i], ncell, cells)):
@@ -142,6 +143,67 @@ def follow_targets(pos, follow, has_goal, mem_goal, mem_has_goal, mem_reach, goa
 
 
 @njit(cache=True)
+def _field_pairs(pos, side, field_range):
+    """The pairs the field sums over: for each robot i, the robots j > i within field_range
+    (0 < d), as CSR (first, pairs), in the order of the block walk over a cell list of one
+    cell per robot (by the neighbour's cell in the 3x3 block row by row, then by id). The
+    field's sums are floating point, so this order is part of what a run computes; the pairs
+    themselves are found through a fine cell list (in a crowd a cell per robot holds many
+    robots far beyond the range) and then put in that order."""
+    n = pos.shape[0]
+    coarse = grid_side(n, side, field_range, 1.0)
+    size = side / coarse
+    ncell, cx, cy, counts, order = cell_list(pos, side, field_range, FINE)
+    cells = np.empty(9, np.int64)
+    first = np.zeros(n + 1, np.int64)
+    cap = 4 * n + 16
+    pairs = np.empty(cap, np.int64)
+    keys = np.empty(cap, np.int64)
+    m = 0
+    for i in range(n):
+        gx = min(max(int(pos[i, 0] / size), 0), coarse - 1)
+        gy = min(max(int(pos[i, 1] / size), 0), coarse - 1)
+        lo = m
+        for q in range(block(cx[i], cy[i], ncell, cells)):
+            c = cells[q]
+            for k in range(counts[c], counts[c + 1]):
+                j = order[k]
+                if j <= i:
+                    continue
+                d = math.hypot(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1])
+                if d >= field_range or d == 0.0:
+                    continue
+                if m == cap:
+                    cap *= 2
+                    pairs = _grown(pairs, cap)
+                    keys = _grown(keys, cap)
+                hx = min(max(int(pos[j, 0] / size), 0), coarse - 1)
+                hy = min(max(int(pos[j, 1] / size), 0), coarse - 1)
+                # the coarse walk's order: block row, block column, id
+                keys[m] = ((hy - gy + 1) * 3 + (hx - gx + 1)) * n + j
+                pairs[m] = j
+                m += 1
+        for a in range(lo + 1, m):  # a robot's few neighbours: insertion sort by key
+            kv, pv = keys[a], pairs[a]
+            b = a - 1
+            while b >= lo and keys[b] > kv:
+                keys[b + 1] = keys[b]
+                pairs[b + 1] = pairs[b]
+                b -= 1
+            keys[b + 1] = kv
+            pairs[b + 1] = pv
+        first[i + 1] = m
+    return first, pairs[:m]
+
+
+@njit(cache=True, inline="always")
+def _grown(a, cap):
+    out = np.empty(cap, a.dtype)
+    out[: a.shape[0]] = a
+    return out
+
+
+@njit(cache=True)
 def field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan):
     """Nav mode `field`: the heading of each robot's potential field. The goal attracts with
     unit strength; every robot within `field_range` (centre to centre) repels, from 0 at the
@@ -155,29 +217,22 @@ def field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan)
     contact = 2 * radius
     span = max(field_range - contact, 1e-9)
     if n > 1:
-        ncell, cx, cy, counts, order = cell_list(pos, side, field_range)
-        cells = np.empty(9, np.int64)
+        first, pairs = _field_pairs(pos, side, field_range)
         for i in range(n):
-            for q in range(block(cx[i], cy[i], ncell, cells)):
-                c = cells[q]
-                for k in range(counts[c], counts[c + 1]):
-                    j = order[k]
-                    if j <= i:
-                        continue
-                    dx = pos[i, 0] - pos[j, 0]
-                    dy = pos[i, 1] - pos[j, 1]
-                    d = math.hypot(dx, dy)
-                    if d >= field_range or d == 0.0:
-                        continue
-                    s = k_rep * min(1.0, (field_range - d) / span)
-                    ux, uy = dx / d, dy / d  # from j to i
-                    # i is pushed along u and turned to its right (-uy, ux); j the mirror image
-                    fx[i] += s * (ux - k_tan * uy)
-                    fy[i] += s * (uy + k_tan * ux)
-                    fx[j] += s * (-ux + k_tan * uy)
-                    fy[j] += s * (-uy - k_tan * ux)
-                    rep[i] += s
-                    rep[j] += s
+            for k in range(first[i], first[i + 1]):
+                j = pairs[k]
+                dx = pos[i, 0] - pos[j, 0]
+                dy = pos[i, 1] - pos[j, 1]
+                d = math.hypot(dx, dy)
+                s = k_rep * min(1.0, (field_range - d) / span)
+                ux, uy = dx / d, dy / d  # from j to i
+                # i is pushed along u and turned to its right (-uy, ux); j the mirror image
+                fx[i] += s * (ux - k_tan * uy)
+                fy[i] += s * (uy + k_tan * ux)
+                fx[j] += s * (-ux + k_tan * uy)
+                fy[j] += s * (-uy - k_tan * ux)
+                rep[i] += s
+                rep[j] += s
     heading = np.zeros(n)
     wall = radius + WALL_RADIUS
     for i in range(n):

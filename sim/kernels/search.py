@@ -97,25 +97,31 @@ def persist_spread(indptr, indices, offer, seen, hops, can_hear, hop_limit):
 def nearest_free_block(x, y, exclude, free, cx, cy, by_block, block_start, block_free, bxmin,
                        bxmax, bymin, bymax):
     """The free cell nearest (x, y) other than `exclude` (ties: lowest id), or -1, through
-    blocks of cells (sim/cells.py CellTable): blocks in order of their lower bound on the
-    distance, stopping once the bound exceeds the best found."""
-    cand = np.flatnonzero(block_free > 0)
-    m = cand.shape[0]
-    lb = np.empty(m)
-    for k in range(m):
-        b = cand[k]
-        dx = max(max(bxmin[b] - x, 0.0), x - bxmax[b])
-        dy = max(max(bymin[b] - y, 0.0), y - bymax[b])
-        lb[k] = dx * dx + dy * dy
-    order = np.argsort(lb, kind="mergesort")  # stable, as the numpy version's
+    blocks of cells (sim/cells.py CellTable): the blocks with free cells opened in order of
+    their lower bound on the distance, stopping once the bound exceeds the best found. The
+    answer is the least (squared distance, id) over the free cells, whatever order the blocks
+    open in; the next block is the least bound left (a handful open, so no sort of them all)."""
+    nb = block_free.shape[0]
+    lb = np.empty(nb)
+    for b in range(nb):
+        if block_free[b] > 0:
+            dx = max(max(bxmin[b] - x, 0.0), x - bxmax[b])
+            dy = max(max(bymin[b] - y, 0.0), y - bymax[b])
+            lb[b] = dx * dx + dy * dy
+        else:
+            lb[b] = np.inf
     best_d = np.inf
     best_id = -1
-    for k in order:
-        if lb[k] > best_d:
+    while True:
+        b = -1
+        low = np.inf
+        for k in range(nb):
+            if lb[k] < low:
+                low = lb[k]
+                b = k
+        if b < 0 or low > best_d:
             break
-        b = cand[k]
-        local_d = np.inf
-        local_id = -1
+        lb[b] = np.inf  # opened
         for q in range(block_start[b], block_start[b + 1]):
             c = by_block[q]
             if not free[c] or c == exclude:
@@ -123,14 +129,9 @@ def nearest_free_block(x, y, exclude, free, cx, cy, by_block, block_start, block
             ddx = cx[c] - x
             ddy = cy[c] - y
             d2 = ddx * ddx + ddy * ddy
-            if d2 < local_d:  # the first of equal minima, as argmin
-                local_d = d2
-                local_id = c
-        if local_id < 0:  # the excluded cell was the block's only free one
-            continue
-        if local_d < best_d or (local_d == best_d and local_id < best_id):
-            best_d = local_d
-            best_id = local_id
+            if d2 < best_d or (d2 == best_d and c < best_id):
+                best_d = d2
+                best_id = c
     return best_id
 
 
