@@ -4,7 +4,6 @@ lapsed holdings due, and who must decide now with what it observes."""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterator
 
 import numpy as np
@@ -60,21 +59,12 @@ class Observing:
         """The robots that must decide this tick, in id order, with what they observe."""
         r, e, t = self.robots, self.cfg.energy, self.tick
         r.steer_followers(pos, self.cfg.robots.radius)
-        _, arrived, low, wake = kernels.wake_scan(
+        arrived, low, partner_d, woken = kernels.wake_scan(
             pos, r.goal, r.has_goal, self.alive, r.reach, r.tail, self.battery,
             self.checked, r.state, r.wake_at, t, e.lambda_, e.margin, e.reserve, self.decides,
-            self.capacity)
-        pd: dict[int, float] = {}
-        if r.want_partner.any():
-            wp = np.flatnonzero(r.want_partner)
-            q = r.partner[wp]
-            d = np.hypot(pos[q, 0] - pos[wp, 0], pos[q, 1] - pos[wp, 1])
-            pd = dict(zip(wp.tolist(), d.tolist(), strict=True))
-            wake[wp[d <= self.transfer_range]] = True
-        if self.cells.free_count() > 0 and t % 10 == 0:
-            wake |= r.parked
-        wake &= self.alive
-        woken = np.flatnonzero(wake).tolist()
+            self.capacity, r.want_partner, r.partner, self.transfer_range, r.parked,
+            self.cells.free_count() > 0 and t % 10 == 0)
+        woken = woken.tolist()
         if inbox or self.notes:
             woken = sorted(set(woken) | set(inbox) | set(self.notes))
         free_section, active = -1, 0
@@ -90,7 +80,7 @@ class Observing:
             yield i, Obs(tick=t, x=float(pos[i, 0]), y=float(pos[i, 1]),
                          battery=float(self.battery[i]), cells=self.cells, home=self.home,
                          arrived=bool(arrived[i]) or note.arrived, battery_low=bool(low[i]),
-                         inbox=tuple(inbox.get(i, ())), partner_dist=pd.get(i, math.inf),
+                         inbox=tuple(inbox.get(i, ())), partner_dist=float(partner_d[i]),
                          handoff=note.handoff, handoff_units=note.handoff_units,
                          stuck_giveup=note.giveup, make_way=note.make_way, charged=note.charged,
                          free_section=free_section, chargers_active=active)

@@ -59,3 +59,4 @@ def block(x, y, ncell, cells):
                     cells[m] = b * ncell + a
                     m += 1
     return m
+

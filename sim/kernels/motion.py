@@ -95,19 +95,25 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
 
 @njit(cache=True)
 def wake_scan(pos, goal, has_goal, alive, reach, tail, battery, checked, state, wake_at, t,
-              lam, margin, reserve, decides, capacity):
-    """Distance to goal, arrival, battery check (Alg. 6) and timers: who must decide this tick.
-    A full battery is never low: it cannot do better (the robot goes anyway)."""
+              lam, margin, reserve, decides, capacity, want_partner, partner, transfer_range,
+              parked, wake_parked):
+    """Who must decide this tick: arrival, battery check (Alg. 6), timers, a gatherer whose
+    relayer has come within `transfer_range` (`want_partner`), and the parked robots when
+    `wake_parked`. A full battery is never low: it cannot do better (the robot goes anyway).
+    Returns (arrived, low, partner distance (inf where no partner is awaited), the woken ids
+    ascending); the dead never wake."""
     n = pos.shape[0]
-    dgoal = np.zeros(n)
     arrived = np.zeros(n, np.bool_)
     low = np.zeros(n, np.bool_)
     wake = np.zeros(n, np.bool_)
+    partner_d = np.full(n, np.inf)
     for i in range(n):
+        if want_partner[i]:
+            q = partner[i]
+            partner_d[i] = math.hypot(pos[q, 0] - pos[i, 0], pos[q, 1] - pos[i, 1])
         if not alive[i]:
             continue
         d = math.hypot(goal[i, 0] - pos[i, 0], goal[i, 1] - pos[i, 1])
-        dgoal[i] = d
         if has_goal[i]:
             if d < reach[i]:
                 arrived[i] = True
@@ -115,9 +121,10 @@ def wake_scan(pos, goal, has_goal, alive, reach, tail, battery, checked, state, 
                     and battery[i] < capacity - FULL):
                 low[i] = True
         if (decides[state[i]] or (wake_at[i] >= 0 and wake_at[i] <= t)
-                or arrived[i] or low[i]):
+                or arrived[i] or low[i] or partner_d[i] <= transfer_range
+                or (wake_parked and parked[i])):
             wake[i] = True
-    return dgoal, arrived, low, wake
+    return arrived, low, partner_d, np.flatnonzero(wake)
 
 
 @njit(cache=True)
@@ -152,13 +159,24 @@ def _field_pairs(pos, side, field_range):
     robots far beyond the range) and then put in that order."""
     n = pos.shape[0]
     coarse = grid_side(n, side, field_range, 1.0)
-    size = side / coarse
-    ncell, cx, cy, counts, order = cell_list(pos, side, field_range, FINE)
-    cells = np.empty(9, np.int64)
+    fine = cell_list(pos, side, field_range, FINE)
     first = np.zeros(n + 1, np.int64)
     cap = 4 * n + 16
-    pairs = np.empty(cap, np.int64)
-    keys = np.empty(cap, np.int64)
+    while True:  # the buffers are never reassigned inside the walk: numba keeps it tight
+        pairs = np.empty(cap, np.int64)
+        keys = np.empty(cap, np.int64)
+        if _field_walk(pos, field_range, side / coarse, coarse, fine, first, pairs, keys):
+            return first, pairs[: first[n]]
+        cap *= 4
+
+
+@njit(cache=True)
+def _field_walk(pos, field_range, size, coarse, fine, first, pairs, keys):
+    """_field_pairs' walk into the buffers; False when they are too small."""
+    n = pos.shape[0]
+    ncell, cx, cy, counts, order = fine
+    cells = np.empty(9, np.int64)
+    cap = pairs.shape[0]
     m = 0
     for i in range(n):
         gx = min(max(int(pos[i, 0] / size), 0), coarse - 1)
@@ -174,9 +192,7 @@ def _field_pairs(pos, side, field_range):
                 if d >= field_range or d == 0.0:
                     continue
                 if m == cap:
-                    cap *= 2
-                    pairs = _grown(pairs, cap)
-                    keys = _grown(keys, cap)
+                    return False
                 hx = min(max(int(pos[j, 0] / size), 0), coarse - 1)
                 hy = min(max(int(pos[j, 1] / size), 0), coarse - 1)
                 # the coarse walk's order: block row, block column, id
@@ -193,14 +209,7 @@ def _field_pairs(pos, side, field_range):
             keys[b + 1] = kv
             pairs[b + 1] = pv
         first[i + 1] = m
-    return first, pairs[:m]
-
-
-@njit(cache=True, inline="always")
-def _grown(a, cap):
-    out = np.empty(cap, a.dtype)
-    out[: a.shape[0]] = a
-    return out
+    return True
 
 
 @njit(cache=True)
