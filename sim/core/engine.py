@@ -25,7 +25,7 @@ from swarmlog.sim.world.arena import World, build_world
 from swarmlog.sim.world.cells import CellTable, HomeSlots
 from swarmlog.sim.world.physics import Physics
 from swarmlog.sim.world.radio import Radio
-from swarmlog.sim.world.sensing import ProximitySensors
+from swarmlog.sim.world.sensing import Proximity, ProximitySensors
 
 
 @dataclass
@@ -50,8 +50,6 @@ class Counters:
         g, r = self.deposits_by_robot.sum(axis=0).tolist()
         return {"gatherer": int(g), "relayer": int(r)}
 
-
-_NO_FIELD = np.zeros(0)
 
 
 class Simulation(Observing, Applying):
@@ -138,20 +136,19 @@ class Simulation(Observing, Applying):
             raise RuntimeError("the run has ended")
         tk = Tick(self.tick)
         pos, theta = self.physics.read()
-        pos32 = pos.astype(np.float32)
+        x32, y32, theta32, p64, th64 = kernels.poses(pos, theta)
         self._apply_faults(tk)
         if self.lapsing:
             self._notice_losses(tk)
-        self._odometry(pos32.astype(np.float64), theta.astype(np.float32).astype(np.float64), tk)
+        self._odometry(p64, th64, tk)
         inbox = self._radio(pos, tk)
         for i, o in self._observations(pos, inbox):
             mem, fx = self.controller.decide(self.mems[i], o, self.params)
             self._apply(i, mem, fx, pos, tk)
         kernels.count_states(self.counters.state_ticks, self.robots.state)
         r = self.robots
-        arrays = dict(x=pos32[:, 0].copy(), y=pos32[:, 1].copy(), theta=theta.astype(np.float32),
-                      battery=self.battery.astype(np.float32), buffer=r.buffer_n.astype(np.uint16),
-                      state=r.state.astype(np.uint8))
+        arrays = dict(x=x32, y=y32, theta=theta32, battery=self.battery.astype(np.float32),
+                      buffer=r.buffer_n.astype(np.uint16), state=r.state.astype(np.uint8))
         self._check_end(tk)
         if not self.done:
             self._act(tk, pos, theta)
@@ -164,18 +161,14 @@ class Simulation(Observing, Applying):
             yield self.step()
 
     def _act(self, tk: Tick, pos: np.ndarray, theta: np.ndarray) -> None:
-        nav, r, m = self.cfg.nav, self.robots, self.monitor
-        prox = self.sensors.sense(pos, theta)
-        sensing = self.senses[r.state]
-        field = _NO_FIELD
-        if nav.mode == "field":
-            field, _ = kernels.field_headings(pos, r.goal, r.has_goal, self.cfg.robots.radius,
-                                              nav.field_range, self.world.side,
-                                              nav.field_repulsion, nav.field_tangent)
-        dgoal = kernels.control(
-            pos, theta, r.goal, r.has_goal, self.alive, m.escape_until, m.escape_heading,
-            sensing, prox.front, prox.angle_sum, field, m.blocked_turn, tk.t, self.dt, self.vmax, self.w_turn,
-            self.cfg.robots.wheel_base, nav.turn_threshold, nav.k_heading, self.physics.velocities)
+        nav, r, m, s = self.cfg.nav, self.robots, self.monitor, self.sensors
+        *hits, dgoal = kernels.steer(
+            pos, theta, s.radius, s.range, s.side, s.n_sensors, s.front_half_angle,
+            nav.mode == "field", nav.field_range, nav.field_repulsion, nav.field_tangent, r.goal,
+            r.has_goal, self.alive, m.escape_until, m.escape_heading, self.senses, r.state,
+            m.blocked_turn, tk.t, self.dt, self.vmax, self.w_turn, self.cfg.robots.wheel_base,
+            nav.turn_threshold, nav.k_heading, self.physics.velocities)
+        prox = Proximity(*hits)
         v = m.check(tk.t, pos, dgoal, prox, r, self.alive)
         for i in v.arrived:
             self._note(i).arrived = True
@@ -191,7 +184,7 @@ class Simulation(Observing, Applying):
     # ---------------------------------------------------------------- end
     def _check_end(self, tk: Tick) -> None:
         outcome = ""
-        if not self.alive.any():
+        if self.counters.dead == self.n:  # the one way to die: the battery ran out (_odometry)
             outcome = "all_dead"
         elif (self.cells.all_visited() and self.robots.buffer_n.sum() == 0
               and bool(np.all(self.robots.parked[self.alive]))):

@@ -88,12 +88,14 @@ class ProgressMonitor:
               r: RobotArrays, alive: np.ndarray) -> Verdicts:
         """Detect, escape, report. Updates the trackers in place."""
         # crowded: at a sink or dock whose crowd blocks the way: served at the crowd's edge
-        term, stuck, crowded = kernels.progress(
+        term, stuck, crowded, flagged = kernels.progress(
             r.has_goal, alive, self.escape_until, r.state, self.going_home, dgoal, self.best_d,
             self.best_tick, self.home_best, self.term_since, t, self.progress, self.window,
             self.fallback_ticks, self.park_anywhere_ticks, self.fallback_radius, self.to_station,
             prox.in_collision, r.reach, self.area)
         out = Verdicts([], [], [], [])
+        if not flagged:
+            return out
         if crowded.any():
             out.arrived.extend(np.flatnonzero(crowded).tolist())
         if term.any():  # never park where others must get through: sinks and docks

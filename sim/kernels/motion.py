@@ -322,6 +322,27 @@ def control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sen
     return dgoal
 
 
+@njit(cache=True)
+def steer(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle, field_on,
+          field_range, k_rep, k_tan, goal, has_goal, alive, escape_until, escape_heading, senses,
+          state, blocked_turn, t, dt, vmax, w_turn, wheel_base, turn_threshold, k_heading, vel):
+    """A tick's sensing and wheel commands in one call: `proximity`, the field's headings
+    (nav mode `field`: `field_on`) and `control`, with the sensing robots read from their
+    states (`senses[state]`). Returns proximity's four arrays and control's distance to goal."""
+    hits = proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle)
+    n = pos.shape[0]
+    sensing = np.empty(n, np.bool_)
+    for i in range(n):
+        sensing[i] = senses[state[i]]
+    field = np.zeros(0)
+    if field_on:
+        field = field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan)[0]
+    dgoal = control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sensing,
+                    hits[1], hits[2], field, blocked_turn, t, dt, vmax, w_turn, wheel_base,
+                    turn_threshold, k_heading, vel)
+    return hits[0], hits[1], hits[2], hits[3], dgoal
+
+
 @njit(cache=True, inline="always")
 def _wheels(v, w, theta, wheel_base, vmax, vel):
     """Saturate the wheels at vmax (scaling v and w together) and write body velocities."""
@@ -334,6 +355,26 @@ def _wheels(v, w, theta, wheel_base, vmax, vel):
         vel[i, 0] = v[i] * math.cos(theta[i])
         vel[i, 1] = v[i] * math.sin(theta[i])
         vel[i, 2] = w[i]
+
+
+@njit(cache=True)
+def poses(pos, theta):
+    """The poses as the log holds them (float32 x, y, theta) and as float64 arrays of those
+    same values (odometry measures what the log holds): one pass for ten numpy calls."""
+    n = pos.shape[0]
+    x = np.empty(n, np.float32)
+    y = np.empty(n, np.float32)
+    th = np.empty(n, np.float32)
+    p64 = np.empty((n, 2))
+    th64 = np.empty(n)
+    for i in range(n):
+        x[i] = np.float32(pos[i, 0])
+        y[i] = np.float32(pos[i, 1])
+        th[i] = np.float32(theta[i])
+        p64[i, 0] = np.float64(x[i])
+        p64[i, 1] = np.float64(y[i])
+        th64[i] = np.float64(th[i])
+    return x, y, th, p64, th64
 
 
 @njit(cache=True)
@@ -377,7 +418,7 @@ def progress(has_goal, alive, escape_until, state, going_home, dgoal, best_d, be
     terminate rules (near the slot after fallback_ticks; anywhere after park_ticks), and the
     crowded station: bound for a sink or dock (`at_station[state]`), within 2 x `area` of it,
     or within 3 x `area` with its way ahead blocked. Returns (term, stuck, crowded) masks,
-    not exclusive; updates the trackers in place."""
+    not exclusive, and whether any is set; updates the trackers in place."""
     n = has_goal.shape[0]
     term = np.zeros(n, np.bool_)
     stuck = np.zeros(n, np.bool_)
@@ -402,4 +443,4 @@ def progress(has_goal, alive, escape_until, state, going_home, dgoal, best_d, be
                 term[i] = True
         if t - best_tick[i] >= window:
             stuck[i] = True
-    return term, stuck, crowded
+    return term, stuck, crowded, bool(term.any() or stuck.any() or crowded.any())

@@ -1,4 +1,5 @@
-"""Proximity sensing: 24 IR sensors a robot, through the compiled cell list (kernels/motion.py)."""
+"""Proximity sensing: 24 IR sensors a robot, sensed in the compiled steering pass
+(kernels/motion.py `steer`, through `proximity`)."""
 
 from __future__ import annotations
 
@@ -6,8 +7,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from swarmlog.sim.kernels import motion as kernels
 
 
 @dataclass
@@ -19,7 +18,8 @@ class Proximity:
 
 
 class ProximitySensors:
-    """24 IR sensors per robot (range 0.10 m) seeing other robots and walls."""
+    """24 IR sensors per robot (range 0.10 m) seeing other robots and walls: their geometry,
+    which the engine hands to the steering pass every tick."""
 
     def __init__(self, n_sensors: int, sensor_range: float, radius: float, side: float,
                  front_half_angle: float = math.pi / 3):
@@ -28,8 +28,3 @@ class ProximitySensors:
         self.radius = radius
         self.side = side
         self.front_half_angle = float(front_half_angle)
-
-    def sense(self, pos: np.ndarray, theta: np.ndarray) -> Proximity:
-        return Proximity(*kernels.proximity(pos, theta, self.radius, self.range, self.side,
-                                            self.n_sensors, self.front_half_angle))
-
