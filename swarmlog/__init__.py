@@ -71,3 +71,35 @@ def main() -> None:
         print("interrupted", file=sys.stderr)
         raise SystemExit(EXIT_INTERRUPTED) from None
     run()
+
+
+def console() -> None:
+    """The installed `swarmlog` command: `main()`, then the process ends without the
+    interpreter's teardown of every module it loaded (0.1-0.15 s of a 1 s `record`, numba's and
+    LLVM's mostly). Nothing is cut short: every command has closed what it wrote by the time
+    it returns; other threads are waited for and the exit handlers run (the sweep's workers,
+    logging, finalizers), stdout and stderr are flushed, as the interpreter's own exit does."""
+    import atexit
+    import os
+    import threading
+    try:
+        main()
+        code = 0
+    except SystemExit as e:
+        code = e.code
+    if code is None:
+        code = 0
+    elif not isinstance(code, int):  # sys.exit("message"): the message, exit 1
+        print(code, file=sys.stderr)
+        code = 1
+    for t in threading.enumerate():
+        if t is not threading.main_thread() and not t.daemon:
+            t.join()
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: nothing left to say there
+            pass
+    os._exit(code)
+

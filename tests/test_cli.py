@@ -208,3 +208,32 @@ def test_record_skips_numbas_blas_probe_and_scipy_still_works(tmp_path):
         seen[blas] = "LINALG True" in r.stdout
     assert seen == {"": False, "on": True}
     assert (tmp_path / "t.mcap").read_bytes() == (tmp_path / "ton.mcap").read_bytes()
+
+
+def test_the_installed_command_skips_teardown_and_loses_nothing(tmp_path):
+    # the console script (swarmlog.console) ends with os._exit after the command: what it
+    # printed into a pipe, the recording, the exit code, a thread still writing and an exit
+    # handler are all there, as with the interpreter's own exit (swarmlog.main)
+    files = {}
+    for entry in ("main", "console"):
+        out = tmp_path / f"{entry}.mcap"
+        r = subprocess.run([sys.executable, "-c", f"import swarmlog; swarmlog.{entry}()", "record",
+                            "-o", str(out), "--set", "run.time_limit=2"],
+                           capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        assert "simulated" in r.stdout + r.stderr, (r.stdout, r.stderr)
+        files[entry] = out.read_bytes()
+        bad = subprocess.run([sys.executable, "-c", f"import swarmlog; swarmlog.{entry}()", "record",
+                              "--seed", "-1"], capture_output=True, text=True)
+        assert bad.returncode == 2 and bad.stderr.strip(), bad.stderr
+    assert files["main"] == files["console"]
+    late = tmp_path / "late.txt"
+    code = ("import atexit, sys, threading, time, swarmlog\n"
+            f"atexit.register(lambda: open({str(late)!r}, 'a').write('exit handler\\n'))\n"
+            "def slow():\n    time.sleep(0.3)\n"
+            f"    open({str(late)!r}, 'a').write('thread\\n')\n"
+            "threading.Thread(target=slow).start()\n"
+            "sys.argv = ['swarmlog', '--version']\nswarmlog.console()")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.startswith("swarmlog "), (r.stdout, r.stderr)
+    assert late.read_text() == "thread\nexit handler\n"

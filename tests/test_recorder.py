@@ -333,8 +333,8 @@ def test_a_recording_stopped_at_any_moment_is_readable_or_absent(tmp_path, sig):
     # (Not in its first 0.3 s: the interpreter is still starting, its site module, which no
     # program's code controls, and a loaded machine takes that long.)
     rng = np.random.default_rng(5 if sig == signal.SIGINT else 6)
-    # as a user starts it: the console script (its first line of ours is swarmlog.main)
-    command = [sys.executable, "-c", "import swarmlog; swarmlog.main()"]
+    # as a user starts it: the console script (swarmlog.console, whose first line is main)
+    command = [sys.executable, "-c", "import swarmlog; swarmlog.console()"]
     for k, delay in enumerate(rng.uniform(0.3, 2.0, size=8)):
         out = tmp_path / f"stop{k}.mcap"
         proc = subprocess.Popen([*command, "record", "-q", "-o", str(out), *LONG],
