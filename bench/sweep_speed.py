@@ -9,6 +9,7 @@ Prints the wall time of the sweep and of the report (target: 540 runs + report <
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from swarmlog.sweep import load_experiment, sweep
 
 
 def main() -> None:
+    os.environ.setdefault("SWARMLOG_NUMBA_BLAS", "off")  # as `swarmlog sweep` runs (its workers too)
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("-o", "--output", default="runs/thesis")
     ap.add_argument("-j", "--jobs", type=int, default=2)

@@ -95,6 +95,13 @@ class Simulation(Observing, Applying):
         self.senses, self.checked = masks["senses"], masks["checked"]
         self.decides = masks["decides"]
         self.robots = RobotArrays.create(n, cfg.nav.reach)
+        # the compiled passes' outputs, kept (a new array handed back each tick costs more):
+        # float64 of the logged poses, two by turns (odometry keeps the last tick's); what
+        # steering senses and the distance to goal; who arrived, runs low, sees its partner
+        self._poses64 = [(np.empty((n, 2)), np.empty(n)) for _ in range(2)]
+        self._steered = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n), np.zeros(n), np.zeros(n))
+        self._prox = Proximity(*self._steered[:4])
+        self._woke = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n))
         self.monitor = ProgressMonitor(cfg, n, self.world.stations, rng_tie, self.vocabulary)
         self.capacity = cap = cfg.derived.energy_capacity
         # physical state the world owns (the FSM reads it through Obs)
@@ -136,7 +143,8 @@ class Simulation(Observing, Applying):
             raise RuntimeError("the run has ended")
         tk = Tick(self.tick)
         pos, theta = self.physics.read()
-        x32, y32, theta32, p64, th64 = kernels.poses(pos, theta)
+        p64, th64 = self._poses64[self.tick % 2]
+        logged = kernels.poses(pos, theta, p64, th64)
         self._apply_faults(tk)
         if self.lapsing:
             self._notice_losses(tk)
@@ -145,10 +153,10 @@ class Simulation(Observing, Applying):
         for i, o in self._observations(pos, inbox):
             mem, fx = self.controller.decide(self.mems[i], o, self.params)
             self._apply(i, mem, fx, pos, tk)
-        kernels.count_states(self.counters.state_ticks, self.robots.state)
-        r = self.robots
-        arrays = dict(x=x32, y=y32, theta=theta32, battery=self.battery.astype(np.float32),
-                      buffer=r.buffer_n.astype(np.uint16), state=r.state.astype(np.uint8))
+        battery32, buffer16, state8 = kernels.tally(self.counters.state_ticks, self.robots.state,
+                                                     self.battery, self.robots.buffer_n)
+        arrays = dict(x=logged[0], y=logged[1], theta=logged[2], battery=battery32, buffer=buffer16,
+                      state=state8)
         self._check_end(tk)
         if not self.done:
             self._act(tk, pos, theta)
@@ -162,14 +170,13 @@ class Simulation(Observing, Applying):
 
     def _act(self, tk: Tick, pos: np.ndarray, theta: np.ndarray) -> None:
         nav, r, m, s = self.cfg.nav, self.robots, self.monitor, self.sensors
-        *hits, dgoal = kernels.steer(
+        kernels.steer(
             pos, theta, s.radius, s.range, s.side, s.n_sensors, s.front_half_angle,
             nav.mode == "field", nav.field_range, nav.field_repulsion, nav.field_tangent, r.goal,
             r.has_goal, self.alive, m.escape_until, m.escape_heading, self.senses, r.state,
             m.blocked_turn, tk.t, self.dt, self.vmax, self.w_turn, self.cfg.robots.wheel_base,
-            nav.turn_threshold, nav.k_heading, self.physics.velocities)
-        prox = Proximity(*hits)
-        v = m.check(tk.t, pos, dgoal, prox, r, self.alive)
+            nav.turn_threshold, nav.k_heading, self.physics.velocities, self._steered)
+        v = m.check(tk.t, pos, self._steered[4], self._prox, r, self.alive)
         for i in v.arrived:
             self._note(i).arrived = True
         for i in v.giveup:

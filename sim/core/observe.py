@@ -59,12 +59,12 @@ class Observing:
         """The robots that must decide this tick, in id order, with what they observe."""
         r, e, t = self.robots, self.cfg.energy, self.tick
         r.steer_followers(pos, self.cfg.robots.radius)
-        arrived, low, partner_d, woken = kernels.wake_scan(
+        arrived, low, partner_d = self._woke
+        woken = kernels.wake_scan(
             pos, r.goal, r.has_goal, self.alive, r.reach, r.tail, self.battery,
             self.checked, r.state, r.wake_at, t, e.lambda_, e.margin, e.reserve, self.decides,
             self.capacity, r.want_partner, r.partner, self.transfer_range, r.parked,
-            self.cells.free_count() > 0 and t % 10 == 0)
-        woken = woken.tolist()
+            self.cells.free_count() > 0 and t % 10 == 0, arrived, low, partner_d).tolist()
         if inbox or self.notes:
             woken = sorted(set(woken) | set(inbox) | set(self.notes))
         free_section, active = -1, 0

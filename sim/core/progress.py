@@ -68,6 +68,7 @@ class ProgressMonitor:
         self.blocked_turn = np.zeros(n)  # rad turned while blocked ahead (control kernel)
         self.term_since = np.zeros(n, np.int64)  # tick of the last real progress home
         self.home_best = np.full(n, np.inf)  # not reset by escapes, unlike best_d
+        self._flags = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, bool))  # term, stuck, crowded
 
     def reset(self, i: int, tick: int) -> None:
         self.best_d[i] = np.inf
@@ -88,11 +89,12 @@ class ProgressMonitor:
               r: RobotArrays, alive: np.ndarray) -> Verdicts:
         """Detect, escape, report. Updates the trackers in place."""
         # crowded: at a sink or dock whose crowd blocks the way: served at the crowd's edge
-        term, stuck, crowded, flagged = kernels.progress(
+        term, stuck, crowded = self._flags
+        flagged = kernels.progress(
             r.has_goal, alive, self.escape_until, r.state, self.going_home, dgoal, self.best_d,
             self.best_tick, self.home_best, self.term_since, t, self.progress, self.window,
             self.fallback_ticks, self.park_anywhere_ticks, self.fallback_radius, self.to_station,
-            prox.in_collision, r.reach, self.area)
+            prox.in_collision, r.reach, self.area, term, stuck, crowded)
         out = Verdicts([], [], [], [])
         if not flagged:
             return out

@@ -96,17 +96,17 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
 @njit(cache=True)
 def wake_scan(pos, goal, has_goal, alive, reach, tail, battery, checked, state, wake_at, t,
               lam, margin, reserve, decides, capacity, want_partner, partner, transfer_range,
-              parked, wake_parked):
+              parked, wake_parked, arrived, low, partner_d):
     """Who must decide this tick: arrival, battery check (Alg. 6), timers, a gatherer whose
     relayer has come within `transfer_range` (`want_partner`), and the parked robots when
     `wake_parked`. A full battery is never low: it cannot do better (the robot goes anyway).
-    Returns (arrived, low, partner distance (inf where no partner is awaited), the woken ids
-    ascending); the dead never wake."""
+    Fills `arrived`, `low` and `partner_d` (the partner's distance, inf where no partner is
+    awaited); returns the woken ids, ascending. The dead never wake."""
     n = pos.shape[0]
-    arrived = np.zeros(n, np.bool_)
-    low = np.zeros(n, np.bool_)
     wake = np.zeros(n, np.bool_)
-    partner_d = np.full(n, np.inf)
+    arrived[:] = False
+    low[:] = False
+    partner_d[:] = np.inf
     for i in range(n):
         if want_partner[i]:
             q = partner[i]
@@ -124,7 +124,7 @@ def wake_scan(pos, goal, has_goal, alive, reach, tail, battery, checked, state, 
                 or arrived[i] or low[i] or partner_d[i] <= transfer_range
                 or (wake_parked and parked[i])):
             wake[i] = True
-    return arrived, low, partner_d, np.flatnonzero(wake)
+    return np.flatnonzero(wake)
 
 
 @njit(cache=True)
@@ -325,10 +325,13 @@ def control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sen
 @njit(cache=True)
 def steer(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle, field_on,
           field_range, k_rep, k_tan, goal, has_goal, alive, escape_until, escape_heading, senses,
-          state, blocked_turn, t, dt, vmax, w_turn, wheel_base, turn_threshold, k_heading, vel):
+          state, blocked_turn, t, dt, vmax, w_turn, wheel_base, turn_threshold, k_heading, vel,
+          out):
     """A tick's sensing and wheel commands in one call: `proximity`, the field's headings
     (nav mode `field`: `field_on`) and `control`, with the sensing robots read from their
-    states (`senses[state]`). Returns proximity's four arrays and control's distance to goal."""
+    states (`senses[state]`). Writes proximity's four arrays and control's distance to goal
+    into `out` (in_collision, front, angle_sum, away, dgoal: arrays the caller keeps, as a
+    new array handed back to Python costs more than the pass that fills it at N = 20)."""
     hits = proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle)
     n = pos.shape[0]
     sensing = np.empty(n, np.bool_)
@@ -340,7 +343,11 @@ def steer(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle, f
     dgoal = control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sensing,
                     hits[1], hits[2], field, blocked_turn, t, dt, vmax, w_turn, wheel_base,
                     turn_threshold, k_heading, vel)
-    return hits[0], hits[1], hits[2], hits[3], dgoal
+    out[0][:] = hits[0]
+    out[1][:] = hits[1]
+    out[2][:] = hits[2]
+    out[3][:] = hits[3]
+    out[4][:] = dgoal
 
 
 @njit(cache=True, inline="always")
@@ -358,23 +365,20 @@ def _wheels(v, w, theta, wheel_base, vmax, vel):
 
 
 @njit(cache=True)
-def poses(pos, theta):
-    """The poses as the log holds them (float32 x, y, theta) and as float64 arrays of those
-    same values (odometry measures what the log holds): one pass for ten numpy calls."""
+def poses(pos, theta, p64, th64):
+    """The poses as the log holds them, float32 rows x, y, theta of one new (3, N) array, and
+    as float64 of those same values into `p64` and `th64` (odometry measures what the log
+    holds): one pass for ten numpy calls."""
     n = pos.shape[0]
-    x = np.empty(n, np.float32)
-    y = np.empty(n, np.float32)
-    th = np.empty(n, np.float32)
-    p64 = np.empty((n, 2))
-    th64 = np.empty(n)
+    logged = np.empty((3, n), np.float32)
     for i in range(n):
-        x[i] = np.float32(pos[i, 0])
-        y[i] = np.float32(pos[i, 1])
-        th[i] = np.float32(theta[i])
-        p64[i, 0] = np.float64(x[i])
-        p64[i, 1] = np.float64(y[i])
-        th64[i] = np.float64(th[i])
-    return x, y, th, p64, th64
+        logged[0, i] = np.float32(pos[i, 0])
+        logged[1, i] = np.float32(pos[i, 1])
+        logged[2, i] = np.float32(theta[i])
+        p64[i, 0] = np.float64(logged[0, i])
+        p64[i, 1] = np.float64(logged[1, i])
+        th64[i] = np.float64(logged[2, i])
+    return logged
 
 
 @njit(cache=True)
@@ -405,24 +409,34 @@ def odometry(p64, prev, th, prev_th, sensing, battery, alive, drain, lam, per_ra
 
 
 @njit(cache=True)
-def count_states(state_ticks, state):
-    for i in range(state.shape[0]):
+def tally(state_ticks, state, battery, buffer_n):
+    """The end of a tick's decisions: a tick in its state counted for every robot, and the
+    logged arrays (battery float32, buffer uint16, state uint8), in one pass."""
+    n = state.shape[0]
+    battery32 = np.empty(n, np.float32)
+    buffer16 = np.empty(n, np.uint16)
+    state8 = np.empty(n, np.uint8)
+    for i in range(n):
         state_ticks[i, state[i]] += 1
+        battery32[i] = np.float32(battery[i])
+        buffer16[i] = np.uint16(buffer_n[i])
+        state8[i] = np.uint8(state[i])
+    return battery32, buffer16, state8
 
 
 @njit(cache=True)
 def progress(has_goal, alive, escape_until, state, going_home, dgoal, best_d, best_tick,
              home_best, term_since, t, prog, window, fallback_ticks, park_ticks, fallback_radius,
-             at_station, front, reach, area):
+             at_station, front, reach, area, term, stuck, crowded):
     """Stuck detection: no 0.05 m of progress toward the goal within the window. Also the
     terminate rules (near the slot after fallback_ticks; anywhere after park_ticks), and the
     crowded station: bound for a sink or dock (`at_station[state]`), within 2 x `area` of it,
-    or within 3 x `area` with its way ahead blocked. Returns (term, stuck, crowded) masks,
-    not exclusive, and whether any is set; updates the trackers in place."""
+    or within 3 x `area` with its way ahead blocked. Fills the (term, stuck, crowded) masks,
+    not exclusive; returns whether any is set. Updates the trackers in place."""
     n = has_goal.shape[0]
-    term = np.zeros(n, np.bool_)
-    stuck = np.zeros(n, np.bool_)
-    crowded = np.zeros(n, np.bool_)
+    term[:] = False
+    stuck[:] = False
+    crowded[:] = False
     for i in range(n):
         if (has_goal[i] and alive[i] and at_station[state[i]] and reach[i] >= area
                 and (dgoal[i] <= CROWD_NEAR * area or (front[i] and dgoal[i] <= CROWD_FAR * area))):
@@ -443,4 +457,4 @@ def progress(has_goal, alive, escape_until, state, going_home, dgoal, best_d, be
                 term[i] = True
         if t - best_tick[i] >= window:
             stuck[i] = True
-    return term, stuck, crowded, bool(term.any() or stuck.any() or crowded.any())
+    return bool(term.any() or stuck.any() or crowded.any())
