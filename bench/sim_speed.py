@@ -9,8 +9,9 @@ N = 2,000, and a whole run at N = 10,000 (add it to --sizes: several minutes). E
 at tick 0, after a few ticks of a small world have loaded the compiled kernels. Printed: simulated
 seconds per wall second (x real time), microseconds per robot-tick, the microseconds per
 robot-tick of a bare pymunk space with the same bodies stepped the same way (the baseline), and
-the ratio of the two. Ratios hold across machines; absolute figures drift. No recording is
-written: this is the tick alone.
+the ratio of the two, and how the run ended (a whole run's outcome; `(window)` for a window).
+Ratios hold across machines; absolute figures drift. No recording is written: this is the
+tick alone.
 """
 
 from __future__ import annotations
@@ -69,7 +70,7 @@ def measure(n: int, ticks: int) -> dict:
     us_rt = wall / done / n * 1e6
     base = baseline_us_per_rt(sim, max(20, min(done, 400)))
     return {"n": n, "ticks": done, "rt": done * sim.dt / wall, "us_rt": us_rt, "base": base,
-            "ratio": us_rt / base}
+            "ratio": us_rt / base, "outcome": sim.outcome or "(window)"}
 
 
 def main() -> None:
@@ -79,13 +80,15 @@ def main() -> None:
     args = ap.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     warm()
-    print(f"{'N':>6} {'ticks':>6} {'x real time':>12} {'us/robot-tick':>14} {'pymunk us/rt':>13} {'ratio':>7}")
+    print(f"{'N':>6} {'ticks':>6} {'x real time':>12} {'us/robot-tick':>14} {'pymunk us/rt':>13} "
+          f"{'ratio':>7}  outcome")
     rows = []
     for n in sizes:
         ticks = args.ticks or WINDOWS.get(n) or 10**9
         r = measure(n, ticks)
         rows.append(r)
-        print(f"{r['n']:>6} {r['ticks']:>6} {r['rt']:>12.1f} {r['us_rt']:>14.2f} {r['base']:>13.3f} {r['ratio']:>7.1f}")
+        print(f"{r['n']:>6} {r['ticks']:>6} {r['rt']:>12.1f} {r['us_rt']:>14.2f} {r['base']:>13.3f} "
+              f"{r['ratio']:>7.1f}  {r['outcome']}")
     by = {r["n"]: r for r in rows}
     if 1000 in by and 10000 in by:
         print(f"us/robot-tick N=10000 vs N=1000: {by[10000]['us_rt'] / by[1000]['us_rt']:.2f}x (target <= 1.5)")

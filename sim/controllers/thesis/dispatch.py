@@ -72,11 +72,12 @@ def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
     m = replace(m, avoid_cell=-1)
     if cell >= 0:
         c = o.cells.centre(cell)
-        if not energy_ok(m, o, p, fx, c, dock_tail(p, c)):
+        tail = dock_tail(p, c)
+        if not energy_ok(m, o, p, fx, c, tail):
             return run_low(m, o, p, fx)
         fx.claim = cell
-        return enter(m, fx, State.EXPLORE, "nearest_cell", goal=c, reach=p.reach,
-                     tail=dock_tail(p, c), cell=cell)
+        return enter(m, fx, State.EXPLORE, "nearest_cell", goal=c, reach=p.reach, tail=tail,
+                     cell=cell)
     # cells claimed but not visited yet (the table does not show this decision's own visit):
     # wait for work, idle
     if o.cells.unvisited() - (fx.visit >= 0) > 0:

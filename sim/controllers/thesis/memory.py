@@ -71,6 +71,12 @@ class FsmParams:
         """Sinks, then docks: the places nobody parks or waits in the way of."""
         return Points(self.sinks + self.docks)
 
+    @functools.cached_property
+    def trip_tails(self) -> dict[Point, float]:
+        """The rest of a relay trip from each exchange point asked about (to its nearest sink,
+        then that sink's nearest dock; relay.py): fixed points, so computed once each."""
+        return {}
+
 
 @dataclass(frozen=True)
 class Request:

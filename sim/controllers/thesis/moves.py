@@ -83,10 +83,11 @@ def run_low(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
 
 def go_sink(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
     s = p.sinks[nearest(p.sinks, (o.x, o.y))[0]]
-    if not energy_ok(m, o, p, fx, s, dock_tail(p, s)):
+    tail = dock_tail(p, s)
+    if not energy_ok(m, o, p, fx, s, tail):
         return run_low(m, o, p, fx)
     state = State.RELAY if m.relayed else State.DEPOSIT
-    return enter(m, fx, state, cause, goal=s, reach=p.area_radius, tail=dock_tail(p, s))
+    return enter(m, fx, state, cause, goal=s, reach=p.area_radius, tail=tail)
 
 
 def go_home(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:

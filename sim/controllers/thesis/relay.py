@@ -57,8 +57,11 @@ def still_open(m: Mem, tick: int) -> tuple[Request, ...]:
 def _relay_trip(p: FsmParams, r: Request) -> tuple[Point, float]:
     """The exchange point and the rest of a relay trip from it: to its sink, then a dock."""
     xp = r.at if r.at is not None else p.xps[r.xp]
-    sink = p.sinks[nearest(p.sinks, xp)[0]]
-    return xp, dist(xp, sink) + dock_tail(p, sink)
+    tail = p.trip_tails.get(xp)
+    if tail is None:
+        sink = p.sinks[nearest(p.sinks, xp)[0]]
+        tail = p.trip_tails[xp] = dist(xp, sink) + dock_tail(p, sink)
+    return xp, tail
 
 
 def room(m: Mem, p: FsmParams) -> int:
