@@ -20,6 +20,7 @@ from swarmlog.sim.core.observe import Observing
 from swarmlog.sim.core.progress import ProgressMonitor, ticks_of
 from swarmlog.sim.core.robots import RobotArrays
 from swarmlog.sim.core.types import Event, Tick, TickOutput
+from swarmlog.sim.kernels import ledger
 from swarmlog.sim.kernels import motion as kernels
 from swarmlog.sim.world.arena import World, build_world
 from swarmlog.sim.world.cells import CellTable, HomeSlots
@@ -95,13 +96,7 @@ class Simulation(Observing, Applying):
         self.senses, self.checked = masks["senses"], masks["checked"]
         self.decides = masks["decides"]
         self.robots = RobotArrays.create(n, cfg.nav.reach)
-        # the compiled passes' outputs, kept (a new array handed back each tick costs more):
-        # float64 of the logged poses, two by turns (odometry keeps the last tick's); what
-        # steering senses and the distance to goal; who arrived, runs low, sees its partner
-        self._poses64 = [(np.empty((n, 2)), np.empty(n)) for _ in range(2)]
-        self._steered = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n), np.zeros(n), np.zeros(n))
-        self._prox = Proximity(*self._steered[:4])
-        self._woke = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n))
+        self._outputs(n)
         self.monitor = ProgressMonitor(cfg, n, self.world.stations, rng_tie, self.vocabulary)
         self.capacity = cap = cfg.derived.energy_capacity
         # physical state the world owns (the FSM reads it through Obs)
@@ -132,6 +127,15 @@ class Simulation(Observing, Applying):
         self.lease_ticks = ticks_of(cfg.recovery.lease, self.dt)
         self.lapsing: list[tuple[int, int, tuple[tuple[int, int], ...]]] = []
 
+    def _outputs(self, n: int) -> None:
+        """The compiled passes' outputs, kept (a new array handed back each tick costs more):
+        float64 of the logged poses, two by turns (odometry keeps the last tick's); what
+        steering senses and the distance to goal; who arrived, runs low, sees its partner."""
+        self._poses64 = [(np.empty((n, 2)), np.empty(n)) for _ in range(2)]
+        self._steered = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n), np.zeros(n), np.zeros(n))
+        self._prox = Proximity(*self._steered[:4])
+        self._woke = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n))
+
     @property
     def state(self) -> np.ndarray:
         """Every robot's state code (int64; the controller's vocabulary names them)."""
@@ -144,7 +148,7 @@ class Simulation(Observing, Applying):
         tk = Tick(self.tick)
         pos, theta = self.physics.read()
         p64, th64 = self._poses64[self.tick % 2]
-        logged = kernels.poses(pos, theta, p64, th64)
+        logged = ledger.poses(pos, theta, p64, th64)
         self._apply_faults(tk)
         if self.lapsing:
             self._notice_losses(tk)
@@ -153,7 +157,7 @@ class Simulation(Observing, Applying):
         for i, o in self._observations(pos, inbox):
             mem, fx = self.controller.decide(self.mems[i], o, self.params)
             self._apply(i, mem, fx, pos, tk)
-        battery32, buffer16, state8 = kernels.tally(self.counters.state_ticks, self.robots.state,
+        battery32, buffer16, state8 = ledger.tally(self.counters.state_ticks, self.robots.state,
                                                      self.battery, self.robots.buffer_n)
         arrays = dict(x=logged[0], y=logged[1], theta=logged[2], battery=battery32, buffer=buffer16,
                       state=state8)

@@ -12,6 +12,7 @@ from swarmlog.sim.core.apply import Notes
 from swarmlog.sim.core.controller import Obs
 from swarmlog.sim.core.progress import ticks_of
 from swarmlog.sim.core.types import Event, Message, Tick
+from swarmlog.sim.kernels import ledger
 from swarmlog.sim.kernels import motion as kernels
 
 _NO_NOTES = Notes()
@@ -25,7 +26,7 @@ class Observing:
         the log holds); robots whose battery ran out die."""
         first = self._pos32_prev is None
         c = self.counters
-        empty = kernels.odometry(p64, p64 if first else self._pos32_prev, th64,
+        empty = ledger.odometry(p64, p64 if first else self._pos32_prev, th64,
                                  th64 if first else self._theta32_prev, self.senses[self.robots.state],
                                  self.battery, self.alive, self.drain, self.cfg.energy.lambda_,
                                  self.cfg.energy.per_radian, self.sense_cost, c.distance,

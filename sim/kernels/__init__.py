@@ -1,5 +1,5 @@
 """The compiled kernels (numba): the cell list (grid), the per-tick passes over the robots
-(motion) and the searches (search)."""
+(motion), what a tick records of them (ledger) and the searches (search)."""
 
 from swarmlog.numba_setup import prepare
 

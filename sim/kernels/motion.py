@@ -1,12 +1,14 @@
 """Compiled per-tick kernels (numba): the loops over robots that run every tick.
 
-Proximity sensing and the potential field through a uniform cell list (O(N)), the wake scan
-(arrival, battery check, timers), wheel control, odometry and battery drain, state counts and
-the stuck detector. The searches (radio neighbourhoods, nearest free cell, nearest station) are
-sim/search.py, over the same cell list. At swarm sizes of tens of robots a tick is a few dozen microseconds of real
-work, and numpy's per-call overhead (about a microsecond a call, dozens of calls) dominated it;
-one compiled pass over the robots removes that overhead at every size. Tests compare them with
-plain-Python references (tests/test_kernels.py).
+Proximity sensing and the potential field through a uniform cell list (O(N)), wheel control
+(the three in one call: `steer`), the wake scan (arrival, battery check, timers, partners),
+the followers' targets and the stuck detector. What a tick records (poses, odometry and
+battery drain, the state tally) is kernels/ledger.py; the searches (radio neighbourhoods,
+nearest free cell, nearest station) kernels/search.py, over the same cell list. At swarm sizes
+of tens of robots a tick is a few dozen microseconds of real work, and numpy's per-call
+overhead (about a microsecond a call, dozens of calls) dominated it; one compiled pass over the
+robots removes that overhead at every size. Tests compare them with plain-Python references
+(tests/test_kernels.py).
 """
 
 from __future__ import annotations
@@ -362,66 +364,6 @@ def _wheels(v, w, theta, wheel_base, vmax, vel):
         vel[i, 0] = v[i] * math.cos(theta[i])
         vel[i, 1] = v[i] * math.sin(theta[i])
         vel[i, 2] = w[i]
-
-
-@njit(cache=True)
-def poses(pos, theta, p64, th64):
-    """The poses as the log holds them, float32 rows x, y, theta of one new (3, N) array, and
-    as float64 of those same values into `p64` and `th64` (odometry measures what the log
-    holds): one pass for ten numpy calls."""
-    n = pos.shape[0]
-    logged = np.empty((3, n), np.float32)
-    for i in range(n):
-        logged[0, i] = np.float32(pos[i, 0])
-        logged[1, i] = np.float32(pos[i, 1])
-        logged[2, i] = np.float32(theta[i])
-        p64[i, 0] = np.float64(logged[0, i])
-        p64[i, 1] = np.float64(logged[1, i])
-        th64[i] = np.float64(logged[2, i])
-    return logged
-
-
-@njit(cache=True)
-def odometry(p64, prev, th, prev_th, sensing, battery, alive, drain, lam, per_radian,
-             sense_cost, distance, min_battery, first):
-    """Distance moved and angle turned since the last tick (from the logged float32 poses) and
-    the battery drain: lam per metre, per_radian per radian turned, sense_cost per tick spent
-    sensing (`sensing` marks the robots that were). Updates the arrays in place; returns how
-    many batteries hit 0."""
-    n = p64.shape[0]
-    empty = 0
-    for i in range(n):
-        d = 0.0 if first else math.hypot(p64[i, 0] - prev[i, 0], p64[i, 1] - prev[i, 1])
-        distance[i] += d
-        if alive[i]:
-            used = lam * d
-            if not first and per_radian > 0.0:
-                turn = (th[i] - prev_th[i] + math.pi) % (2 * math.pi) - math.pi
-                used += per_radian * abs(turn)
-            if sensing[i]:
-                used += sense_cost
-            battery[i] -= used * drain[i]
-            if battery[i] <= 0.0:
-                empty += 1
-        if battery[i] < min_battery[i]:
-            min_battery[i] = battery[i]
-    return empty
-
-
-@njit(cache=True)
-def tally(state_ticks, state, battery, buffer_n):
-    """The end of a tick's decisions: a tick in its state counted for every robot, and the
-    logged arrays (battery float32, buffer uint16, state uint8), in one pass."""
-    n = state.shape[0]
-    battery32 = np.empty(n, np.float32)
-    buffer16 = np.empty(n, np.uint16)
-    state8 = np.empty(n, np.uint8)
-    for i in range(n):
-        state_ticks[i, state[i]] += 1
-        battery32[i] = np.float32(battery[i])
-        buffer16[i] = np.uint16(buffer_n[i])
-        state8[i] = np.uint8(state[i])
-    return battery32, buffer16, state8
 
 
 @njit(cache=True)

@@ -1,0 +1,70 @@
+"""What a tick records of the robots (numba): the poses as the log holds them, the distance,
+turn and battery since the last tick (odometry), and the end-of-tick tally of states and the
+logged arrays. Split from kernels/motion.py, which steers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def poses(pos, theta, p64, th64):
+    """The poses as the log holds them, float32 rows x, y, theta of one new (3, N) array, and
+    as float64 of those same values into `p64` and `th64` (odometry measures what the log
+    holds): one pass for ten numpy calls."""
+    n = pos.shape[0]
+    logged = np.empty((3, n), np.float32)
+    for i in range(n):
+        logged[0, i] = np.float32(pos[i, 0])
+        logged[1, i] = np.float32(pos[i, 1])
+        logged[2, i] = np.float32(theta[i])
+        p64[i, 0] = np.float64(logged[0, i])
+        p64[i, 1] = np.float64(logged[1, i])
+        th64[i] = np.float64(logged[2, i])
+    return logged
+
+
+@njit(cache=True)
+def odometry(p64, prev, th, prev_th, sensing, battery, alive, drain, lam, per_radian,
+             sense_cost, distance, min_battery, first):
+    """Distance moved and angle turned since the last tick (from the logged float32 poses) and
+    the battery drain: lam per metre, per_radian per radian turned, sense_cost per tick spent
+    sensing (`sensing` marks the robots that were). Updates the arrays in place; returns how
+    many batteries hit 0."""
+    n = p64.shape[0]
+    empty = 0
+    for i in range(n):
+        d = 0.0 if first else math.hypot(p64[i, 0] - prev[i, 0], p64[i, 1] - prev[i, 1])
+        distance[i] += d
+        if alive[i]:
+            used = lam * d
+            if not first and per_radian > 0.0:
+                turn = (th[i] - prev_th[i] + math.pi) % (2 * math.pi) - math.pi
+                used += per_radian * abs(turn)
+            if sensing[i]:
+                used += sense_cost
+            battery[i] -= used * drain[i]
+            if battery[i] <= 0.0:
+                empty += 1
+        if battery[i] < min_battery[i]:
+            min_battery[i] = battery[i]
+    return empty
+
+
+@njit(cache=True)
+def tally(state_ticks, state, battery, buffer_n):
+    """The end of a tick's decisions: a tick in its state counted for every robot, and the
+    logged arrays (battery float32, buffer uint16, state uint8), in one pass."""
+    n = state.shape[0]
+    battery32 = np.empty(n, np.float32)
+    buffer16 = np.empty(n, np.uint16)
+    state8 = np.empty(n, np.uint8)
+    for i in range(n):
+        state_ticks[i, state[i]] += 1
+        battery32[i] = np.float32(battery[i])
+        buffer16[i] = np.uint16(buffer_n[i])
+        state8[i] = np.uint8(state[i])
+    return battery32, buffer16, state8
