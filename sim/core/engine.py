@@ -52,7 +52,6 @@ class Counters:
         return {"gatherer": int(g), "relayer": int(r)}
 
 
-
 class Simulation(Observing, Applying):
     """One run. `step()` advances one control tick and returns what happened in it. The
     controller is the one the config names (cfg.controller) unless another is given."""
