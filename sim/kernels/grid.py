@@ -60,3 +60,45 @@ def block(x, y, ncell, cells):
                     m += 1
     return m
 
+
+@njit(cache=True)
+def close_pairs(pos, side, cut):
+    """Every pair of robots i < j within `cut` of each other (squared distance of the
+    difference <= cut**2), as two arrays (first, second): by i ascending, then in the walk's
+    order over a fine cell list (cells no smaller than `cut`). The one neighbour search of
+    proximity, the field and the radio."""
+    ncell, cx, cy, counts, order = cell_list(pos, side, cut, FINE)
+    cap = 8 * pos.shape[0] + 16
+    while True:  # the buffers are never reassigned inside the walk: numba keeps it tight
+        first = np.empty(cap, np.int64)
+        second = np.empty(cap, np.int64)
+        m = _pairs_within(pos, cut * cut, ncell, cx, cy, counts, order, first, second)
+        if m >= 0:
+            return first[:m], second[:m]
+        cap *= 4
+
+
+@njit(cache=True)
+def _pairs_within(pos, r2, ncell, cx, cy, counts, order, first, second):
+    """close_pairs' walk into the buffers; returns how many pairs, or -1 when they do not fit
+    (an array reassigned inside this loop would make numba count references on every access)."""
+    cells = np.empty(9, np.int64)
+    cap = first.shape[0]
+    m = 0
+    for i in range(pos.shape[0]):
+        for q in range(block(cx[i], cy[i], ncell, cells)):
+            c = cells[q]
+            for k in range(counts[c], counts[c + 1]):
+                j = order[k]
+                if j <= i:
+                    continue
+                dx = pos[j, 0] - pos[i, 0]
+                dy = pos[j, 1] - pos[i, 1]
+                if dx * dx + dy * dy <= r2:
+                    if m == cap:
+                        return -1
+                    first[m] = i
+                    second[m] = j
+                    m += 1
+    return m
+

@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit
 
-from swarmlog.sim.kernels.grid import FINE, block, cell_list, grid_side
+from swarmlog.sim.kernels.grid import close_pairs, grid_side
 
 WALL_RADIUS = 0.01  # m: the walls' half thickness (physics' segments, the field's repulsion)
 FULL = 1e-9  # energy units: a battery this close to its capacity is full (never low)
@@ -39,30 +39,19 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
     """Sensor hits of every robot: (in_collision, front, angle_sum, away), thesis Alg. 2.
 
     A sensor reads > 0 when another robot's body or a wall is within `sensor_range` of the
-    body's edge in its sector. Robot pairs come from a fine uniform cell list (cells no
-    smaller than the reach; a hit is a hit in whatever order the pairs are seen).
+    body's edge in its sector. Robot pairs within reach come from grid.close_pairs (a hit is a
+    hit in whatever order the pairs are seen).
     """
     n = pos.shape[0]
     step = 2 * math.pi / n_sensors
     hit = np.zeros((n, n_sensors), dtype=np.bool_)
-    reach = 2 * radius + sensor_range
-    reach2 = reach * reach
     if n > 1:
-        ncell, cx, cy, counts, order = cell_list(pos, side, reach, FINE)
-        cells = np.empty(9, np.int64)
-        for i in range(n):
-            for q in range(block(cx[i], cy[i], ncell, cells)):
-                c = cells[q]
-                for k in range(counts[c], counts[c + 1]):
-                    j = order[k]
-                    if j <= i:
-                        continue
-                    dx = pos[j, 0] - pos[i, 0]
-                    dy = pos[j, 1] - pos[i, 1]
-                    if dx * dx + dy * dy <= reach2:
-                        bij = math.atan2(dy, dx)
-                        hit[i, _sensor_index(bij - theta[i], step, n_sensors)] = True
-                        hit[j, _sensor_index(bij + math.pi - theta[j], step, n_sensors)] = True
+        first, second = close_pairs(pos, side, 2 * radius + sensor_range)
+        for p in range(first.shape[0]):
+            i, j = first[p], second[p]
+            bij = math.atan2(pos[j, 1] - pos[i, 1], pos[j, 0] - pos[i, 0])
+            hit[i, _sensor_index(bij - theta[i], step, n_sensors)] = True
+            hit[j, _sensor_index(bij + math.pi - theta[j], step, n_sensors)] = True
     lim = radius + sensor_range
     for i in range(n):
         x = pos[i, 0]
@@ -151,56 +140,44 @@ def follow_targets(pos, follow, has_goal, mem_goal, mem_has_goal, mem_reach, goa
             has_goal[i] = False
 
 
+FIELD_CUT = 1.0 + 1e-9  # x field_range: the candidates' cut, a hair wide of the exact test
+# (hypot < field_range), so rounding in the squared distance leaves no pair out
+
+
 @njit(cache=True)
 def _field_pairs(pos, side, field_range):
     """The pairs the field sums over: for each robot i, the robots j > i within field_range
     (0 < d), as CSR (first, pairs), in the order of the block walk over a cell list of one
     cell per robot (by the neighbour's cell in the 3x3 block row by row, then by id). The
     field's sums are floating point, so this order is part of what a run computes; the pairs
-    themselves are found through a fine cell list (in a crowd a cell per robot holds many
-    robots far beyond the range) and then put in that order."""
+    themselves come from grid.close_pairs (its fine cells: in a crowd a cell per robot holds
+    many robots beyond the range) and are then put in that order."""
     n = pos.shape[0]
     coarse = grid_side(n, side, field_range, 1.0)
-    fine = cell_list(pos, side, field_range, FINE)
+    size = side / coarse
+    gx = np.empty(n, np.int64)
+    gy = np.empty(n, np.int64)
+    for i in range(n):  # each robot's cell in the one-cell-per-robot list
+        gx[i] = min(max(int(pos[i, 0] / size), 0), coarse - 1)
+        gy[i] = min(max(int(pos[i, 1] / size), 0), coarse - 1)
+    cand_i, cand_j = close_pairs(pos, side, field_range * FIELD_CUT)
     first = np.zeros(n + 1, np.int64)
-    cap = 4 * n + 16
-    while True:  # the buffers are never reassigned inside the walk: numba keeps it tight
-        pairs = np.empty(cap, np.int64)
-        keys = np.empty(cap, np.int64)
-        if _field_walk(pos, field_range, side / coarse, coarse, fine, first, pairs, keys):
-            return first, pairs[: first[n]]
-        cap *= 4
-
-
-@njit(cache=True)
-def _field_walk(pos, field_range, size, coarse, fine, first, pairs, keys):
-    """_field_pairs' walk into the buffers; False when they are too small."""
-    n = pos.shape[0]
-    ncell, cx, cy, counts, order = fine
-    cells = np.empty(9, np.int64)
-    cap = pairs.shape[0]
+    pairs = np.empty(cand_i.shape[0], np.int64)
+    keys = np.empty(cand_i.shape[0], np.int64)
     m = 0
+    p = 0
     for i in range(n):
-        gx = min(max(int(pos[i, 0] / size), 0), coarse - 1)
-        gy = min(max(int(pos[i, 1] / size), 0), coarse - 1)
         lo = m
-        for q in range(block(cx[i], cy[i], ncell, cells)):
-            c = cells[q]
-            for k in range(counts[c], counts[c + 1]):
-                j = order[k]
-                if j <= i:
-                    continue
-                d = math.hypot(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1])
-                if d >= field_range or d == 0.0:
-                    continue
-                if m == cap:
-                    return False
-                hx = min(max(int(pos[j, 0] / size), 0), coarse - 1)
-                hy = min(max(int(pos[j, 1] / size), 0), coarse - 1)
-                # the coarse walk's order: block row, block column, id
-                keys[m] = ((hy - gy + 1) * 3 + (hx - gx + 1)) * n + j
-                pairs[m] = j
-                m += 1
+        while p < cand_i.shape[0] and cand_i[p] == i:  # the candidates come by i ascending
+            j = cand_j[p]
+            p += 1
+            d = math.hypot(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1])
+            if d >= field_range or d == 0.0:
+                continue
+            # the coarse walk's order: block row, block column, id
+            keys[m] = ((gy[j] - gy[i] + 1) * 3 + (gx[j] - gx[i] + 1)) * n + j
+            pairs[m] = j
+            m += 1
         for a in range(lo + 1, m):  # a robot's few neighbours: insertion sort by key
             kv, pv = keys[a], pairs[a]
             b = a - 1
@@ -211,7 +188,7 @@ def _field_walk(pos, field_range, size, coarse, fine, first, pairs, keys):
             keys[b + 1] = kv
             pairs[b + 1] = pv
         first[i + 1] = m
-    return True
+    return first, pairs[:m]
 
 
 @njit(cache=True)

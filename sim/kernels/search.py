@@ -1,40 +1,30 @@
 """Compiled searches (numba): the radio's neighbourhoods and the spread of a persistent
 message through them, the nearest free cell through the cell table's blocks, and the stations
-nearest a point. Split from sim/kernels.py, whose cell list they walk."""
+nearest a point. The radio's pairs come from grid.close_pairs, as proximity's and the field's do."""
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 
-from swarmlog.sim.kernels.grid import FINE, block, cell_list
+from swarmlog.sim.kernels.grid import close_pairs
 
 
 @njit(cache=True)
 def radio_pairs(pos, comm_range, side):
-    """CSR adjacency (indptr, indices) of robots within radio range, neighbours sorted by id,
-    through a cell list of cells no smaller than the range: one walk finds the pairs (each
-    once), a pass over the pairs files both ends."""
+    """CSR adjacency (indptr, indices) of robots within radio range, neighbours sorted by id:
+    the pairs within range (grid.close_pairs), both ends of each filed."""
     n = pos.shape[0]
-    ncell, cx, cy, counts, order = cell_list(pos, side, comm_range, FINE)
-    cap = 8 * n + 16
-    while True:  # the buffers are never reassigned inside the walk: numba keeps it tight
-        first = np.empty(cap, np.int64)
-        second = np.empty(cap, np.int64)
-        m = _pairs_within(pos, comm_range * comm_range, ncell, cx, cy, counts, order, first,
-                          second)
-        if m >= 0:
-            break
-        cap *= 4
+    first, second = close_pairs(pos, side, comm_range)
     degree = np.zeros(n + 1, np.int64)
-    for p in range(m):
+    for p in range(first.shape[0]):
         degree[first[p] + 1] += 1
         degree[second[p] + 1] += 1
     for i in range(n):
         degree[i + 1] += degree[i]
     indices = np.empty(degree[n], np.int64)
     cursor = degree[:n].copy()
-    for p in range(m):
+    for p in range(first.shape[0]):
         i, j = first[p], second[p]
         indices[cursor[i]] = j
         cursor[i] += 1
@@ -43,31 +33,6 @@ def radio_pairs(pos, comm_range, side):
     for i in range(n):  # neighbours by id, as the radio's deterministic order wants
         _insertion_sort(indices, degree[i], degree[i + 1])
     return degree, indices
-
-
-@njit(cache=True)
-def _pairs_within(pos, r2, ncell, cx, cy, counts, order, first, second):
-    """The pairs i < j within squared distance r2 into (first, second), in walk order;
-    returns how many, or -1 when they do not fit."""
-    cells = np.empty(9, np.int64)
-    cap = first.shape[0]
-    m = 0
-    for i in range(pos.shape[0]):
-        for q in range(block(cx[i], cy[i], ncell, cells)):
-            c = cells[q]
-            for k in range(counts[c], counts[c + 1]):
-                j = order[k]
-                if j <= i:
-                    continue
-                dx = pos[j, 0] - pos[i, 0]
-                dy = pos[j, 1] - pos[i, 1]
-                if dx * dx + dy * dy <= r2:
-                    if m == cap:
-                        return -1
-                    first[m] = i
-                    second[m] = j
-                    m += 1
-    return m
 
 
 @njit(cache=True, inline="always")
