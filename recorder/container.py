@@ -38,17 +38,15 @@ from mcap.records import (
     Statistics,
     SummaryOffset,
 )
-from numba import njit
 
-from swarmlog.recorder.layout import (  # noqa: F401 - the layout, shared with the reader
-    CHUNK_HEAD,
+from swarmlog.numba_setup import njit
+from swarmlog.recorder.layout import (
     INDEX_ENTRY,
     MAGIC,
     MESSAGE_FIXED,
     MESSAGE_HEADER,
     OP_MESSAGE,
     OP_MESSAGE_INDEX,
-    RECORD_PREFIX,
     TICK_MESSAGES,
     crc32,
 )

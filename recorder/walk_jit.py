@@ -7,13 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarmlog.numba_setup import prepare
-
-prepare()  # before numba loads anything: the CLI's processes skip its BLAS probe
-
-from numba import njit  # noqa: E402
-
-from swarmlog.recorder.layout import (  # noqa: E402
+from swarmlog.numba_setup import njit
+from swarmlog.recorder.layout import (
     MESSAGE_FIXED,
     MESSAGE_HEADER,
     OP_MESSAGE,

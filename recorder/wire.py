@@ -12,7 +12,8 @@ library instead (`RobotRows.slow`). Nothing here knows about MCAP records (recor
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from swarmlog.numba_setup import njit
 
 # field numbers of swarmlog.RobotStates (recorder/schema.py; a test checks they agree). The
 # kernels index x..battery by number, so the four float fields are 2..5

@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from swarmlog.numba_setup import njit
 
 FINE = 2.0  # per_side of a fine cell list: up to 4 cells per robot
 

@@ -16,8 +16,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from swarmlog.numba_setup import njit
 from swarmlog.sim.kernels.grid import close_pairs, grid_side
 
 WALL_RADIUS = 0.01  # m: the walls' half thickness (physics' segments, the field's repulsion)

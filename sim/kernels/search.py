@@ -5,8 +5,8 @@ nearest a point. The radio's pairs come from grid.close_pairs, as proximity's an
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from swarmlog.numba_setup import njit
 from swarmlog.sim.kernels.grid import close_pairs
 
 
