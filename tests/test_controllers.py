@@ -132,3 +132,20 @@ def test_the_report_compares_the_controllers(tmp_path):
     assert "## Thesis allocation vs response threshold (thesis vs threshold)" in md
     assert (tmp_path / "rep/controllers_emin.svg").stat().st_size > 1000
     assert "| emin | 10 | completion time (s), per run |" in md
+
+
+def test_the_engines_observations_carry_every_field_as_the_dataclass_would():
+    # the engine builds observations with Obs.of (no __init__): each must be the Obs its fields
+    # make, with no field missing, or a controller reading a new field would fail mid-run
+    import dataclasses
+
+    from swarmlog.sim.core.controller import Obs
+    sim = Simulation(load_config(None, ["robots.count=20"], seed=0))
+    seen, decide = [], sim.controller.decide
+    sim.controller.decide = lambda m, o, p: (seen.append(o), decide(m, o, p))[1]
+    while sim.tick < 400:
+        sim.step()
+    names = {f.name for f in dataclasses.fields(Obs)}
+    assert len(seen) > 100 and any(o.inbox for o in seen) and any(o.arrived for o in seen)
+    for o in seen:
+        assert set(vars(o)) == names and o == Obs(**vars(o))

@@ -121,14 +121,17 @@ def test_scaled_preset_builds_its_world():
         sim.step()
 
 
-def test_nearest_cell_index_matches_brute_force():
+@pytest.mark.parametrize("scenario, count, keep", [(None, 20, 30), (None, 20, 200),
+                                                   ("scaled.toml", 1000, 30)])
+def test_nearest_cell_index_matches_brute_force(scenario, count, keep):
+    # every world searches through the blocks, the thesis's 15 x 15 cells too
     from swarmlog.sim.world.cells import CellTable
-    cfg = load_config(ROOT / "data/scenarios/scaled.toml", ["robots.count=1000"], seed=0)
+    path = ROOT / "data/scenarios" / scenario if scenario else None
+    cfg = load_config(path, [f"robots.count={count}"], seed=0)
     sim = Simulation(cfg)
     table = CellTable(sim.world)
-    assert table.n > 4096
-    rng = np.random.default_rng(0)
-    for cell in rng.choice(table.n, size=table.n - 30, replace=False):
+    rng = np.random.default_rng(keep)
+    for cell in rng.choice(table.n, size=table.n - keep, replace=False):
         table.visit(int(cell))
     for _ in range(50):
         x, y = rng.uniform(0, sim.world.side, 2)
@@ -157,6 +160,42 @@ def test_home_slots_fill_from_the_wall_out_and_never_behind_a_parked_robot():
     assert home.choose() == order[3]  # resort, with every other slot taken
     home.release(order[-1])  # a free slot in the outermost row goes first
     assert home.choose() == order[-1]
+
+
+def _home_choice(h, x, y):
+    """HomeSlots.choose's rule in numpy (the compiled search must give the same slot): the
+    nearest block with a free slot (ties: lowest block), its first free slot in start order
+    with no taken slot farther from the wall in its column, else its first free slot."""
+    free = np.flatnonzero(~h.taken)
+    if not len(free):
+        return -1
+    d = np.hypot(h.centres[:, 0] - x, h.centres[:, 1] - y)
+    for j in np.argsort(d, kind="stable").tolist():
+        mine = free[h.tile_of[free] == j]
+        if len(mine):
+            taken = h.xy[h.taken & (h.tile_of == j)]
+            for s in mine.tolist():
+                sx, sy = h.xy[s]
+                if not np.any((np.abs(taken[:, 0] - sx) < 0.75 * h.spacing) & (taken[:, 1] > sy)):
+                    return s
+            return int(mine[0])
+    raise AssertionError("a free slot outside every block")
+
+
+@pytest.mark.parametrize("scenario, count", [(None, 20), ("scaled.toml", 200), ("scaled.toml", 1000)])
+def test_home_slot_search_gives_the_rules_slot(scenario, count):
+    path = ROOT / "data/scenarios" / scenario if scenario else None
+    home = Simulation(load_config(path, [f"robots.count={count}"], seed=0)).home
+    rng = np.random.default_rng(count)
+    side = float(home.xy.max()) + 5
+    for share in (0.0, 0.3, 0.7, 0.95, 1.0):
+        home.taken[:] = rng.random(len(home.taken)) < share
+        for _ in range(40):
+            x, y = rng.uniform(0, side, 2)
+            if rng.random() < 0.3:  # halfway between two blocks' centres: a tie (when exact)
+                a, b = home.centres[rng.integers(len(home.centres), size=2)]
+                x, y = (a + b) / 2
+            assert home.choose(x, y) == _home_choice(home, x, y)
 
 
 MAX_STUCK_DETECTIONS = 24  # 24 x the 5 s window: nobody is without progress on a goal for 2 min

@@ -132,6 +132,15 @@ class Obs:
     free_section: int = -1  # a section no energy robot serves
     chargers_active: int = 0  # sections served
 
+    @classmethod
+    def of(cls, **fields) -> Obs:
+        """An observation with every field given, built without the frozen dataclass's
+        __init__ (which sets each field through object.__setattr__: 2.6 us against 0.7). The
+        engine builds one per decision; tests/test_controllers.py checks it gives them all."""
+        o = object.__new__(cls)
+        o.__dict__.update(fields)
+        return o
+
 
 @dataclass
 class Effects:

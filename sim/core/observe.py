@@ -78,7 +78,7 @@ class Observing:
                 self.notes.pop(i, None)
                 continue
             note = self.notes.pop(i, _NO_NOTES)
-            yield i, Obs(tick=t, x=float(pos[i, 0]), y=float(pos[i, 1]),
+            yield i, Obs.of(tick=t, x=float(pos[i, 0]), y=float(pos[i, 1]),
                          battery=float(self.battery[i]), cells=self.cells, home=self.home,
                          arrived=bool(arrived[i]) or note.arrived, battery_low=bool(low[i]),
                          inbox=tuple(inbox.get(i, ())), partner_dist=float(partner_d[i]),

@@ -49,16 +49,18 @@ def _insertion_sort(a, lo, hi):
 
 
 @njit(cache=True)
-def persist_spread(indptr, indices, offer, seen, hops, can_hear, hop_limit):
-    """One tick of a persistent message without loss: every robot in `offer` (ids of holders
-    that transmit this tick) below the hop limit offers it to its neighbours that can hear and
-    lack it. Marks them in `seen`, sets their hop (one more than the lowest-hop holder that
-    reached them); returns them by id."""
+def persist_spread(indptr, indices, frontier, full, seen, hops, can_hear, hop_limit):
+    """One tick of a persistent message without loss: the robots that transmit it this tick
+    (every holder when `full`, else the ids in `frontier`) below the hop limit offer it to their
+    neighbours that can hear and lack it. Marks them in `seen`, sets their hop (one more than the
+    lowest-hop holder that reached them: the order the holders offer in does not matter);
+    returns them by id."""
     n = seen.shape[0]
     best = np.full(n, -1, np.int64)
     count = 0
-    for i in offer:
-        if not can_hear[i] or hops[i] >= hop_limit:
+    for k in range(n if full else frontier.shape[0]):
+        i = k if full else frontier[k]
+        if (full and not seen[i]) or not can_hear[i] or hops[i] >= hop_limit:
             continue
         for k in range(indptr[i], indptr[i + 1]):
             j = indices[k]
@@ -143,3 +145,47 @@ def near_candidates(xy, x, y):
             out[m] = i
             m += 1
     return out[:m]
+
+
+@njit(cache=True)
+def home_slot(taken, tile_of, by_tile, tile_start, xy, centres, x, y, spacing):
+    """The home slot a robot at (x, y) takes (sim/cells.py HomeSlots.choose), or -1 if none is
+    free: in the home block (tile) nearest (x, y) that has a free slot (ties: lowest tile), the
+    first free slot in start order whose column has no taken slot farther from the wall (within
+    0.75 spacing across, beyond it in y), else that block's first free slot. by_tile lists the
+    slots tile by tile, ascending inside each (tile_start: where each tile's run begins)."""
+    ntile = centres.shape[0]
+    best = -1
+    bd = np.inf
+    for j in range(ntile):
+        free = False
+        for q in range(tile_start[j], tile_start[j + 1]):
+            if not taken[by_tile[q]]:
+                free = True
+                break
+        if free:
+            d = np.hypot(centres[j, 0] - x, centres[j, 1] - y)
+            if best < 0 or d < bd:
+                best = j
+                bd = d
+    if best < 0:
+        return -1
+    across = 0.75 * spacing
+    first = -1
+    for q in range(tile_start[best], tile_start[best + 1]):
+        s = by_tile[q]
+        if taken[s]:
+            continue
+        if first < 0:
+            first = s
+        sx = xy[s, 0]
+        sy = xy[s, 1]
+        clear = True
+        for r in range(tile_start[best], tile_start[best + 1]):
+            u = by_tile[r]
+            if taken[u] and abs(xy[u, 0] - sx) < across and xy[u, 1] > sy:
+                clear = False
+                break
+        if clear:
+            return s
+    return first

@@ -7,8 +7,6 @@ import numpy as np
 from swarmlog.sim.kernels import search
 from swarmlog.sim.world.arena import STATION_CLEARANCE, World
 
-BRUTE_FORCE_CELLS = 4096  # below this a scan of the free cells is cheaper than the block index
-
 
 class CellTable:
     """Global cell table, as the thesis's loop functions provide it.
@@ -71,15 +69,6 @@ class CellTable:
         """The free cell nearest (x, y) other than `exclude`, or -1. Read-only."""
         if self.nfree == 0 or (self.nfree == 1 and exclude >= 0 and self.free[exclude]):
             return -1
-        if self.n <= BRUTE_FORCE_CELLS:
-            ids = np.flatnonzero(self.free)
-            if exclude >= 0:
-                ids = ids[ids != exclude]
-            d2 = (self.cx[ids] - x) ** 2 + (self.cy[ids] - y) ** 2
-            return int(ids[np.argmin(d2)])
-        return self._nearest_blocks(x, y, exclude)
-
-    def _nearest_blocks(self, x: float, y: float, exclude: int) -> int:
         return search.nearest_free_block(float(x), float(y), int(exclude), self.free, self.cx,
                                           self.cy, self.by_block, self.block_start,
                                           self.block_free, self.bxmin, self.bxmax, self.bymin,
@@ -177,31 +166,18 @@ class HomeSlots:
         t = int(self.tile_of.max()) + 1 if len(slots) else 1
         self.centres = np.array([self.xy[self.tile_of == j].mean(axis=0) if np.any(self.tile_of == j)
                                  else (np.inf, np.inf) for j in range(t)]).reshape(-1, 2)
+        self.by_tile = np.argsort(self.tile_of, kind="stable")  # slots tile by tile, ascending
+        self.tile_start = np.concatenate([[0], np.cumsum(np.bincount(self.tile_of, minlength=t))])
+        self.xy64 = np.ascontiguousarray(self.xy, dtype=np.float64)
 
     def position(self, slot: int) -> tuple[float, float]:
         return (float(self.xy[slot, 0]), float(self.xy[slot, 1]))
 
     def choose(self, x: float = 0.0, y: float = 0.0) -> int:
         """The slot a robot at (x, y) that terminates now should take (-1: none left): in the
-        nearest home block that has one free."""
-        free = np.flatnonzero(~self.taken)
-        if not len(free):
-            return -1
-        d = np.hypot(self.centres[:, 0] - x, self.centres[:, 1] - y)
-        for j in np.argsort(d, kind="stable").tolist():
-            mine = free[self.tile_of[free] == j]
-            if len(mine):
-                return self._reachable(mine, j)
-        return int(free[0])
-
-    def _reachable(self, free: np.ndarray, tile: int) -> int:
-        same = self.taken & (self.tile_of == tile)
-        taken = self.xy[same]
-        for s in free.tolist():
-            x, y = self.xy[s]
-            if not np.any((np.abs(taken[:, 0] - x) < 0.75 * self.spacing) & (taken[:, 1] > y)):
-                return s
-        return int(free[0])
+        nearest home block that has one free (one compiled call: search.home_slot)."""
+        return search.home_slot(self.taken, self.tile_of, self.by_tile, self.tile_start,
+                                self.xy64, self.centres, float(x), float(y), float(self.spacing))
 
     def claim(self, slot: int) -> None:
         self.taken[slot] = True

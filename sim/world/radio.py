@@ -136,12 +136,12 @@ class Radio:
         neighbours that lack it, below the hop limit."""
         if not full and not len(f.frontier):
             return True  # nobody new to offer it this tick
-        offer = np.flatnonzero(f.seen) if full else f.frontier
-        if self.loss == 0:  # the common case, in one compiled pass
-            got = search.persist_spread(indptr, indices, offer, f.seen, f.hops, can_hear,
+        if self.loss == 0:  # the common case, in one compiled pass (every holder offers it when full)
+            got = search.persist_spread(indptr, indices, f.frontier, full, f.seen, f.hops, can_hear,
                                          self.hop_limit)
             missed = got[:0]
         else:
+            offer = np.flatnonzero(f.seen) if full else f.frontier
             holders = offer[can_hear[offer] & (f.hops[offer] < self.hop_limit)]
             src, dst = _gather(indptr, indices, holders)
             ok = can_hear[dst] & ~f.seen[dst]
@@ -158,7 +158,7 @@ class Radio:
                 deliveries.append((m.addressee, m))
                 records.append(MessageRecord(m, m.addressee, int(f.hops[m.addressee]), DELIVERED))
                 return False  # consumed
-            if m.addressee in missed:
+            if len(missed) and m.addressee in missed:
                 records.append(MessageRecord(m, m.addressee, 0, DROPPED))
             return True
         for r in got.tolist():

@@ -72,6 +72,12 @@ class FsmParams:
         return Points(self.sinks + self.docks)
 
     @functools.cached_property
+    def dock_tails(self) -> dict[Point, float]:
+        """The distance from each point asked about (a cell's centre, a sink, an exchange
+        point, a home slot: fixed points) to its nearest dock (moves.py dock_tail), once each."""
+        return {}
+
+    @functools.cached_property
     def trip_tails(self) -> dict[Point, float]:
         """The rest of a relay trip from each exchange point asked about (to its nearest sink,
         then that sink's nearest dock; relay.py): fixed points, so computed once each."""
@@ -137,6 +143,11 @@ def replace(obj, **changes):
     makes a few new memories per decision, and the generic replace was a fifth of a tick."""
     if not changes:
         return obj
+    return replaced(obj, changes)
+
+
+def replaced(obj, changes: dict):
+    """replace() with the changes as a dict (moves.py enter builds one)."""
     new = object.__new__(type(obj))
     d = new.__dict__
     d.update(obj.__dict__)

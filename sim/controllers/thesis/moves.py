@@ -21,6 +21,7 @@ from swarmlog.sim.controllers.thesis.memory import (
     nearest,
     needed_energy,
     replace,
+    replaced,
     request_id,
 )
 from swarmlog.sim.controllers.thesis.vocabulary import Msg, State
@@ -44,18 +45,25 @@ _KEEPS_HOME = frozenset({State.TERMINATE, State.AVAILABLE, State.DISPATCH, State
 
 
 def dock_tail(p: FsmParams, q: Point) -> float:
-    return nearest(p.docks, q)[1]
+    """The distance from q to its nearest dock, the battery check's second leg. Asked of
+    fixed points (cells, stations, slots; an energy robot's client is the exception), so each
+    answer is kept (p.dock_tails): the nearest-dock scan ran for every cell a robot chose."""
+    tail = p.dock_tails.get(q)
+    if tail is None:
+        tail = p.dock_tails[q] = nearest(p.docks, q)[1]
+    return tail
 
 
 def enter(m: Mem, fx: Effects, state: State, cause: str, **kw) -> Mem:
     """Move to `state` (logged with its cause); goal, follow, timer and phase reset unless given.
     A robot leaving its parking place gives its home slot back."""
     fx.transitions.append((m.state, state, cause))
-    defaults = dict(goal=None, follow=-1, wake=-1, phase="")
+    changes = {"state": state, "goal": None, "follow": -1, "wake": -1, "phase": ""}
     if m.home >= 0 and state not in _KEEPS_HOME:
-        fx.home_release, defaults["home"] = m.home, -1
-    defaults.update(kw)
-    return replace(m, state=state, **defaults)
+        fx.home_release, changes["home"] = m.home, -1
+    if kw:
+        changes.update(kw)
+    return replaced(m, changes)
 
 
 def energy_ok(m: Mem, o: Obs, p: FsmParams, fx: Effects, goal: Point, tail: float) -> bool:
