@@ -47,13 +47,16 @@ def test_proximity_matches_the_reference(n, side, seed):
     np.testing.assert_allclose(got[2], want[2], atol=1e-12)
 
 
-@pytest.mark.parametrize("n, side, r", [(1, 15.0, 3.0), (30, 15.0, 3.0), (500, 60.0, 3.0), (40, 10.0, 30.0)])
-def test_radio_pairs_match_brute_force(n, side, r):
-    pos = np.random.default_rng(n).uniform(0, side, (n, 2))
-    indptr, idx = search.radio_pairs(pos, r, side)
-    for i in range(n):
-        want = [j for j in range(n) if j != i and math.dist(pos[i], pos[j]) <= r]
-        assert idx[indptr[i]:indptr[i + 1]].tolist() == want
+@pytest.mark.parametrize("n, side, r", [(1, 15.0, 3.0), (30, 15.0, 3.0), (500, 60.0, 3.0), (40, 10.0, 30.0),
+                                        (300, 1.0, 3.0)])  # the last: more than the first buffer holds
+def test_radio_rows_match_brute_force(n, side, r):
+    rng = np.random.default_rng(n)
+    pos = rng.uniform(0, side, (n, 2))
+    for wanted in (np.ones(n, bool), rng.random(n) < 0.2):
+        indptr, idx = search.radio_rows(pos, r, side, wanted)
+        for i in range(n):
+            want = [j for j in range(n) if j != i and math.dist(pos[i], pos[j]) <= r] if wanted[i] else []
+            assert idx[indptr[i]:indptr[i + 1]].tolist() == want
 
 
 def _scan(points, p):

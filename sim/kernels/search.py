@@ -1,38 +1,60 @@
 """Compiled searches (numba): the radio's neighbourhoods and the spread of a persistent
 message through them, the nearest free cell through the cell table's blocks, and the stations
-nearest a point. The radio's pairs come from grid.close_pairs, as proximity's and the field's do."""
+nearest a point. The radio's neighbourhoods walk grid.py's fine cell list, as proximity's and the
+field's pairs do."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from swarmlog.numba_setup import njit
-from swarmlog.sim.kernels.grid import close_pairs
+from swarmlog.sim.kernels.grid import FINE, block, cell_list
 
 
 @njit(cache=True)
-def radio_pairs(pos, comm_range, side):
-    """CSR adjacency (indptr, indices) of robots within radio range, neighbours sorted by id:
-    the pairs within range (grid.close_pairs), both ends of each filed."""
+def radio_rows(pos, comm_range, side, wanted):
+    """CSR adjacency (indptr, indices) of robots within radio range, but only the rows of the
+    robots in `wanted` (those that transmit this tick; the others' rows are empty), each row's
+    neighbours sorted by id. A robot's neighbours are those whose squared distance of the
+    difference is <= range**2, through the fine cell list proximity's pairs use (grid.py)."""
     n = pos.shape[0]
-    first, second = close_pairs(pos, side, comm_range)
-    degree = np.zeros(n + 1, np.int64)
-    for p in range(first.shape[0]):
-        degree[first[p] + 1] += 1
-        degree[second[p] + 1] += 1
-    for i in range(n):
-        degree[i + 1] += degree[i]
-    indices = np.empty(degree[n], np.int64)
-    cursor = degree[:n].copy()
-    for p in range(first.shape[0]):
-        i, j = first[p], second[p]
-        indices[cursor[i]] = j
-        cursor[i] += 1
-        indices[cursor[j]] = i
-        cursor[j] += 1
-    for i in range(n):  # neighbours by id, as the radio's deterministic order wants
-        _insertion_sort(indices, degree[i], degree[i + 1])
-    return degree, indices
+    ncell, cx, cy, start, order = cell_list(pos, side, comm_range, FINE)
+    indptr = np.zeros(n + 1, np.int64)
+    cap = 16 * n + 16
+    while True:  # the buffer is never reassigned inside the walk: numba keeps it tight
+        indices = np.empty(cap, np.int64)
+        m = _rows_within(pos, comm_range * comm_range, ncell, cx, cy, start, order, wanted,
+                         indptr, indices)
+        if m >= 0:
+            return indptr, indices[:m]
+        cap *= 4
+
+
+@njit(cache=True)
+def _rows_within(pos, r2, ncell, cx, cy, start, order, wanted, indptr, indices):
+    """radio_rows' walk into the buffer; returns how many entries, or -1 when they do not fit."""
+    cells = np.empty(9, np.int64)
+    cap = indices.shape[0]
+    m = 0
+    for i in range(pos.shape[0]):
+        if wanted[i]:
+            lo = m
+            for q in range(block(cx[i], cy[i], ncell, cells)):
+                c = cells[q]
+                for k in range(start[c], start[c + 1]):
+                    j = order[k]
+                    if j == i:
+                        continue
+                    dx = pos[j, 0] - pos[i, 0]
+                    dy = pos[j, 1] - pos[i, 1]
+                    if dx * dx + dy * dy <= r2:
+                        if m == cap:
+                            return -1
+                        indices[m] = j
+                        m += 1
+            _insertion_sort(indices, lo, m)
+        indptr[i + 1] = m
+    return m
 
 
 @njit(cache=True, inline="always")

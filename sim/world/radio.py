@@ -57,6 +57,7 @@ class Radio:
         self.period = max(1, period)
         self.active: list[_InFlight] = []
         self.next_id = 0
+        self._wanted = np.zeros(n, dtype=bool)
 
     def send(self, type_: int, sender: int, addressee: int, tick: int, payload: tuple,
              transmit: bool = True, until: int = -1) -> MessageRecord:
@@ -94,7 +95,7 @@ class Radio:
         full = tick % self.period == 0  # every holder offers its persistent messages again
         if not any(f.until < 0 or full or len(f.frontier) for f in self.active):
             return deliveries, records  # nothing can move this tick: no neighbourhoods needed
-        indptr, indices = search.radio_pairs(pos, self.range, self.side)  # by id
+        indptr, indices = search.radio_rows(pos, self.range, self.side, self._senders(full))
         still: list[_InFlight] = []
         for f in self.active:
             if f.until >= 0:
@@ -105,6 +106,18 @@ class Radio:
                 still.append(f)
         self.active = still
         return deliveries, records
+
+    def _senders(self, full: bool) -> np.ndarray:
+        """Who transmits this tick (the only rows of the adjacency the hops read): each
+        message's frontier, and every holder of a persistent one when `full`."""
+        w = self._wanted
+        w[:] = False
+        for f in self.active:
+            if full and f.until >= 0:
+                np.logical_or(w, f.seen, out=w)
+            else:
+                w[f.frontier] = True
+        return w
 
     def _hop(self, f: _InFlight, indptr, indices, can_hear, deliveries, records) -> bool:
         src, dst = _gather(indptr, indices, f.frontier)
