@@ -43,14 +43,18 @@ IDLE_TOP_UP = 0.5  # a robot with nothing to do recharges first when below this 
 def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
     """Choose the next task, in the dispatcher's priority order (docs/decisions.md, "The
     relay protocol"): battery, full buffer, an open request, a free cell, terminate."""
-    if m.state != State.DISPATCH:
-        m = enter(m, fx, State.DISPATCH, cause)
     if m.section >= 0:  # an energy robot (Task C) does its own task
+        if m.state != State.DISPATCH:
+            m = enter(m, fx, State.DISPATCH, cause)
         return energy.start_patrol(m, o, p, fx, cause)
+    heard = relay.still_open(m, o.tick)  # the requests still open, the others forgotten
+    if m.state != State.DISPATCH:
+        m = enter(m, fx, State.DISPATCH, cause, heard=heard, answered=())
+    else:
+        m = replace(m, heard=heard, answered=())
     pos = (o.x, o.y)
     held = len(m.buffer)
     free = o.cells.free_count()
-    m = replace(m, heard=relay.still_open(m, o.tick), answered=())
     if held >= p.buffer_capacity or (held > 0 and free == 0):
         if not m.relayed:
             si, ds = nearest(p.sinks, pos)
@@ -189,13 +193,12 @@ def _sense(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
         return m
     colour = int(m.phase)
     cell = m.cell
-    m = replace(m, cell=-1)
     if colour >= 0:
         fx.take_blob = cell
-        m = replace(m, buffer=m.buffer + ((colour, cell),))
+        m = replace(m, cell=-1, buffer=m.buffer + ((colour, cell),))
         fx.events.append(Event("blob_sensed", m.id, (("cell", cell), ("colour", colour))))
         return dispatch(m, o, p, fx, "sensed")
-    return dispatch(m, o, p, fx, "no_blob")
+    return dispatch(replace(m, cell=-1), o, p, fx, "no_blob")
 
 
 def _at_sink(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
