@@ -190,23 +190,16 @@ class Points(tuple):
 
     def candidates(self, x: float, y: float) -> Sequence[int]:
         """Indices (ascending) of the points that can be nearest to a point of the BOX square
-        holding (x, y): those no farther from the square than the least farthest distance of
-        any point from it (with a relative hair for rounding). Every point the exact scan could
-        choose is among them."""
+        holding (x, y) (search.square_candidates): every point the exact scan could choose
+        is among them."""
         try:
             key = (int(x // BOX), int(y // BOX))
         except (ValueError, OverflowError):  # not a finite position: scan them all
             return range(len(self))
         found = self._squares.get(key)
         if found is None:
-            x0, y0 = key[0] * BOX, key[1] * BOX
-            px, py = self.xy[:, 0], self.xy[:, 1]
-            near2 = (np.maximum(np.maximum(x0 - px, 0.0), px - (x0 + BOX)) ** 2
-                     + np.maximum(np.maximum(y0 - py, 0.0), py - (y0 + BOX)) ** 2)
-            far2 = (np.maximum(np.abs(px - x0), np.abs(px - (x0 + BOX))) ** 2
-                    + np.maximum(np.abs(py - y0), np.abs(py - (y0 + BOX))) ** 2)
-            cut = float(far2.min()) * (1 + 1e-6) + 1e-9
-            found = self._squares[key] = tuple(np.flatnonzero(near2 <= cut).tolist())
+            found = self._squares[key] = tuple(search.square_candidates(
+                self.xy, key[0] * BOX, key[1] * BOX, BOX).tolist())
         return found
 
 
