@@ -2,14 +2,16 @@
 
 Usage: python bench/sweep_speed.py [-o runs/] [-j 2]
 
-Prints the wall time of the sweep and of the report (target: 540 runs + report <= 10 minutes on
-2 cores) and the report's invariants table over all runs. A second call resumes (skips done runs).
+Prints the wall time of the sweep and of the report (#23's target: 540 runs + report <= 60 s on
+2 cores; the first target was 10 minutes) and the report's invariants table over all runs. A
+second call resumes (skips done runs). A run counter shows on a terminal only.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -28,16 +30,17 @@ def main() -> None:
     out = Path(args.output)
     exp = load_experiment(DATA_DIR / "experiments" / "thesis.toml")
     t0 = time.perf_counter()
+    tty = sys.stdout.isatty()  # a counter in place on a terminal; nothing in a log
     res = sweep(exp, out, jobs=args.jobs,
-                progress=lambda k, n, row: print(f"\r{k}/{n} runs", end="", flush=True))
+                progress=lambda k, n, row: tty and print(f"\r{k}/{n} runs", end="", flush=True))
     t_sweep = time.perf_counter() - t0
-    print(f"\nsweep: {res.total} runs ({res.skipped} already done, {res.done} run, {res.failed} failed) "
+    print(f"{chr(10) if tty else ''}sweep: {res.total} runs ({res.skipped} already done, {res.done} run, {res.failed} failed) "
           f"in {t_sweep:.1f} s")
     t0 = time.perf_counter()
     path = report([out], out.parent / (out.name + "-report"), jobs=args.jobs)
     t_rep = time.perf_counter() - t0
     print(f"report: {t_rep:.1f} s -> {path}")
-    print(f"total: {t_sweep + t_rep:.1f} s (target <= 600 s)")
+    print(f"total: {t_sweep + t_rep:.1f} s (#23's target: <= 60 s)")
     print(invariants(measure([out], jobs=args.jobs)))
 
 

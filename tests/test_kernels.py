@@ -123,22 +123,6 @@ def test_a_cells_nearest_station_candidates_give_the_full_scans_answer(stations,
 
 
 
-@settings(max_examples=200, deadline=None)
-@given(st.lists(st.tuples(st.integers(0, 80), st.integers(0, 80)), min_size=17, max_size=60),
-       st.lists(st.tuples(st.floats(-9, 49), st.floats(-9, 49)), min_size=1, max_size=40),
-       st.lists(st.tuples(st.integers(-2, 12), st.integers(-2, 12)), max_size=10))
-def test_the_squares_candidates_give_the_full_scans_answer(stations, probes, corners):
-    # many stations (the squares' path), on a half-metre lattice (ties), probed anywhere, on
-    # the squares' edges and corners, and at the stations; asked twice (the kept candidates)
-    from swarmlog.sim.controllers.thesis.memory import BOX, Points, dist, nearest
-    pts = Points((x / 2, y / 2) for x, y in stations)
-    edges = [(a * BOX, b * BOX) for a, b in corners] + [(a * BOX, b + 0.5) for a, b in corners]
-    for p in probes + edges + [(x / 2, y / 2) for x, y in stations[:5]]:
-        want = min(range(len(pts)), key=lambda i: (dist(p, pts[i]), i))
-        assert nearest(pts, p) == nearest(pts, p) == (want, dist(p, pts[want]))
-    assert nearest(pts, (math.nan, 1.0))[0] == 0  # not finite: the plain scan's answer, no error
-
-
 @njit
 def ref_field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan):
     """The field as the recorded runs computed it: the pair sums in the order of a walk over

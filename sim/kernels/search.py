@@ -170,36 +170,6 @@ def near_candidates(xy, x, y):
 
 
 @njit(cache=True)
-def square_candidates(xy, x0, y0, box):
-    """Indices (ascending) of the points of xy (k, 2) that can be the nearest to some point of
-    the square [x0, x0 + box] x [y0, y0 + box]: no farther from the square (squared) than the
-    least farthest distance of any point from it, with a relative hair for rounding
-    (sim/controllers/thesis/memory.py Points.candidates)."""
-    k = xy.shape[0]
-    near2 = np.empty(k)
-    cut = np.inf
-    x1 = x0 + box
-    y1 = y0 + box
-    for i in range(k):
-        px = xy[i, 0]
-        py = xy[i, 1]
-        nx = max(max(x0 - px, 0.0), px - x1)
-        ny = max(max(y0 - py, 0.0), py - y1)
-        near2[i] = nx * nx + ny * ny
-        fx = max(abs(px - x0), abs(px - x1))
-        fy = max(abs(py - y0), abs(py - y1))
-        cut = min(cut, fx * fx + fy * fy)
-    cut = cut * (1 + 1e-6) + 1e-9
-    out = np.empty(k, np.int64)
-    m = 0
-    for i in range(k):
-        if near2[i] <= cut:
-            out[m] = i
-            m += 1
-    return out[:m]
-
-
-@njit(cache=True)
 def home_slot(taken, tile_of, by_tile, tile_start, xy, centres, x, y, spacing):
     """The home slot a robot at (x, y) takes (sim/cells.py HomeSlots.choose), or -1 if none is
     free: in the home block (tile) nearest (x, y) that has a free slot (ties: lowest tile), the

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 from dataclasses import replace as _dc_replace
 
@@ -171,50 +170,26 @@ def dist(a: Point, b: Point) -> float:
     return math.hypot(a[0] - b[0], a[1] - b[1])
 
 
-_MANY = 16  # stations: above this many, only the candidates of the point's square are scanned
-BOX = 4.0  # m: the side of those squares (a power of two: a point's square is found exactly)
+_MANY = 16  # stations: above this many, a compiled pass narrows the candidates first
 
 
 class Points(tuple):
     """A fixed set of points (a world's sinks, docks, exchange points), a tuple that keeps its
-    own (k, 2) array and, square by square of the plane, the points that can be the nearest to
-    somewhere in it (`candidates`, filled as robots ask)."""
+    own (k, 2) array for the compiled narrowing in `nearest`."""
 
     @functools.cached_property
     def xy(self) -> np.ndarray:
         return np.asarray(self, dtype=np.float64).reshape(-1, 2)
 
-    @functools.cached_property
-    def _squares(self) -> dict[tuple[int, int], tuple[int, ...]]:
-        return {}
-
-    def candidates(self, x: float, y: float) -> Sequence[int]:
-        """Indices (ascending) of the points that can be nearest to a point of the BOX square
-        holding (x, y) (search.square_candidates): every point the exact scan could choose
-        is among them."""
-        try:
-            key = (int(x // BOX), int(y // BOX))
-        except (ValueError, OverflowError):  # not a finite position: scan them all
-            return range(len(self))
-        found = self._squares.get(key)
-        if found is None:
-            found = self._squares[key] = tuple(search.square_candidates(
-                self.xy, key[0] * BOX, key[1] * BOX, BOX).tolist())
-        return found
-
 
 def nearest(points: tuple[Point, ...], p: Point) -> tuple[int, float]:
     """Index of the nearest point (ties: lowest index) and its distance. In a tiled world's
-    many stations the exact scan below runs over the candidates of the point's square alone
-    (Points.candidates; a plain tuple: those numpy keeps within a hair of the nearest): the
-    same answer, to the bit, as the scan over all."""
-    cand: Sequence[int] = range(len(points))
+    many stations numpy first keeps the points within a hair of the nearest, and the exact
+    scan below runs over those alone (same answer, to the bit, as the scan over all)."""
+    cand: range | np.ndarray = range(len(points))
     if len(points) > _MANY:
-        if isinstance(points, Points):
-            cand = points.candidates(p[0], p[1])
-        else:
-            xy = np.asarray(points, dtype=np.float64)
-            cand = search.near_candidates(xy, float(p[0]), float(p[1])).tolist()
+        xy = points.xy if isinstance(points, Points) else np.asarray(points, dtype=np.float64)
+        cand = search.near_candidates(xy, float(p[0]), float(p[1])).tolist()
     best, bd = 0, math.inf
     for i in cand:
         d = dist(p, points[i])
