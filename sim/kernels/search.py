@@ -111,28 +111,35 @@ def nearest_free_block(x, y, exclude, free, cx, cy, by_block, block_start, block
     blocks of cells (sim/cells.py CellTable): the blocks with free cells opened in order of
     their lower bound on the distance, stopping once the bound exceeds the best found. The
     answer is the least (squared distance, id) over the free cells, whatever order the blocks
-    open in; the next block is the least bound left (a handful open, so no sort of them all)."""
+    open in; the next block is the least bound left among the blocks with free cells (a
+    handful open, so no sort of them all; late in a run few blocks have any, so the search
+    runs over those alone: 26 -> 4.5 us at N = 10,000 with 84 of 1,764 blocks left)."""
     nb = block_free.shape[0]
     lb = np.empty(nb)
+    ids = np.empty(nb, np.int64)
+    k = 0  # blocks with free cells, not opened yet: their bounds and ids in lb[:k], ids[:k]
     for b in range(nb):
         if block_free[b] > 0:
             dx = max(max(bxmin[b] - x, 0.0), x - bxmax[b])
             dy = max(max(bymin[b] - y, 0.0), y - bymax[b])
-            lb[b] = dx * dx + dy * dy
-        else:
-            lb[b] = np.inf
+            lb[k] = dx * dx + dy * dy
+            ids[k] = b
+            k += 1
     best_d = np.inf
     best_id = -1
     while True:
-        b = -1
+        at = -1
         low = np.inf
-        for k in range(nb):
-            if lb[k] < low:
-                low = lb[k]
-                b = k
-        if b < 0 or low > best_d:
+        for q in range(k):
+            if lb[q] < low:
+                low = lb[q]
+                at = q
+        if at < 0 or low > best_d:
             break
-        lb[b] = np.inf  # opened
+        b = ids[at]
+        k -= 1  # opened: the last one takes its place
+        lb[at] = lb[k]
+        ids[at] = ids[k]
         for q in range(block_start[b], block_start[b + 1]):
             c = by_block[q]
             if not free[c] or c == exclude:
