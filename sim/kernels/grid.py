@@ -84,22 +84,34 @@ def _pairs_within(pos, r2, ncell, cx, cy, counts, order, first, second):
     """close_pairs' walk into the buffers; returns how many pairs, or -1 when they do not fit
     (an array reassigned inside this loop would make numba count references on every access)."""
     cells = np.empty(9, np.int64)
-    cap = first.shape[0]
     m = 0
     for i in range(pos.shape[0]):
-        for q in range(block(cx[i], cy[i], ncell, cells)):
-            c = cells[q]
-            for k in range(counts[c], counts[c + 1]):
-                j = order[k]
-                if j <= i:
-                    continue
-                dx = pos[j, 0] - pos[i, 0]
-                dy = pos[j, 1] - pos[i, 1]
-                if dx * dx + dy * dy <= r2:
-                    if m == cap:
-                        return -1
-                    first[m] = i
-                    second[m] = j
-                    m += 1
+        end = near_of(i, pos, r2, ncell, cx, cy, counts, order, cells, True, second, m)
+        if end < 0:
+            return -1
+        first[m:end] = i
+        m = end
     return m
 
+
+@njit(cache=True, inline="always")
+def near_of(i, pos, r2, ncell, cx, cy, start, order, cells, above, out, m):
+    """The robots within reach of robot i (squared distance of the difference <= r2), in the
+    walk's order over its 3x3 block of the cell list (cell by cell, by id inside each), into
+    out[m:]: only those with ids above i when `above` (each pair once), else every other one.
+    Returns the new count, or -1 when out is full. The one walk of close_pairs and the radio."""
+    cap = out.shape[0]
+    for q in range(block(cx[i], cy[i], ncell, cells)):
+        c = cells[q]
+        for k in range(start[c], start[c + 1]):
+            j = order[k]
+            if j == i or (above and j < i):
+                continue
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            if dx * dx + dy * dy <= r2:
+                if m == cap:
+                    return -1
+                out[m] = j
+                m += 1
+    return m

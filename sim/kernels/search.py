@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from swarmlog.numba_setup import njit
-from swarmlog.sim.kernels.grid import FINE, block, cell_list
+from swarmlog.sim.kernels.grid import FINE, cell_list, near_of
 
 
 @njit(cache=True)
@@ -34,25 +34,14 @@ def radio_rows(pos, comm_range, side, wanted):
 def _rows_within(pos, r2, ncell, cx, cy, start, order, wanted, indptr, indices):
     """radio_rows' walk into the buffer; returns how many entries, or -1 when they do not fit."""
     cells = np.empty(9, np.int64)
-    cap = indices.shape[0]
     m = 0
     for i in range(pos.shape[0]):
         if wanted[i]:
-            lo = m
-            for q in range(block(cx[i], cy[i], ncell, cells)):
-                c = cells[q]
-                for k in range(start[c], start[c + 1]):
-                    j = order[k]
-                    if j == i:
-                        continue
-                    dx = pos[j, 0] - pos[i, 0]
-                    dy = pos[j, 1] - pos[i, 1]
-                    if dx * dx + dy * dy <= r2:
-                        if m == cap:
-                            return -1
-                        indices[m] = j
-                        m += 1
-            _insertion_sort(indices, lo, m)
+            end = near_of(i, pos, r2, ncell, cx, cy, start, order, cells, False, indices, m)
+            if end < 0:
+                return -1
+            _insertion_sort(indices, m, end)
+            m = end
         indptr[i + 1] = m
     return m
 
