@@ -6,7 +6,8 @@ Usage: python bench/sim_speed.py [--sizes 20,200,1000,2000] [--ticks T]
 The windows of issue #23: the thesis world (N = 20) over a whole run; the scaled thesis world
 (data/scenarios/scaled.toml) over its first 100 s at N = 200, 30 s at N = 1,000, 20 s at
 N = 2,000, and a whole run at N = 10,000 (add it to --sizes: several minutes). Every run starts
-at tick 0, after a few ticks of a small world have loaded the compiled kernels. Printed: simulated
+at tick 0, after a thesis run and a tiled world's first ticks have loaded every compiled kernel
+the windows use (earlier, five were still loading inside the first two windows). Printed: simulated
 seconds per wall second (x real time), microseconds per robot-tick, the microseconds per
 robot-tick of a bare pymunk space with the same bodies stepped the same way (the baseline), and
 the ratio of the two, and how the run ended (a whole run's outcome; `(window)` for a window).
@@ -49,10 +50,16 @@ WINDOWS = {20: None, 200: 1000, 1000: 300, 2000: 200, 10000: None}  # ticks; Non
 
 
 def warm() -> None:
-    """Load the compiled kernels (numba's cache) before anything is timed."""
-    sim = Simulation(load_config(DATA_DIR / "scenarios" / "scaled.toml", ["robots.count=40"], seed=0))
-    for _ in range(20):
-        sim.step()
+    """Load every compiled kernel a window uses (numba's cache, some 6 ms each) before anything
+    is timed: the thesis run whole (messages, followers, home slots) and a tiled world's first
+    ticks (its many stations). Twenty ticks of a small world left five kernels to load inside
+    the first windows."""
+    for path, n, ticks in ((None, 20, 10**9), (DATA_DIR / "scenarios" / "scaled.toml", 200, 50)):
+        sim = Simulation(load_config(path, [f"robots.count={n}"], seed=0))
+        for _ in range(ticks):
+            if sim.done:
+                break
+            sim.step()
 
 
 def measure(n: int, ticks: int) -> dict:
