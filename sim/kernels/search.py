@@ -69,8 +69,8 @@ def persist_spread(indptr, indices, frontier, full, seen, hops, can_hear, hop_li
     n = seen.shape[0]
     best = np.full(n, -1, np.int64)
     count = 0
-    for k in range(n if full else frontier.shape[0]):
-        i = k if full else frontier[k]
+    for q in range(n if full else frontier.shape[0]):
+        i = q if full else frontier[q]
         if (full and not seen[i]) or not can_hear[i] or hops[i] >= hop_limit:
             continue
         for k in range(indptr[i], indptr[i + 1]):
