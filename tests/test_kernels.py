@@ -189,3 +189,25 @@ def test_field_sums_are_bit_identical_to_the_walk_over_one_cell_per_robot(n, sid
     shuffled = kernels.field_headings(pos[::-1].copy(), goal[::-1].copy(), has_goal[::-1].copy(),
                                       *args[3:])[1][::-1]
     assert not np.array_equal(shuffled, rep) or n < 40  # the order does change the bits
+
+
+@pytest.mark.parametrize("n, side, seed, field_range", [(40, 3.0, 1, 0.6), (300, 30.0, 2, 0.6),
+                                                        (250, 9.0, 3, 0.15)])
+def test_steering_shares_one_neighbour_search_to_the_bit(n, side, seed, field_range):
+    # steer finds the pairs once, at the wider of the field's and the sensors' cuts, and both
+    # read them: the same hits and the same field sums as each searching at its own cut (the
+    # last case: a field narrower than the sensors' reach)
+    from swarmlog.sim.kernels.grid import close_pairs
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(0, side, (n, 2))
+    pos[: n // 2] = rng.uniform(0, min(side, 2.0), (n // 2, 2))
+    theta = rng.uniform(-math.pi, math.pi, n)
+    goal, has_goal = rng.uniform(0, side, (n, 2)), rng.random(n) < 0.7
+    cut = max(field_range * kernels.FIELD_CUT, 2 * 0.085 + 0.10)
+    ci, cj = close_pairs(pos, side, cut)
+    shared = kernels.proximity_of(pos, theta, 0.085, 0.10, side, 24, math.pi / 3, ci, cj)
+    alone = kernels.proximity(pos, theta, 0.085, 0.10, side, 24, math.pi / 3)
+    assert all(np.array_equal(a, b) for a, b in zip(shared, alone)) and alone[0].any()
+    field = (pos, goal, has_goal, 0.085, field_range, side, 1.5, 0.5)
+    got, want = kernels.field_of(*field, ci, cj), kernels.field_headings(*field)
+    assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1]) and want[1].any()

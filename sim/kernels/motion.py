@@ -42,13 +42,29 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
     body's edge in its sector. Robot pairs within reach come from grid.close_pairs (a hit is a
     hit in whatever order the pairs are seen).
     """
+    reach = 2 * radius + sensor_range
+    first, second = close_pairs(pos, side, reach)
+    return proximity_of(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle,
+                        first, second)
+
+
+@njit(cache=True)
+def proximity_of(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle, first,
+                 second):
+    """`proximity` from candidate pairs i < j (grid.close_pairs at a cut no smaller than the
+    sensors' reach): those within reach (the same squared-distance test) are seen."""
     n = pos.shape[0]
     step = 2 * math.pi / n_sensors
     hit = np.zeros((n, n_sensors), dtype=np.bool_)
+    reach = 2 * radius + sensor_range
+    r2 = reach * reach
     if n > 1:
-        first, second = close_pairs(pos, side, 2 * radius + sensor_range)
         for p in range(first.shape[0]):
             i, j = first[p], second[p]
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            if dx * dx + dy * dy > r2:
+                continue
             bij = math.atan2(pos[j, 1] - pos[i, 1], pos[j, 0] - pos[i, 0])
             hit[i, _sensor_index(bij - theta[i], step, n_sensors)] = True
             hit[j, _sensor_index(bij + math.pi - theta[j], step, n_sensors)] = True
@@ -145,7 +161,7 @@ FIELD_CUT = 1.0 + 1e-9  # x field_range: the candidates' cut, a hair wide of the
 
 
 @njit(cache=True)
-def _field_pairs(pos, side, field_range):
+def _field_pairs(pos, side, field_range, cand_i, cand_j):
     """The pairs the field sums over: for each robot i, the robots j > i within field_range
     (0 < d), as CSR (first, pairs), in the order of the block walk over a cell list of one
     cell per robot (by the neighbour's cell in the 3x3 block row by row, then by id). The
@@ -160,7 +176,6 @@ def _field_pairs(pos, side, field_range):
     for i in range(n):  # each robot's cell in the one-cell-per-robot list
         gx[i] = min(max(int(pos[i, 0] / size), 0), coarse - 1)
         gy[i] = min(max(int(pos[i, 1] / size), 0), coarse - 1)
-    cand_i, cand_j = close_pairs(pos, side, field_range * FIELD_CUT)
     first = np.zeros(n + 1, np.int64)
     pairs = np.empty(cand_i.shape[0], np.int64)
     keys = np.empty(cand_i.shape[0], np.int64)
@@ -193,6 +208,13 @@ def _field_pairs(pos, side, field_range):
 
 @njit(cache=True)
 def field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan):
+    """`field_of` with its candidate pairs from grid.close_pairs at the field's cut."""
+    cand_i, cand_j = close_pairs(pos, side, field_range * FIELD_CUT)
+    return field_of(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan, cand_i, cand_j)
+
+
+@njit(cache=True)
+def field_of(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan, cand_i, cand_j):
     """Nav mode `field`: the heading of each robot's potential field. The goal attracts with
     unit strength; every robot within `field_range` (centre to centre) repels, from 0 at the
     edge of the range to `k_rep` at contact, with a tangential share `k_tan` that turns it to
@@ -205,7 +227,7 @@ def field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan)
     contact = 2 * radius
     span = max(field_range - contact, 1e-9)
     if n > 1:
-        first, pairs = _field_pairs(pos, side, field_range)
+        first, pairs = _field_pairs(pos, side, field_range, cand_i, cand_j)
         for i in range(n):
             for k in range(first[i], first[i + 1]):
                 j = pairs[k]
@@ -311,14 +333,20 @@ def steer(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle, f
     states (`senses[state]`). Writes proximity's four arrays and control's distance to goal
     into `out` (in_collision, front, angle_sum, away, dgoal: arrays the caller keeps, as a
     new array handed back to Python costs more than the pass that fills it at N = 20)."""
-    hits = proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle)
+    field = np.zeros(0)
+    if field_on:  # one neighbour search for both: the wider of the two cuts
+        cut = max(field_range * FIELD_CUT, 2 * radius + sensor_range)
+        cand_i, cand_j = close_pairs(pos, side, cut)
+        hits = proximity_of(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle,
+                            cand_i, cand_j)
+        field = field_of(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan, cand_i,
+                         cand_j)[0]
+    else:
+        hits = proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle)
     n = pos.shape[0]
     sensing = np.empty(n, np.bool_)
     for i in range(n):
         sensing[i] = senses[state[i]]
-    field = np.zeros(0)
-    if field_on:
-        field = field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan)[0]
     dgoal = control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sensing,
                     hits[1], hits[2], field, blocked_turn, t, dt, vmax, w_turn, wheel_base,
                     turn_threshold, k_heading, vel)
