@@ -207,7 +207,7 @@ def test_steering_shares_one_neighbour_search_to_the_bit(n, side, seed, field_ra
     ci, cj = close_pairs(pos, side, cut)
     shared = kernels.proximity_of(pos, theta, 0.085, 0.10, side, 24, math.pi / 3, ci, cj)
     alone = kernels.proximity(pos, theta, 0.085, 0.10, side, 24, math.pi / 3)
-    assert all(np.array_equal(a, b) for a, b in zip(shared, alone)) and alone[0].any()
+    assert all(np.array_equal(a, b) for a, b in zip(shared, alone, strict=True)) and alone[0].any()
     field = (pos, goal, has_goal, 0.085, field_range, side, 1.5, 0.5)
     got, want = kernels.field_of(*field, ci, cj), kernels.field_headings(*field)
     assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1]) and want[1].any()
