@@ -10,7 +10,7 @@ from numba import njit
 
 from swarmlog.sim.kernels import motion as kernels
 from swarmlog.sim.kernels import search
-from swarmlog.sim.kernels.grid import block, cell_list
+from swarmlog.sim.kernels.grid import block, cell_list, close_pairs
 
 
 def ref_proximity(pos, theta, r, rng, side, n_s, front_half):
@@ -41,7 +41,8 @@ def test_proximity_matches_the_reference(n, side, seed):
     rng = np.random.default_rng(seed)
     pos = rng.uniform(0, side, (n, 2))
     theta = rng.uniform(-math.pi, math.pi, n)
-    got = kernels.proximity(pos, theta, 0.085, 0.10, side, 24, math.pi / 3)
+    got = kernels.proximity(pos, theta, 0.085, 0.10, side, 24, math.pi / 3,
+                            *close_pairs(pos, side, 2 * 0.085 + 0.10))
     want = ref_proximity(pos.tolist(), theta.tolist(), 0.085, 0.10, side, 24, math.pi / 3)
     assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
     np.testing.assert_allclose(got[2], want[2], atol=1e-12)
@@ -172,6 +173,12 @@ def ref_field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_
     return heading, rep
 
 
+def _field(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan):
+    """The field with its pairs searched at its own cut (as steering does with the field alone)."""
+    return kernels.field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan,
+                                  *close_pairs(pos, side, field_range * kernels.FIELD_CUT))
+
+
 @pytest.mark.parametrize("n, side, seed", [(2, 1.0, 0), (40, 3.0, 1), (300, 30.0, 2), (250, 9.0, 3)])
 def test_field_sums_are_bit_identical_to_the_walk_over_one_cell_per_robot(n, side, seed):
     # the pairs come from a finer cell list, then are put back in the coarse walk's order:
@@ -183,10 +190,10 @@ def test_field_sums_are_bit_identical_to_the_walk_over_one_cell_per_robot(n, sid
     goal = rng.uniform(0, side, (n, 2))
     has_goal = rng.random(n) < 0.7
     args = (pos, goal, has_goal, 0.085, 0.6, side, 1.5, 0.5)
-    heading, rep = kernels.field_headings(*args)
+    heading, rep = _field(*args)
     want_heading, want_rep = ref_field_headings(*args)
     assert np.array_equal(rep, want_rep) and np.array_equal(heading, want_heading)
-    shuffled = kernels.field_headings(pos[::-1].copy(), goal[::-1].copy(), has_goal[::-1].copy(),
+    shuffled = _field(pos[::-1].copy(), goal[::-1].copy(), has_goal[::-1].copy(),
                                       *args[3:])[1][::-1]
     assert not np.array_equal(shuffled, rep) or n < 40  # the order does change the bits
 
@@ -197,7 +204,6 @@ def test_steering_shares_one_neighbour_search_to_the_bit(n, side, seed, field_ra
     # steer finds the pairs once, at the wider of the field's and the sensors' cuts, and both
     # read them: the same hits and the same field sums as each searching at its own cut (the
     # last case: a field narrower than the sensors' reach)
-    from swarmlog.sim.kernels.grid import close_pairs
     rng = np.random.default_rng(seed)
     pos = rng.uniform(0, side, (n, 2))
     pos[: n // 2] = rng.uniform(0, min(side, 2.0), (n // 2, 2))
@@ -205,9 +211,10 @@ def test_steering_shares_one_neighbour_search_to_the_bit(n, side, seed, field_ra
     goal, has_goal = rng.uniform(0, side, (n, 2)), rng.random(n) < 0.7
     cut = max(field_range * kernels.FIELD_CUT, 2 * 0.085 + 0.10)
     ci, cj = close_pairs(pos, side, cut)
-    shared = kernels.proximity_of(pos, theta, 0.085, 0.10, side, 24, math.pi / 3, ci, cj)
-    alone = kernels.proximity(pos, theta, 0.085, 0.10, side, 24, math.pi / 3)
+    shared = kernels.proximity(pos, theta, 0.085, 0.10, side, 24, math.pi / 3, ci, cj)
+    alone = kernels.proximity(pos, theta, 0.085, 0.10, side, 24, math.pi / 3,
+                              *close_pairs(pos, side, 2 * 0.085 + 0.10))
     assert all(np.array_equal(a, b) for a, b in zip(shared, alone, strict=True)) and alone[0].any()
     field = (pos, goal, has_goal, 0.085, field_range, side, 1.5, 0.5)
-    got, want = kernels.field_of(*field, ci, cj), kernels.field_headings(*field)
+    got, want = kernels.field_headings(*field, ci, cj), _field(*field)
     assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1]) and want[1].any()

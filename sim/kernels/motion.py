@@ -35,39 +35,29 @@ def _sensor_index(bearing: float, step: float, n_sensors: int) -> int:
 
 
 @njit(cache=True)
-def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle):
+def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle, first,
+              second):
     """Sensor hits of every robot: (in_collision, front, angle_sum, away), thesis Alg. 2.
 
     A sensor reads > 0 when another robot's body or a wall is within `sensor_range` of the
-    body's edge in its sector. Robot pairs within reach come from grid.close_pairs (a hit is a
-    hit in whatever order the pairs are seen).
+    body's edge in its sector. The robot pairs are candidates i < j (first, second) from
+    grid.close_pairs at a cut no smaller than the reach (2 radius + range); those within reach
+    (its own squared-distance test) are seen, and a hit is a hit in whatever order they come.
     """
-    reach = 2 * radius + sensor_range
-    first, second = close_pairs(pos, side, reach)
-    return proximity_of(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle,
-                        first, second)
-
-
-@njit(cache=True)
-def proximity_of(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle, first,
-                 second):
-    """`proximity` from candidate pairs i < j (grid.close_pairs at a cut no smaller than the
-    sensors' reach): those within reach (the same squared-distance test) are seen."""
     n = pos.shape[0]
     step = 2 * math.pi / n_sensors
     hit = np.zeros((n, n_sensors), dtype=np.bool_)
     reach = 2 * radius + sensor_range
     r2 = reach * reach
-    if n > 1:
-        for p in range(first.shape[0]):
-            i, j = first[p], second[p]
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
-            if dx * dx + dy * dy > r2:
-                continue
-            bij = math.atan2(pos[j, 1] - pos[i, 1], pos[j, 0] - pos[i, 0])
-            hit[i, _sensor_index(bij - theta[i], step, n_sensors)] = True
-            hit[j, _sensor_index(bij + math.pi - theta[j], step, n_sensors)] = True
+    for p in range(first.shape[0]):
+        i, j = first[p], second[p]
+        dx = pos[j, 0] - pos[i, 0]
+        dy = pos[j, 1] - pos[i, 1]
+        if dx * dx + dy * dy > r2:
+            continue
+        bij = math.atan2(dy, dx)
+        hit[i, _sensor_index(bij - theta[i], step, n_sensors)] = True
+        hit[j, _sensor_index(bij + math.pi - theta[j], step, n_sensors)] = True
     lim = radius + sensor_range
     for i in range(n):
         x = pos[i, 0]
@@ -207,19 +197,14 @@ def _field_pairs(pos, side, field_range, cand_i, cand_j):
 
 
 @njit(cache=True)
-def field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan):
-    """`field_of` with its candidate pairs from grid.close_pairs at the field's cut."""
-    cand_i, cand_j = close_pairs(pos, side, field_range * FIELD_CUT)
-    return field_of(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan, cand_i, cand_j)
-
-
-@njit(cache=True)
-def field_of(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan, cand_i, cand_j):
+def field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan, cand_i, cand_j):
     """Nav mode `field`: the heading of each robot's potential field. The goal attracts with
     unit strength; every robot within `field_range` (centre to centre) repels, from 0 at the
     edge of the range to `k_rep` at contact, with a tangential share `k_tan` that turns it to
     pass on the right (both robots of a head-on pair veer to their right); walls repel within
-    the same range. Returns (headings, strength of the repulsion), both (N,)."""
+    the same range. The robot pairs are candidates i < j (cand_i, cand_j) from grid.close_pairs
+    at a cut no smaller than field_range x FIELD_CUT (_field_pairs keeps those in range, in
+    the walk's order). Returns (headings, strength of the repulsion), both (N,)."""
     n = pos.shape[0]
     fx = np.zeros(n)
     fy = np.zeros(n)
@@ -333,16 +318,16 @@ def steer(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle, f
     states (`senses[state]`). Writes proximity's four arrays and control's distance to goal
     into `out` (in_collision, front, angle_sum, away, dgoal: arrays the caller keeps, as a
     new array handed back to Python costs more than the pass that fills it at N = 20)."""
-    field = np.zeros(0)
+    cut = 2 * radius + sensor_range
     if field_on:  # one neighbour search for both: the wider of the two cuts
-        cut = max(field_range * FIELD_CUT, 2 * radius + sensor_range)
-        cand_i, cand_j = close_pairs(pos, side, cut)
-        hits = proximity_of(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle,
-                            cand_i, cand_j)
-        field = field_of(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan, cand_i,
-                         cand_j)[0]
-    else:
-        hits = proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle)
+        cut = max(field_range * FIELD_CUT, cut)
+    cand_i, cand_j = close_pairs(pos, side, cut)
+    hits = proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle, cand_i,
+                     cand_j)
+    field = np.zeros(0)
+    if field_on:
+        field = field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan,
+                               cand_i, cand_j)[0]
     n = pos.shape[0]
     sensing = np.empty(n, np.bool_)
     for i in range(n):

@@ -168,7 +168,6 @@ class HomeSlots:
                                  else (np.inf, np.inf) for j in range(t)]).reshape(-1, 2)
         self.by_tile = np.argsort(self.tile_of, kind="stable")  # slots tile by tile, ascending
         self.tile_start = np.concatenate([[0], np.cumsum(np.bincount(self.tile_of, minlength=t))])
-        self.xy64 = np.ascontiguousarray(self.xy, dtype=np.float64)
 
     def position(self, slot: int) -> tuple[float, float]:
         return (float(self.xy[slot, 0]), float(self.xy[slot, 1]))
@@ -177,7 +176,7 @@ class HomeSlots:
         """The slot a robot at (x, y) that terminates now should take (-1: none left): in the
         nearest home block that has one free (one compiled call: search.home_slot)."""
         return search.home_slot(self.taken, self.tile_of, self.by_tile, self.tile_start,
-                                self.xy64, self.centres, float(x), float(y), float(self.spacing))
+                                self.xy, self.centres, float(x), float(y), float(self.spacing))
 
     def claim(self, slot: int) -> None:
         self.taken[slot] = True

@@ -93,9 +93,10 @@ class Radio:
         records: list[MessageRecord] = []
         self.active = [f for f in self.active if f.until < 0 or tick <= f.until]
         full = tick % self.period == 0  # every holder offers its persistent messages again
-        if not any(f.until < 0 or full or len(f.frontier) for f in self.active):
+        senders = self._senders(full)
+        if not senders.any():
             return deliveries, records  # nothing can move this tick: no neighbourhoods needed
-        indptr, indices = search.radio_rows(pos, self.range, self.side, self._senders(full))
+        indptr, indices = search.radio_rows(pos, self.range, self.side, senders)
         still: list[_InFlight] = []
         for f in self.active:
             if f.until >= 0:
@@ -109,7 +110,8 @@ class Radio:
 
     def _senders(self, full: bool) -> np.ndarray:
         """Who transmits this tick (the only rows of the adjacency the hops read): each
-        message's frontier, and every holder of a persistent one when `full`."""
+        message's frontier, and every holder of a persistent one when `full` (its sender is
+        always one; an ordinary message in flight always has a frontier)."""
         w = self._wanted
         w[:] = False
         for f in self.active:

@@ -43,15 +43,14 @@ IDLE_TOP_UP = 0.5  # a robot with nothing to do recharges first when below this 
 def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
     """Choose the next task, in the dispatcher's priority order (docs/decisions.md, "The
     relay protocol"): battery, full buffer, an open request, a free cell, terminate."""
-    if m.section >= 0:  # an energy robot (Task C) does its own task
-        if m.state != State.DISPATCH:
-            m = enter(m, fx, State.DISPATCH, cause)
-        return energy.start_patrol(m, o, p, fx, cause)
-    heard = relay.still_open(m, o.tick)  # the requests still open, the others forgotten
+    # the requests still open are kept, the others forgotten (an energy robot keeps its own)
+    forget = {} if m.section >= 0 else {"heard": relay.still_open(m, o.tick), "answered": ()}
     if m.state != State.DISPATCH:
-        m = enter(m, fx, State.DISPATCH, cause, heard=heard, answered=())
+        m = enter(m, fx, State.DISPATCH, cause, **forget)
     else:
-        m = replace(m, heard=heard, answered=())
+        m = replace(m, **forget)
+    if m.section >= 0:  # an energy robot (Task C) does its own task
+        return energy.start_patrol(m, o, p, fx, cause)
     pos = (o.x, o.y)
     held = len(m.buffer)
     free = o.cells.free_count()
