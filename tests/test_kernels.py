@@ -10,7 +10,7 @@ from numba import njit
 
 from swarmlog.sim.kernels import motion as kernels
 from swarmlog.sim.kernels import search
-from swarmlog.sim.kernels.grid import block, cell_list, close_pairs
+from swarmlog.sim.kernels.grid import cell_list, close_pairs
 
 
 def ref_proximity(pos, theta, r, rng, side, n_s, front_half):
@@ -134,25 +134,28 @@ def ref_field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_
     contact = 2 * radius
     span = max(field_range - contact, 1e-9)
     ncell, cx, cy, counts, order = cell_list(pos, side, field_range)
-    cells = np.empty(9, np.int64)
     for i in range(n):
-        for q in range(block(cx[i], cy[i], ncell, cells)):
-            for k in range(counts[cells[q]], counts[cells[q] + 1]):
-                j = order[k]
-                if j <= i:
+        for b in range(cy[i] - 1, cy[i] + 2):  # the 3x3 block, row by row
+            for a in range(cx[i] - 1, cx[i] + 2):
+                if not (0 <= a < ncell and 0 <= b < ncell):
                     continue
-                dx, dy = pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]
-                d = math.hypot(dx, dy)
-                if d >= field_range or d == 0.0:
-                    continue
-                s = k_rep * min(1.0, (field_range - d) / span)
-                ux, uy = dx / d, dy / d
-                fx[i] += s * (ux - k_tan * uy)
-                fy[i] += s * (uy + k_tan * ux)
-                fx[j] += s * (-ux + k_tan * uy)
-                fy[j] += s * (-uy - k_tan * ux)
-                rep[i] += s
-                rep[j] += s
+                c = b * ncell + a
+                for k in range(counts[c], counts[c + 1]):
+                    j = order[k]
+                    if j <= i:
+                        continue
+                    dx, dy = pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]
+                    d = math.hypot(dx, dy)
+                    if d >= field_range or d == 0.0:
+                        continue
+                    s = k_rep * min(1.0, (field_range - d) / span)
+                    ux, uy = dx / d, dy / d
+                    fx[i] += s * (ux - k_tan * uy)
+                    fy[i] += s * (uy + k_tan * ux)
+                    fx[j] += s * (-ux + k_tan * uy)
+                    fy[j] += s * (-uy - k_tan * ux)
+                    rep[i] += s
+                    rep[j] += s
     heading = np.zeros(n)
     wall = radius + kernels.WALL_RADIUS
     for i in range(n):

@@ -57,7 +57,7 @@ class RobotArrays:
         self.buffer_n[i] = len(m.units)
         self.wake_at[i] = m.wake
         self.partner[i] = m.partner
-        if (m.follow >= 0) != (self.follow[i] >= 0):
+        if (m.follow >= 0) != (int(self.follow[i]) >= 0):  # ints: numpy's bool compares slowly
             self.followers += 1 if m.follow >= 0 else -1
         self.follow[i] = m.follow
         self.want_partner[i] = m.want_partner

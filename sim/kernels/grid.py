@@ -48,20 +48,6 @@ def cell_list(pos, side, min_cell, per_side=1.0):
     return ncell, cx, cy, start, order
 
 
-@njit(cache=True, inline="always")
-def block(x, y, ncell, cells):
-    """The cells of the 3x3 block around cell (x, y) that lie in the grid, row by row, into
-    `cells`; returns how many. Every neighbour within the cell size is in one of them."""
-    m = 0
-    for b in range(y - 1, y + 2):
-        if 0 <= b < ncell:
-            for a in range(x - 1, x + 2):
-                if 0 <= a < ncell:
-                    cells[m] = b * ncell + a
-                    m += 1
-    return m
-
-
 @njit(cache=True)
 def close_pairs(pos, side, cut):
     """Every pair of robots i < j within `cut` of each other (squared distance of the
@@ -83,35 +69,40 @@ def close_pairs(pos, side, cut):
 def _pairs_within(pos, r2, ncell, cx, cy, counts, order, first, second):
     """close_pairs' walk into the buffers; returns how many pairs, or -1 when they do not fit
     (an array reassigned inside this loop would make numba count references on every access)."""
-    cells = np.empty(9, np.int64)
     m = 0
     for i in range(pos.shape[0]):
-        end = near_of(i, pos, r2, ncell, cx, cy, counts, order, cells, True, second, m)
+        end = near_of(i, pos, r2, ncell, cx, cy, counts, order, True, second, m)
         if end < 0:
             return -1
-        first[m:end] = i
+        for k in range(m, end):  # (a slice assignment per robot cost more than the walk)
+            first[k] = i
         m = end
     return m
 
 
 @njit(cache=True, inline="always")
-def near_of(i, pos, r2, ncell, cx, cy, start, order, cells, above, out, m):
+def near_of(i, pos, r2, ncell, cx, cy, start, order, above, out, m):
     """The robots within reach of robot i (squared distance of the difference <= r2), in the
-    walk's order over its 3x3 block of the cell list (cell by cell, by id inside each), into
-    out[m:]: only those with ids above i when `above` (each pair once), else every other one.
-    Returns the new count, or -1 when out is full. The one walk of close_pairs and the radio."""
+    walk's order over its 3x3 block of the cell list (the block's cells that lie in the grid,
+    row by row; by id inside each), into out[m:]: only those with ids above i when `above`
+    (each pair once), else every other one. Every neighbour within the cell size is in the
+    block. Returns the new count, or -1 when out is full. The one walk of close_pairs and the
+    radio."""
     cap = out.shape[0]
-    for q in range(block(cx[i], cy[i], ncell, cells)):
-        c = cells[q]
-        for k in range(start[c], start[c + 1]):
-            j = order[k]
-            if j == i or (above and j < i):
-                continue
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
-            if dx * dx + dy * dy <= r2:
-                if m == cap:
-                    return -1
-                out[m] = j
-                m += 1
+    x, y = pos[i, 0], pos[i, 1]
+    a0, b0 = cx[i], cy[i]
+    for b in range(max(b0 - 1, 0), min(b0 + 2, ncell)):
+        for a in range(max(a0 - 1, 0), min(a0 + 2, ncell)):
+            c = b * ncell + a
+            for k in range(start[c], start[c + 1]):
+                j = order[k]
+                if j == i or (above and j < i):
+                    continue
+                dx = pos[j, 0] - x
+                dy = pos[j, 1] - y
+                if dx * dx + dy * dy <= r2:
+                    if m == cap:
+                        return -1
+                    out[m] = j
+                    m += 1
     return m

@@ -47,6 +47,7 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
     n = pos.shape[0]
     step = 2 * math.pi / n_sensors
     hit = np.zeros((n, n_sensors), dtype=np.bool_)
+    seen = np.zeros(n, dtype=np.bool_)  # any sensor of the robot reads (most see nothing)
     reach = 2 * radius + sensor_range
     r2 = reach * reach
     for p in range(first.shape[0]):
@@ -58,6 +59,7 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
         bij = math.atan2(dy, dx)
         hit[i, _sensor_index(bij - theta[i], step, n_sensors)] = True
         hit[j, _sensor_index(bij + math.pi - theta[j], step, n_sensors)] = True
+        seen[i] = seen[j] = True
     lim = radius + sensor_range
     for i in range(n):
         x = pos[i, 0]
@@ -70,6 +72,8 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
             hit[i, _sensor_index(-math.pi / 2 - theta[i], step, n_sensors)] = True
         if y > side - lim:
             hit[i, _sensor_index(math.pi / 2 - theta[i], step, n_sensors)] = True
+        if x < lim or x > side - lim or y < lim or y > side - lim:
+            seen[i] = True
     in_collision = np.zeros(n, np.bool_)
     front = np.zeros(n, np.bool_)
     angle_sum = np.zeros(n)
@@ -77,7 +81,7 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
     for i in range(n):
         sx = 0.0
         sy = 0.0
-        for k in range(n_sensors):
+        for k in range(n_sensors if seen[i] else 0):
             if hit[i, k]:
                 ang = -math.pi + (k + 0.5) * step
                 in_collision[i] = True

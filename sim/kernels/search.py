@@ -33,11 +33,10 @@ def radio_rows(pos, comm_range, side, wanted):
 @njit(cache=True)
 def _rows_within(pos, r2, ncell, cx, cy, start, order, wanted, indptr, indices):
     """radio_rows' walk into the buffer; returns how many entries, or -1 when they do not fit."""
-    cells = np.empty(9, np.int64)
     m = 0
     for i in range(pos.shape[0]):
         if wanted[i]:
-            end = near_of(i, pos, r2, ncell, cx, cy, start, order, cells, False, indices, m)
+            end = near_of(i, pos, r2, ncell, cx, cy, start, order, False, indices, m)
             if end < 0:
                 return -1
             _insertion_sort(indices, m, end)

@@ -76,7 +76,7 @@ class CellTable:
 
     # -- updates (applied by the engine in robot-id order) --
     def _set_free(self, cell: int, value: bool) -> None:
-        if self.free[cell] != value:
+        if bool(self.free[cell]) is not value:  # (a numpy bool against a bool: 0.6 us)
             self.free[cell] = value
             delta = 1 if value else -1
             self.nfree += delta

@@ -20,6 +20,9 @@ _PERSIST_ADDRESSED = frozenset({Msg.AVAILABLE_RESPONSE, Msg.RELAY_ACCEPT, Msg.RE
                                 Msg.ENERGY_OFFER, Msg.ENERGY_ACCEPT, Msg.ENERGY_RELEASE})
 
 
+_tuple_new = tuple.__new__
+
+
 class ThesisController:
     """The thesis's controller: its FSM (dispatch.decide) behind the engine's seam."""
 
@@ -53,13 +56,14 @@ class ThesisController:
         return taker.state == State.TO_EXCHANGE and taker.partner == giver
 
     def view(self, m: Mem) -> View:
-        return View(state=int(m.state), goal=m.goal, reach=m.reach, tail=m.tail, wake=m.wake,
-                    partner=m.partner, follow=m.follow,
-                    want_partner=m.state == State.EXCHANGE and m.phase == "" and m.partner >= 0,
-                    parked=m.state == State.TERMINATE and m.phase == "parked",
-                    waiting=(m.state == State.TERMINATE and m.phase == "parked")
-                    or (m.state == State.AVAILABLE and m.goal is None),
-                    units=m.buffer, section=m.section)
+        """What the engine's arrays hold of m (once per decision: built as a plain tuple, the
+        NamedTuple's keyword __new__ cost twice as much)."""
+        state, phase = m.state, m.phase
+        parked = state == State.TERMINATE and phase == "parked"
+        return _tuple_new(View, (int(state), m.goal, m.reach, m.tail, m.wake, m.partner, m.follow,
+                                 state == State.EXCHANGE and phase == "" and m.partner >= 0,
+                                 parked, parked or (state == State.AVAILABLE and m.goal is None),
+                                 m.buffer, m.section))
 
     def persist_until(self, type_: int, payload: tuple, tick: int, p: FsmParams) -> int:
         """With comm.persist, relay-protocol messages stay in the swarm (virtual stigmergy): an

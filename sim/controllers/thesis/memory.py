@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from dataclasses import replace as _dc_replace
 
 import numpy as np
@@ -148,14 +148,19 @@ def replace(obj, **changes):
 
 def replaced(obj, changes: dict):
     """replace() with the changes as a dict (moves.py enter builds one)."""
-    new = object.__new__(type(obj))
+    cls = type(obj)
+    if not changes.keys() <= _field_names(cls):
+        return _dc_replace(obj, **changes)  # let dataclasses raise its usual error
+    new = object.__new__(cls)
     d = new.__dict__
     d.update(obj.__dict__)
-    for k in changes:
-        if k not in d:
-            return _dc_replace(obj, **changes)  # let dataclasses raise its usual error
     d.update(changes)
     return new
+
+
+@functools.cache
+def _field_names(cls) -> frozenset[str]:
+    return frozenset(f.name for f in fields(cls))
 
 
 def request_id(m: Mem) -> int:
