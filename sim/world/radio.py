@@ -100,7 +100,8 @@ class Radio:
         still: list[_InFlight] = []
         for f in self.active:
             if f.until >= 0:
-                keep = self._persist(f, indptr, indices, can_hear, deliveries, records, full)
+                keep = (not full and not len(f.frontier)  # nobody new to offer it this tick
+                        or self._persist(f, indptr, indices, can_hear, deliveries, records, full))
             else:
                 keep = self._hop(f, indptr, indices, can_hear, deliveries, records)
             if keep:
@@ -117,7 +118,7 @@ class Radio:
         for f in self.active:
             if full and f.until >= 0:
                 np.logical_or(w, f.seen, out=w)
-            else:
+            elif len(f.frontier):  # (a persistent message often has nobody new to offer it)
                 w[f.frontier] = True
         return w
 
@@ -148,9 +149,8 @@ class Radio:
     def _persist(self, f: _InFlight, indptr, indices, can_hear, deliveries, records,
                  full: bool) -> bool:
         """The robots that got it last tick (every holder, when `full`) offer it to the
-        neighbours that lack it, below the hop limit."""
-        if not full and not len(f.frontier):
-            return True  # nobody new to offer it this tick
+        neighbours that lack it, below the hop limit (step() calls it only when someone
+        does: every holder when `full`, else a frontier)."""
         if self.loss == 0:  # the common case, in one compiled pass (every holder offers it when full)
             got = search.persist_spread(indptr, indices, f.frontier, full, f.seen, f.hops, can_hear,
                                          self.hop_limit)

@@ -21,6 +21,8 @@ _PERSIST_ADDRESSED = frozenset({Msg.AVAILABLE_RESPONSE, Msg.RELAY_ACCEPT, Msg.RE
 
 
 _tuple_new = tuple.__new__
+# (an enum member read off its class costs 70 ns, a module global 15: view runs every decision)
+_TERMINATE, _EXCHANGE, _AVAILABLE = State.TERMINATE, State.EXCHANGE, State.AVAILABLE
 
 
 class ThesisController:
@@ -59,10 +61,10 @@ class ThesisController:
         """What the engine's arrays hold of m (once per decision: built as a plain tuple, the
         NamedTuple's keyword __new__ cost twice as much)."""
         state, phase = m.state, m.phase
-        parked = state == State.TERMINATE and phase == "parked"
+        parked = state == _TERMINATE and phase == "parked"
         return _tuple_new(View, (int(state), m.goal, m.reach, m.tail, m.wake, m.partner, m.follow,
-                                 state == State.EXCHANGE and phase == "" and m.partner >= 0,
-                                 parked, parked or (state == State.AVAILABLE and m.goal is None),
+                                 state == _EXCHANGE and phase == "" and m.partner >= 0,
+                                 parked, parked or (state == _AVAILABLE and m.goal is None),
                                  m.buffer, m.section))
 
     def persist_until(self, type_: int, payload: tuple, tick: int, p: FsmParams) -> int:

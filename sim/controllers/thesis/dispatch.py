@@ -40,15 +40,19 @@ from swarmlog.sim.controllers.thesis.vocabulary import MOVING_CHECKED, Msg, Stat
 from swarmlog.sim.core.types import Event
 
 IDLE_TOP_UP = 0.5  # a robot with nothing to do recharges first when below this share of E
-def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
+
+
+def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str, **changes) -> Mem:
     """Choose the next task, in the dispatcher's priority order (docs/decisions.md, "The
-    relay protocol"): battery, full buffer, an open request, a free cell, terminate."""
+    relay protocol"): battery, full buffer, an open request, a free cell, terminate. `changes`:
+    what the handler that asks for it changes in the memory first (made in the same copy)."""
     # the requests still open are kept, the others forgotten (an energy robot keeps its own)
-    forget = {} if m.section >= 0 else {"heard": relay.still_open(m, o.tick), "answered": ()}
+    if m.section < 0:
+        changes["heard"], changes["answered"] = relay.still_open(m, o.tick), ()
     if m.state != State.DISPATCH:
-        m = enter(m, fx, State.DISPATCH, cause, **forget)
+        m = enter(m, fx, State.DISPATCH, cause, **changes)
     else:
-        m = replace(m, **forget)
+        m = replace(m, **changes)
     if m.section >= 0:  # an energy robot (Task C) does its own task
         return energy.start_patrol(m, o, p, fx, cause)
     pos = (o.x, o.y)
@@ -72,7 +76,8 @@ def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
     if held == 0 and relay.volunteers(m, o, p):
         return relay.start_available(m, o, p, fx, "relay_request_heard")
     cell = o.cells.nearest(o.x, o.y, m.avoid_cell)
-    m = replace(m, avoid_cell=-1)
+    if m.avoid_cell != -1:
+        m = replace(m, avoid_cell=-1)
     if cell >= 0:
         c = o.cells.centre(cell)
         tail = dock_tail(p, c)
@@ -128,11 +133,14 @@ def _resolve(m: Mem | Redispatch, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     return m
 
 
+_DEAD, _DISPATCH = State.DEAD, State.DISPATCH  # (module globals: an enum member costs 70 ns)
+
+
 def decide(m: Mem, o: Obs, p: FsmParams) -> tuple[Mem, Effects]:
     fx = Effects()
-    if m.state == State.DEAD:
+    if m.state == _DEAD:
         return m, fx
-    if m.state == State.DISPATCH:
+    if m.state == _DISPATCH:
         return dispatch(m, o, p, fx, "start"), fx
     for msg in o.inbox:
         m = _resolve(_on_message(m, o, p, fx, msg), o, p, fx)
@@ -175,7 +183,7 @@ def _on_battery_low(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
 def _explore(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     if o.stuck_giveup:
         fx.release = m.cell
-        return dispatch(replace(m, avoid_cell=m.cell, cell=-1), o, p, fx, "stuck")
+        return dispatch(m, o, p, fx, "stuck", avoid_cell=m.cell, cell=-1)
     if not o.arrived:
         return m
     fx.visit = m.cell
@@ -194,10 +202,9 @@ def _sense(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     cell = m.cell
     if colour >= 0:
         fx.take_blob = cell
-        m = replace(m, cell=-1, buffer=m.buffer + ((colour, cell),))
         fx.events.append(Event("blob_sensed", m.id, (("cell", cell), ("colour", colour))))
-        return dispatch(m, o, p, fx, "sensed")
-    return dispatch(replace(m, cell=-1), o, p, fx, "no_blob")
+        return dispatch(m, o, p, fx, "sensed", cell=-1, buffer=m.buffer + ((colour, cell),))
+    return dispatch(m, o, p, fx, "no_blob", cell=-1)
 
 
 def _at_sink(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
@@ -205,7 +212,7 @@ def _at_sink(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
         return m
     fx.deposit = m.buffer
     fx.deposit_role = "relayer" if m.relayed else "gatherer"
-    return dispatch(replace(m, buffer=(), relayed=False), o, p, fx, "deposited")
+    return dispatch(m, o, p, fx, "deposited", buffer=(), relayed=False)
 
 
 def _recharge(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:

@@ -123,6 +123,7 @@ def _answer(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     or (one, the thesis's idle state) to the oldest, and to the next only once that gatherer
     has released it or its standby has ended."""
     answered = set(m.answered)
+    before = len(answered)
     servable = _servable(m, o, p)
     stimulus = len(servable)  # the response-threshold model's s: every request it could serve
     if p.answer_one:
@@ -141,13 +142,15 @@ def _answer(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
             answered.add(r.id)
             if p.answer_one:
                 break
+    if len(answered) == before:  # applied to nothing new: the same memory
+        return m
     return replace(m, answered=tuple(sorted(answered)))
 
 
 def _wait(m: Mem, o: Obs, p: FsmParams) -> Mem:
     """Stay available: wake when the first standby ends, and at least every idle period."""
-    ends = [r.expires for r in _standby(m, o.tick)]
-    return replace(m, wake=min([o.tick + p.idle_ticks, *ends]))
+    wake = min([o.tick + p.idle_ticks, *(r.expires for r in _standby(m, o.tick))])
+    return m if wake == m.wake else replace(m, wake=wake)
 
 
 def start_available(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Mem:
@@ -170,7 +173,10 @@ def start_available(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str) -> Me
 def available(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     """Stay while a gatherer may still choose us or a request can be served; else back to
     work (a free cell), or on to terminate (every cell visited), or go on waiting."""
-    m = _answer(replace(m, heard=still_open(m, o.tick)), o, p, fx)
+    heard = still_open(m, o.tick)
+    if len(heard) != len(m.heard):  # (a filter of m.heard: the same length, the same requests)
+        m = replace(m, heard=heard)
+    m = _answer(m, o, p, fx)
     if o.make_way is not None and m.goal is None:  # out of a stuck robot's way
         m = step_aside(m, o, p)
     elif o.arrived and m.phase == "aside" and m.home >= 0:  # back to the home slot it waits at
@@ -337,11 +343,12 @@ def _on_request(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
     rid = int(msg.get("request"))
     if msg.sender == m.id or any(r.id == rid for r in m.heard):
         return m
+    f = dict(msg.payload)  # (one pass over the payload, not one per field)
     at = None
-    if msg.get("xp_x", None) is not None:
-        at = (float(msg.get("xp_x")), float(msg.get("xp_y")))
-    req = Request(rid, msg.sender, int(msg.get("xp")), int(msg.get("closes")),
-                  int(msg.get("expires")), int(msg.get("units", 0)), at)
+    if f.get("xp_x") is not None:
+        at = (float(f["xp_x"]), float(f["xp_y"]))
+    req = Request(rid, msg.sender, int(f.get("xp", -1)), int(f.get("closes", -1)),
+                  int(f.get("expires", -1)), int(f.get("units", 0)), at)
     m = replace(m, heard=tuple(sorted(m.heard + (req,), key=lambda r: r.id)))
     if m.state == State.AVAILABLE:
         return _wait(_answer(m, o, p, fx), o, p)
