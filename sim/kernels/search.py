@@ -59,14 +59,15 @@ def _insertion_sort(a, lo, hi):
 
 
 @njit(cache=True)
-def persist_spread(indptr, indices, frontier, full, seen, hops, can_hear, hop_limit):
+def persist_spread(indptr, indices, frontier, full, seen, hops, can_hear, hop_limit, best,
+                   reached):
     """One tick of a persistent message without loss: the robots that transmit it this tick
     (every holder when `full`, else the ids in `frontier`) below the hop limit offer it to their
     neighbours that can hear and lack it. Marks them in `seen`, sets their hop (one more than the
     lowest-hop holder that reached them: the order the holders offer in does not matter);
-    returns them by id."""
+    returns them by id. `best` and `reached` (N,): the caller's scratch, `best` all -1 and left
+    so (a new one per call, and a pass over it for the answer, cost O(N) a message)."""
     n = seen.shape[0]
-    best = np.full(n, -1, np.int64)
     count = 0
     for q in range(n if full else frontier.shape[0]):
         i = q if full else frontier[q]
@@ -77,18 +78,16 @@ def persist_spread(indptr, indices, frontier, full, seen, hops, can_hear, hop_li
             if seen[j] or not can_hear[j]:
                 continue
             if best[j] < 0:
+                reached[count] = j
                 count += 1
                 best[j] = hops[i] + 1
             elif hops[i] + 1 < best[j]:
                 best[j] = hops[i] + 1
-    got = np.empty(count, np.int64)
-    m = 0
-    for j in range(n):
-        if best[j] >= 0:
-            got[m] = j
-            m += 1
-            seen[j] = True
-            hops[j] = best[j]
+    got = np.sort(reached[:count])
+    for j in got:
+        seen[j] = True
+        hops[j] = best[j]
+        best[j] = -1
     return got
 
 

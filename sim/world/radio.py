@@ -58,6 +58,8 @@ class Radio:
         self.active: list[_InFlight] = []
         self.next_id = 0
         self._wanted = np.zeros(n, dtype=bool)
+        self._best = np.full(n, -1, np.int64)  # persist_spread's scratch
+        self._reached = np.empty(n, np.int64)
 
     def send(self, type_: int, sender: int, addressee: int, tick: int, payload: tuple,
              transmit: bool = True, until: int = -1) -> MessageRecord:
@@ -93,8 +95,8 @@ class Radio:
         records: list[MessageRecord] = []
         self.active = [f for f in self.active if f.until < 0 or tick <= f.until]
         full = tick % self.period == 0  # every holder offers its persistent messages again
-        senders = self._senders(full)
-        if not senders.any():
+        senders, anyone = self._senders(full)
+        if not anyone:
             return deliveries, records  # nothing can move this tick: no neighbourhoods needed
         indptr, indices = search.radio_rows(pos, self.range, self.side, senders)
         still: list[_InFlight] = []
@@ -109,18 +111,22 @@ class Radio:
         self.active = still
         return deliveries, records
 
-    def _senders(self, full: bool) -> np.ndarray:
+    def _senders(self, full: bool) -> tuple[np.ndarray, bool]:
         """Who transmits this tick (the only rows of the adjacency the hops read): each
         message's frontier, and every holder of a persistent one when `full` (its sender is
-        always one; an ordinary message in flight always has a frontier)."""
+        always one; an ordinary message in flight always has a frontier); and whether anyone
+        does."""
         w = self._wanted
         w[:] = False
+        anyone = False
         for f in self.active:
             if full and f.until >= 0:
                 np.logical_or(w, f.seen, out=w)
+                anyone = True
             elif len(f.frontier):  # (a persistent message often has nobody new to offer it)
                 w[f.frontier] = True
-        return w
+                anyone = True
+        return w, anyone
 
     def _hop(self, f: _InFlight, indptr, indices, can_hear, deliveries, records) -> bool:
         src, dst = _gather(indptr, indices, f.frontier)
@@ -153,7 +159,7 @@ class Radio:
         does: every holder when `full`, else a frontier)."""
         if self.loss == 0:  # the common case, in one compiled pass (every holder offers it when full)
             got = search.persist_spread(indptr, indices, f.frontier, full, f.seen, f.hops, can_hear,
-                                         self.hop_limit)
+                                         self.hop_limit, self._best, self._reached)
             missed = got[:0]
         else:
             offer = np.flatnonzero(f.seen) if full else f.frontier
