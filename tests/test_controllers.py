@@ -149,3 +149,23 @@ def test_the_engines_observations_carry_every_field_as_the_dataclass_would():
     assert len(seen) > 100 and any(o.inbox for o in seen) and any(o.arrived for o in seen)
     for o in seen:
         assert set(vars(o)) == names and o == Obs(**vars(o))
+
+
+def test_the_engines_transitions_and_events_are_the_dataclasses_their_fields_make():
+    # the engine builds them with Transition.of / Event.of / TickOutput.of (no __init__): each
+    # must equal, and hash as, the one __init__ makes from its fields (a tick's output: carry
+    # every field; its arrays do not compare as one value)
+    import dataclasses
+
+    from swarmlog.sim.core.types import Event, TickOutput, Transition
+    sim = Simulation(load_config(None, ["robots.count=20"], seed=0))
+    outs = [sim.step() for _ in range(400)]
+    assert all(set(vars(o)) == {f.name for f in dataclasses.fields(TickOutput)} for o in outs)
+    trs = [t for o in outs for t in o.transitions]
+    evs = [e for o in outs for e in o.events if e.kind.startswith("cell_")]
+    assert len(trs) > 50 and {e.kind for e in evs} >= {"cell_claimed", "cell_visited"}
+    for cls, objs in ((Transition, trs), (Event, evs)):
+        names = {f.name for f in dataclasses.fields(cls)}
+        for x in objs:
+            made = cls(**vars(x))
+            assert set(vars(x)) == names and x == made and hash(x) == hash(made)

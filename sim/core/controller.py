@@ -133,12 +133,15 @@ class Obs:
     chargers_active: int = 0  # sections served
 
     @classmethod
-    def of(cls, **fields) -> Obs:
-        """An observation with every field given, built without the frozen dataclass's
+    def of(cls, common: dict | tuple = (), **fields) -> Obs:
+        """An observation with every field given (`common`: those every robot of the tick shares,
+        in one dict the engine builds once a tick), built without the frozen dataclass's
         __init__ (which sets each field through object.__setattr__: 2.6 us against 0.7). The
         engine builds one per decision; tests/test_controllers.py checks it gives them all."""
         o = object.__new__(cls)
-        o.__dict__.update(fields)
+        d = o.__dict__
+        d.update(common)
+        d.update(fields)
         return o
 
 

@@ -164,8 +164,8 @@ class Simulation(Observing, Applying):
         if not self.done:
             self._act(tk, pos, theta)
         self.tick += 1
-        return TickOutput(tick=tk.t, **arrays, transitions=tuple(tk.transitions),
-                          messages=tuple(tk.messages), events=tuple(tk.events))
+        return TickOutput.of(tick=tk.t, **arrays, transitions=tuple(tk.transitions),
+                             messages=tuple(tk.messages), events=tuple(tk.events))
 
     def run(self) -> Iterator[TickOutput]:
         while not self.done:

@@ -73,18 +73,20 @@ class Observing:
             free = np.flatnonzero(self.section_of < 0)
             free_section = int(free[0]) if len(free) else -1
             active = len(self.section_of) - len(free)
+        common = {"tick": t, "cells": self.cells, "home": self.home,
+                  "free_section": free_section, "chargers_active": active}
         for i in woken:
             if not self.alive[i]:
                 self.notes.pop(i, None)
                 continue
             note = self.notes.pop(i, _NO_NOTES)
-            yield i, Obs.of(tick=t, x=float(pos[i, 0]), y=float(pos[i, 1]),
-                         battery=float(self.battery[i]), cells=self.cells, home=self.home,
-                         arrived=bool(arrived[i]) or note.arrived, battery_low=bool(low[i]),
-                         inbox=tuple(inbox.get(i, ())), partner_dist=float(partner_d[i]),
-                         handoff=note.handoff, handoff_units=note.handoff_units,
-                         stuck_giveup=note.giveup, make_way=note.make_way, charged=note.charged,
-                         free_section=free_section, chargers_active=active)
+            x, y = pos[i].tolist()
+            yield i, Obs.of(common, x=x, y=y, battery=float(self.battery[i]),
+                            arrived=bool(arrived[i]) or note.arrived, battery_low=bool(low[i]),
+                            inbox=tuple(inbox.get(i, ())), partner_dist=float(partner_d[i]),
+                            handoff=note.handoff, handoff_units=note.handoff_units,
+                            stuck_giveup=note.giveup, make_way=note.make_way,
+                            charged=note.charged)
 
     def _notice_losses(self, tk: Tick) -> None:
         """recovery.enabled: a robot refreshes its entries in the shared table (the units it

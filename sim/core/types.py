@@ -31,6 +31,15 @@ class Transition:
     dst: int
     cause: str
 
+    @classmethod
+    def of(cls, robot: int, src: int, dst: int, cause: str) -> Transition:
+        """Transition(robot, src, dst, cause) without the frozen dataclass's __init__ (0.56 us
+        against 0.24: the engine makes one or two a decision)."""
+        t = _new(cls)
+        d = t.__dict__
+        d["robot"], d["src"], d["dst"], d["cause"] = robot, src, dst, cause
+        return t
+
 
 @dataclass(frozen=True)
 class Event:
@@ -40,6 +49,17 @@ class Event:
 
     def get(self, key: str, default=None):
         return lookup(self.data, key, default)
+
+    @classmethod
+    def of(cls, kind: str, robot: int, data: tuple = ()) -> Event:
+        """Event(kind, robot, data) without the frozen dataclass's __init__ (as Transition.of)."""
+        e = _new(cls)
+        d = e.__dict__
+        d["kind"], d["robot"], d["data"] = kind, robot, data
+        return e
+
+
+_new = object.__new__
 
 
 @dataclass(frozen=True)
@@ -56,6 +76,14 @@ class TickOutput:
     transitions: tuple[Transition, ...] = ()
     messages: tuple[MessageRecord, ...] = ()
     events: tuple[Event, ...] = ()
+
+    @classmethod
+    def of(cls, **fields) -> TickOutput:
+        """A TickOutput with every field given, without the frozen dataclass's __init__ (2 us
+        against 0.6, once a tick: a twentieth of a tick at N = 10)."""
+        out = _new(cls)
+        out.__dict__.update(fields)
+        return out
 
 
 @dataclass
