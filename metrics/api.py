@@ -88,10 +88,6 @@ class Measured:
                         self.config_keys, None)
 
 
-def _config_frame(cfg: dict, height: int) -> pl.DataFrame:
-    return pl.DataFrame({f"cfg:{k}": [str(v)] * height for k, v in cfg.items()})
-
-
 def measure(items: Iterable[str | Path], jobs: int = 1,
             progress: Callable[[int, int], None] | None = None) -> Measured:
     paths = expand_paths(items)
@@ -111,7 +107,8 @@ def measure(items: Iterable[str | Path], jobs: int = 1,
             results.append(_one(p))
             if progress:
                 progress(k + 1, len(paths))
-    robots, runs, errors, keys, series = [], [], [], set(), []
+    robots, rows, errors, keys, series = [], [], [], set(), []
+    order: dict[str, None] = {}  # the robots' columns in order of first appearance
     for path, ok, err in results:
         if ok is None:
             errors.append((str(path), err))
@@ -123,9 +120,17 @@ def measure(items: Iterable[str | Path], jobs: int = 1,
         base = {"path": str(path), "seed": per_run["seed"], "outcome": per_run["outcome"],
                 "complete": per_run["complete"]}
         robots.append(pl.concat([pl.DataFrame({k: [v] * per_robot.height for k, v in base.items()}),
-                                 per_robot, _config_frame(cfg, per_robot.height)], how="horizontal"))
-        runs.append(pl.concat([pl.DataFrame([per_run]), _config_frame(cfg, 1)], how="horizontal"))
+                                 per_robot], how="horizontal"))
+        rows.append({**per_run, **{f"cfg:{k}": str(v) for k, v in cfg.items()}})
+        order.update(dict.fromkeys(robots[-1].columns))
+        order.update(dict.fromkeys(f"cfg:{k}" for k in cfg))
     if not robots:
         raise SwarmlogError("no readable recording: " + "; ".join(e for _, e in errors))
-    return Measured(pl.concat(robots, how="diagonal_relaxed"), pl.concat(runs, how="diagonal_relaxed"),
-                    errors, sorted(keys), pl.concat(series))
+    # one frame of the runs from their rows, and the robots' config columns joined from it by
+    # path (a config frame a recording, for robots and runs, was most of the assembly's time)
+    runs = pl.DataFrame(rows, infer_schema_length=None)
+    cfg_cols = [c for c in runs.columns if c.startswith("cfg:")]
+    robots = pl.concat(robots, how="diagonal_relaxed")
+    by_path = runs.select("path", *cfg_cols).unique("path", keep="first", maintain_order=True)
+    robots = robots.join(by_path, on="path", how="left", maintain_order="left").select(list(order))
+    return Measured(robots, runs, errors, sorted(keys), pl.concat(series))
