@@ -65,8 +65,9 @@ def persist_spread(indptr, indices, frontier, full, seen, hops, can_hear, hop_li
     (every holder when `full`, else the ids in `frontier`) below the hop limit offer it to their
     neighbours that can hear and lack it. Marks them in `seen`, sets their hop (one more than the
     lowest-hop holder that reached them: the order the holders offer in does not matter);
-    returns them by id. `best` and `reached` (N,): the caller's scratch, `best` all -1 and left
-    so (a new one per call, and a pass over it for the answer, cost O(N) a message)."""
+    returns them by id. `best` and `reached` (N,) are scratch the caller keeps: `best` all -1,
+    and left so; the robots reached go in `reached` (a new N-array each call, and a pass over
+    it for the answer, had cost O(N) a message)."""
     n = seen.shape[0]
     count = 0
     for q in range(n if full else frontier.shape[0]):
