@@ -19,21 +19,13 @@ import gc
 import time
 
 import numpy as np
-from sim_speed import warm
-
-from swarmlog.sim import Simulation, load_config
-from swarmlog.sim.config import DATA_DIR
+from sim_speed import warm, window_sim
 
 WINDOWS = {20: 3000, 200: 1000, 1000: 300, 2000: 200}
 
 
-def _new(n: int) -> Simulation:
-    path = None if n == 20 else DATA_DIR / "scenarios" / "scaled.toml"
-    return Simulation(load_config(path, [f"robots.count={n}"], seed=0))
-
-
 def _capture(n: int, ticks: int) -> tuple[list, tuple[np.ndarray, np.ndarray]]:
-    sim = _new(n)
+    sim = window_sim(n)
     results, decide = [], sim.controller.decide
 
     def kept(m, o, p):
@@ -48,7 +40,7 @@ def _capture(n: int, ticks: int) -> tuple[list, tuple[np.ndarray, np.ndarray]]:
 
 
 def _timed(n: int, ticks: int, results: list | None) -> tuple[float, tuple[np.ndarray, np.ndarray]]:
-    sim = _new(n)
+    sim = window_sim(n)
     if results is not None:
         given = iter(results)
         sim.controller.decide = lambda m, o, p: next(given)

@@ -49,13 +49,19 @@ def baseline_us_per_rt(sim: Simulation, ticks: int) -> float:
 WINDOWS = {20: None, 200: 1000, 1000: 300, 2000: 200, 10000: None}  # ticks; None: the whole run
 
 
+def window_sim(n: int) -> Simulation:
+    """The run a window of size n times: the thesis world at N = 20, the scaled world else."""
+    path = None if n == 20 else DATA_DIR / "scenarios" / "scaled.toml"
+    return Simulation(load_config(path, [f"robots.count={n}"], seed=0))
+
+
 def warm() -> None:
     """Load every compiled kernel a window uses (numba's cache, some 6 ms each) before anything
     is timed: the thesis run whole (messages, followers, home slots) and a tiled world's first
     ticks (its many stations). Twenty ticks of a small world left five kernels to load inside
     the first windows."""
-    for path, n, ticks in ((None, 20, 10**9), (DATA_DIR / "scenarios" / "scaled.toml", 200, 50)):
-        sim = Simulation(load_config(path, [f"robots.count={n}"], seed=0))
+    for n, ticks in ((20, 10**9), (200, 50)):
+        sim = window_sim(n)
         for _ in range(ticks):
             if sim.done:
                 break
@@ -63,9 +69,7 @@ def warm() -> None:
 
 
 def measure(n: int, ticks: int) -> dict:
-    path = None if n == 20 else DATA_DIR / "scenarios" / "scaled.toml"
-    cfg = load_config(path, [f"robots.count={n}"], seed=0)
-    sim = Simulation(cfg)
+    sim = window_sim(n)
     t0 = time.perf_counter()
     done = 0
     for _ in range(ticks):

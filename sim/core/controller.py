@@ -34,7 +34,7 @@ import numpy as np
 
 from swarmlog import SwarmlogError
 from swarmlog.sim.config.models import Point
-from swarmlog.sim.core.types import Event, Message
+from swarmlog.sim.core.types import Event, Message, made
 
 
 @dataclass(frozen=True)
@@ -136,12 +136,10 @@ class Obs:
     def of(cls, common: dict | tuple = (), **fields) -> Obs:
         """An observation with every field given (`common`: those every robot of the tick shares,
         in one dict the engine builds once a tick), built without the frozen dataclass's
-        __init__ (which sets each field through object.__setattr__: 2.6 us against 0.7). The
-        engine builds one per decision; tests/test_controllers.py checks it gives them all."""
-        o = object.__new__(cls)
-        d = o.__dict__
-        d.update(common)
-        d.update(fields)
+        __init__ (types.made: 2.25 us through __init__, 1.5 so). The engine builds one per
+        decision; tests/test_controllers.py checks it gives them all."""
+        o = made(cls, common)
+        o.__dict__.update(fields)
         return o
 
 

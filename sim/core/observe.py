@@ -68,6 +68,8 @@ class Observing:
             self.cells.free_count() > 0 and t % 10 == 0, arrived, low, partner_d).tolist()
         if inbox or self.notes:
             woken = sorted(set(woken) | set(inbox) | set(self.notes))
+        if not woken:  # most ticks of a small swarm: nothing to observe
+            return
         free_section, active = -1, 0
         if len(self.section_of):
             free = np.flatnonzero(self.section_of < 0)

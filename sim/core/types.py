@@ -33,12 +33,9 @@ class Transition:
 
     @classmethod
     def of(cls, robot: int, src: int, dst: int, cause: str) -> Transition:
-        """Transition(robot, src, dst, cause) without the frozen dataclass's __init__ (0.56 us
-        against 0.24: the engine makes one or two a decision)."""
-        t = _new(cls)
-        d = t.__dict__
-        d["robot"], d["src"], d["dst"], d["cause"] = robot, src, dst, cause
-        return t
+        """Transition(robot, src, dst, cause), made as `made` makes it (the engine makes one or
+        two a decision: 0.56 us through __init__, 0.3 so)."""
+        return made(cls, {"robot": robot, "src": src, "dst": dst, "cause": cause})
 
 
 @dataclass(frozen=True)
@@ -52,14 +49,19 @@ class Event:
 
     @classmethod
     def of(cls, kind: str, robot: int, data: tuple = ()) -> Event:
-        """Event(kind, robot, data) without the frozen dataclass's __init__ (as Transition.of)."""
-        e = _new(cls)
-        d = e.__dict__
-        d["kind"], d["robot"], d["data"] = kind, robot, data
-        return e
+        """Event(kind, robot, data), made as `made` makes it (the engine's cell events)."""
+        return made(cls, {"kind": kind, "robot": robot, "data": data})
 
 
-_new = object.__new__
+def made(cls, fields: dict):
+    """An instance of the frozen dataclass `cls` with these fields (every one of them), built
+    without its __init__, which sets each field through object.__setattr__ (2-4x the cost; the
+    engine builds observations, transitions, events and a tick's output so, and the thesis
+    controller its memories). tests/test_controllers.py holds what the engine makes this way
+    to what __init__ makes."""
+    obj = object.__new__(cls)
+    obj.__dict__.update(fields)
+    return obj
 
 
 @dataclass(frozen=True)
@@ -79,11 +81,9 @@ class TickOutput:
 
     @classmethod
     def of(cls, **fields) -> TickOutput:
-        """A TickOutput with every field given, without the frozen dataclass's __init__ (2 us
-        against 0.6, once a tick: a twentieth of a tick at N = 10)."""
-        out = _new(cls)
-        out.__dict__.update(fields)
-        return out
+        """A TickOutput with every field given, made as `made` makes it (once a tick: 1.6 us
+        through __init__, 0.7 so; a twentieth of a tick at N = 10)."""
+        return made(cls, fields)
 
 
 @dataclass

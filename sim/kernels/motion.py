@@ -65,15 +65,13 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
         x = pos[i, 0]
         y = pos[i, 1]
         if x < lim:
-            hit[i, _sensor_index(math.pi - theta[i], step, n_sensors)] = True
+            hit[i, _sensor_index(math.pi - theta[i], step, n_sensors)] = seen[i] = True
         if x > side - lim:
-            hit[i, _sensor_index(0.0 - theta[i], step, n_sensors)] = True
+            hit[i, _sensor_index(0.0 - theta[i], step, n_sensors)] = seen[i] = True
         if y < lim:
-            hit[i, _sensor_index(-math.pi / 2 - theta[i], step, n_sensors)] = True
+            hit[i, _sensor_index(-math.pi / 2 - theta[i], step, n_sensors)] = seen[i] = True
         if y > side - lim:
-            hit[i, _sensor_index(math.pi / 2 - theta[i], step, n_sensors)] = True
-        if x < lim or x > side - lim or y < lim or y > side - lim:
-            seen[i] = True
+            hit[i, _sensor_index(math.pi / 2 - theta[i], step, n_sensors)] = seen[i] = True
     in_collision = np.zeros(n, np.bool_)
     front = np.zeros(n, np.bool_)
     angle_sum = np.zeros(n)

@@ -20,7 +20,6 @@ _PERSIST_ADDRESSED = frozenset({Msg.AVAILABLE_RESPONSE, Msg.RELAY_ACCEPT, Msg.RE
                                 Msg.ENERGY_OFFER, Msg.ENERGY_ACCEPT, Msg.ENERGY_RELEASE})
 
 
-_tuple_new = tuple.__new__
 # (an enum member read off its class costs 70 ns, a module global 15: view runs every decision)
 _TERMINATE, _EXCHANGE, _AVAILABLE = State.TERMINATE, State.EXCHANGE, State.AVAILABLE
 
@@ -58,14 +57,14 @@ class ThesisController:
         return taker.state == State.TO_EXCHANGE and taker.partner == giver
 
     def view(self, m: Mem) -> View:
-        """What the engine's arrays hold of m (once per decision: built as a plain tuple, the
-        NamedTuple's keyword __new__ cost twice as much)."""
+        """What the engine's arrays hold of m (once per decision: made from a plain tuple, as
+        the NamedTuple's keyword __new__ cost twice as much)."""
         state, phase = m.state, m.phase
         parked = state == _TERMINATE and phase == "parked"
-        return _tuple_new(View, (int(state), m.goal, m.reach, m.tail, m.wake, m.partner, m.follow,
-                                 state == _EXCHANGE and phase == "" and m.partner >= 0,
-                                 parked, parked or (state == _AVAILABLE and m.goal is None),
-                                 m.buffer, m.section))
+        return View._make((int(state), m.goal, m.reach, m.tail, m.wake, m.partner, m.follow,
+                           state == _EXCHANGE and phase == "" and m.partner >= 0,
+                           parked, parked or (state == _AVAILABLE and m.goal is None),
+                           m.buffer, m.section))
 
     def persist_until(self, type_: int, payload: tuple, tick: int, p: FsmParams) -> int:
         """With comm.persist, relay-protocol messages stay in the swarm (virtual stigmergy): an

@@ -13,6 +13,7 @@ import numpy as np
 from swarmlog.sim.config.models import Point
 from swarmlog.sim.controllers.thesis.vocabulary import State
 from swarmlog.sim.core.controller import CellQuery, Effects, HomeQuery, Obs  # noqa: F401 - the FSM's vocabulary
+from swarmlog.sim.core.types import made
 from swarmlog.sim.kernels import search
 from swarmlog.sim.world.arena import STATION_CLEARANCE
 
@@ -151,10 +152,8 @@ def replaced(obj, changes: dict):
     cls = type(obj)
     if not changes.keys() <= _field_names(cls):
         return _dc_replace(obj, **changes)  # let dataclasses raise its usual error
-    new = object.__new__(cls)
-    d = new.__dict__
-    d.update(obj.__dict__)
-    d.update(changes)
+    new = made(cls, obj.__dict__)
+    new.__dict__.update(changes)
     return new
 
 
