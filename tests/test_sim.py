@@ -240,3 +240,35 @@ def test_nearest_cell_index_breaks_ties_by_id_and_skips_the_excluded_cell(keep):
         d2 = (table.cx[rest] - x) ** 2 + (table.cy[rest] - y) ** 2
         want = int(rest[np.flatnonzero(d2 == d2.min())].min())
         assert table.nearest(x, y, exclude) == want
+
+
+def test_physics_calls_pymunk_as_its_batch_api_does():
+    """Physics makes pymunk's C calls itself, with their arguments built once: the same poses,
+    bit for bit, as pymunk.batch and Space.step give for the same bodies and velocities,
+    through many steps of robots driven into each other and the walls."""
+    import pymunk.batch as batch
+
+    from swarmlog.sim.world.physics import _GET, _SET, Physics
+
+    rng = np.random.default_rng(3)
+    slots = rng.uniform(1.0, 3.0, (40, 2))  # crowded: contacts every step
+    ours = Physics(slots, 4.0, 0.085, 0.1, substeps=2)
+    ref = Physics(slots, 4.0, 0.085, 0.1, substeps=2)
+    get, put = batch.Buffer(), batch.Buffer()
+    put.set_float_buf(ref.velocities.ravel())
+    for _ in range(300):
+        pos, theta = ours.read()
+        get.clear()
+        batch.get_space_bodies(ref.space, _GET, get)
+        want = np.frombuffer(get.float_buf(), dtype=np.float64).reshape(-1, 3)[:40]
+        assert np.array_equal(pos, want[:, :2]) and np.array_equal(theta, want[:, 2])
+        vel = np.column_stack([np.cos(theta), np.sin(theta), rng.uniform(-1, 1, 40)])
+        ours.velocities[:40] = vel
+        ref.velocities[:40] = vel
+        ours.apply_velocities()
+        batch.set_space_bodies(ref.space, _SET, put)
+        ours.step()
+        ref.space.step(0.05)
+        ref.space.step(0.05)
+    assert [b.velocity for b in ours.bodies] == [b.velocity for b in ref.bodies]
+    assert not np.array_equal(pos, slots)  # they moved
