@@ -119,12 +119,34 @@ class Simulation(Observing, Applying):
                                  recharges=np.zeros(n, np.int64), min_battery=np.full(n, cap))
         self.vmax = cfg.robots.max_speed
         self.w_turn = cfg.nav.turn_speed * 2 * self.vmax / cfg.robots.wheel_base
+        self._bind_kernels()
         self.faults = sorted(cfg.faults, key=lambda f: (f.start, f.robot))
         self._faults_applied = 0
         # recovery.enabled: (tick the lease lapses, holder, its units) of robots that died
         self.recovery = cfg.recovery.enabled
         self.lease_ticks = ticks_of(cfg.recovery.lease, self.dt)
         self.lapsing: list[tuple[int, int, tuple[tuple[int, int], ...]]] = []
+
+    def _bind_kernels(self) -> None:
+        """The arguments of the per-tick kernels that never change (parameters, and the arrays
+        the engine keeps and writes in place), gathered once: a tick passes them on as tuples
+        (steering's 28 arguments read off five objects cost more than its call at N = 20)."""
+        cfg, nav, r, m, s, e = self.cfg, self.cfg.nav, self.robots, self.monitor, self.sensors, self.cfg.energy
+        self._steer_args = (
+            (s.radius, s.range, s.side, s.n_sensors, s.front_half_angle, nav.mode == "field",
+             nav.field_range, nav.field_repulsion, nav.field_tangent, r.goal, r.has_goal,
+             self.alive, m.escape_until, m.escape_heading, self.senses, r.state, m.blocked_turn),
+            (self.dt, self.vmax, self.w_turn, cfg.robots.wheel_base, nav.turn_threshold,
+             nav.k_heading, self.physics.velocities, self._steered))
+        self._wake_args = (
+            (r.goal, r.has_goal, self.alive, r.reach, r.tail, self.battery, self.checked, r.state,
+             r.wake_at),
+            (e.lambda_, e.margin, e.reserve, self.decides, self.capacity, r.want_partner,
+             r.partner, self.transfer_range, r.parked),
+            self._woke)
+        self._odometry_args = (self.battery, self.alive, self.drain, e.lambda_, e.per_radian,
+                               self.sense_cost, self.counters.distance, self.counters.min_battery)
+        m.bind(r, self.alive, self._steered[4], self._prox)
 
     def _outputs(self, n: int) -> None:
         """The compiled passes' outputs, kept (a new array handed back each tick costs more):
@@ -172,22 +194,18 @@ class Simulation(Observing, Applying):
             yield self.step()
 
     def _act(self, tk: Tick, pos: np.ndarray, theta: np.ndarray) -> None:
-        nav, r, m, s = self.cfg.nav, self.robots, self.monitor, self.sensors
-        kernels.steer(
-            pos, theta, s.radius, s.range, s.side, s.n_sensors, s.front_half_angle,
-            nav.mode == "field", nav.field_range, nav.field_repulsion, nav.field_tangent, r.goal,
-            r.has_goal, self.alive, m.escape_until, m.escape_heading, self.senses, r.state,
-            m.blocked_turn, tk.t, self.dt, self.vmax, self.w_turn, self.cfg.robots.wheel_base,
-            nav.turn_threshold, nav.k_heading, self.physics.velocities, self._steered)
-        v = m.check(tk.t, pos, self._steered[4], self._prox, r, self.alive)
-        for i in v.arrived:
-            self._note(i).arrived = True
-        for i in v.giveup:
-            self._note(i).giveup = True
-        for j, where in v.make_way:
-            self._note(j).make_way = where
-        tk.events.extend(v.events)
-        self.counters.stuck += len(v.events)
+        before, after = self._steer_args
+        kernels.steer(pos, theta, *before, tk.t, *after)
+        v = self.monitor.check(tk.t, pos)
+        if v is not None:
+            for i in v.arrived:
+                self._note(i).arrived = True
+            for i in v.giveup:
+                self._note(i).giveup = True
+            for j, where in v.make_way:
+                self._note(j).make_way = where
+            tk.events.extend(v.events)
+            self.counters.stuck += len(v.events)
         self.physics.apply_velocities()
         self.physics.step()
 

@@ -28,9 +28,7 @@ class Observing:
         c = self.counters
         empty = ledger.odometry(p64, p64 if first else self._pos32_prev, th64,
                                  th64 if first else self._theta32_prev, self.senses[self.robots.state],
-                                 self.battery, self.alive, self.drain, self.cfg.energy.lambda_,
-                                 self.cfg.energy.per_radian, self.sense_cost, c.distance,
-                                 c.min_battery, first)
+                                 *self._odometry_args, first)
         self._pos32_prev, self._theta32_prev = p64, th64
         if not empty:
             return
@@ -58,14 +56,11 @@ class Observing:
 
     def _observations(self, pos: np.ndarray, inbox: dict[int, list[Message]]) -> Iterator[tuple[int, Obs]]:
         """The robots that must decide this tick, in id order, with what they observe."""
-        r, e, t = self.robots, self.cfg.energy, self.tick
-        r.steer_followers(pos, self.cfg.robots.radius)
-        arrived, low, partner_d = self._woke
-        woken = kernels.wake_scan(
-            pos, r.goal, r.has_goal, self.alive, r.reach, r.tail, self.battery,
-            self.checked, r.state, r.wake_at, t, e.lambda_, e.margin, e.reserve, self.decides,
-            self.capacity, r.want_partner, r.partner, self.transfer_range, r.parked,
-            self.cells.free_count() > 0 and t % 10 == 0, arrived, low, partner_d).tolist()
+        t = self.tick
+        self.robots.steer_followers(pos, self.cfg.robots.radius)
+        before, after, outputs = self._wake_args
+        woken = kernels.wake_scan(pos, *before, t, *after,
+                                  self.cells.free_count() > 0 and t % 10 == 0, *outputs).tolist()
         if inbox or self.notes:
             woken = sorted(set(woken) | set(inbox) | set(self.notes))
         if not woken:  # most ticks of a small swarm: nothing to observe
@@ -77,6 +72,7 @@ class Observing:
             active = len(self.section_of) - len(free)
         common = {"tick": t, "cells": self.cells, "home": self.home,
                   "free_section": free_section, "chargers_active": active}
+        arrived, low, partner_d = self._woke
         for i in woken:
             if not self.alive[i]:
                 self.notes.pop(i, None)

@@ -85,19 +85,27 @@ class ProgressMonitor:
         d = np.hypot(pos[:, None, 0] - st[None, :, 0], pos[:, None, 1] - st[None, :, 1])
         return d.min(axis=1) >= self.keepout
 
-    def check(self, t: int, pos: np.ndarray, dgoal: np.ndarray, prox: Proximity,
-              r: RobotArrays, alive: np.ndarray) -> Verdicts:
-        """Detect, escape, report. Updates the trackers in place."""
+    def bind(self, r: RobotArrays, alive: np.ndarray, dgoal: np.ndarray, prox: Proximity) -> None:
+        """The engine's arrays the detector reads every tick (kept by the engine, written in
+        place): the robots', who lives, steering's distance to goal and proximity's readings."""
+        self._r, self._dgoal, self._prox = r, dgoal, prox
+        self._kernel_args = (
+            (r.has_goal, alive, self.escape_until, r.state, self.going_home, dgoal, self.best_d,
+             self.best_tick, self.home_best, self.term_since),
+            (self.progress, self.window, self.fallback_ticks, self.park_anywhere_ticks,
+             self.fallback_radius, self.to_station, prox.in_collision, r.reach, self.area,
+             *self._flags))
+
+    def check(self, t: int, pos: np.ndarray) -> Verdicts | None:
+        """Detect, escape, report (None: nothing to report, most ticks). Updates the trackers
+        in place."""
         # crowded: at a sink or dock whose crowd blocks the way: served at the crowd's edge
         term, stuck, crowded = self._flags
-        flagged = kernels.progress(
-            r.has_goal, alive, self.escape_until, r.state, self.going_home, dgoal, self.best_d,
-            self.best_tick, self.home_best, self.term_since, t, self.progress, self.window,
-            self.fallback_ticks, self.park_anywhere_ticks, self.fallback_radius, self.to_station,
-            prox.in_collision, r.reach, self.area, term, stuck, crowded)
+        before, after = self._kernel_args
+        if not kernels.progress(*before, t, *after):
+            return None
+        r, dgoal, prox = self._r, self._dgoal, self._prox
         out = Verdicts([], [], [], [])
-        if not flagged:
-            return out
         if crowded.any():
             out.arrived.extend(np.flatnonzero(crowded).tolist())
         if term.any():  # never park where others must get through: sinks and docks
