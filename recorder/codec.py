@@ -19,8 +19,13 @@ if TYPE_CHECKING:  # the recorder observes sim output; reading never needs sim/
     from swarmlog.sim.core.types import TickOutput
 
 
+# what json.dumps(obj, sort_keys=True, separators=(",", ":")) builds on every call (its other
+# settings the defaults), built once: the same text, at half the cost of a small payload
+_ENCODE = json.JSONEncoder(sort_keys=True, separators=(",", ":")).encode
+
+
 def _json(pairs) -> str:
-    return json.dumps(dict(pairs), sort_keys=True, separators=(",", ":"))
+    return _ENCODE(dict(pairs))
 
 
 def encode_transitions(out: TickOutput) -> bytes:
@@ -32,11 +37,15 @@ def encode_transitions(out: TickOutput) -> bytes:
 
 def encode_messages(out: TickOutput) -> bytes:
     ms = out.messages
+    text: dict[int, str] = {}  # a message's payload, once for all the records of it this tick
+    for r in ms:
+        if id(r.msg) not in text:
+            text[id(r.msg)] = _json(r.msg.payload)
     return Messages(
         tick=out.tick, id=[r.msg.id for r in ms], type=[int(r.msg.type) for r in ms],
         sender=[r.msg.sender for r in ms], addressee=[r.msg.addressee for r in ms],
         receiver=[r.receiver for r in ms], hop=[r.hop for r in ms], status=[r.status for r in ms],
-        sent_tick=[r.msg.tick for r in ms], payload=[_json(r.msg.payload) for r in ms],
+        sent_tick=[r.msg.tick for r in ms], payload=[text[id(r.msg)] for r in ms],
     ).SerializeToString(deterministic=True)
 
 

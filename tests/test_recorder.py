@@ -547,3 +547,16 @@ def test_a_cut_big_file_is_read_up_to_its_last_whole_chunk(tmp_path):
     assert not lazy.complete and lazy.outcome == "incomplete" == whole.outcome
     assert lazy.ticks == whole.ticks > 0
     assert np.array_equal(lazy.robot_arrays()["x"], whole.robot_arrays()["x"])
+
+
+@pytest.mark.parametrize("pairs", [
+    (("b", 1), ("a", -0.0), ("c", 1e16), ("d", float("nan")), ("e", float("-inf"))),
+    (("unit", (3, 17)), ("who", "ré\u2603"), ("ok", True), ("none", None), ("n", 2**70)),
+    (("nested", {"z": [1.5, {"y": 0.1}], "a": ()}),),
+    (),
+])
+def test_payload_text_is_json_dumps_text(pairs):
+    """The codec's JSON for payloads and event data (an encoder built once) is the text
+    json.dumps(sort_keys=True, separators=(",", ":")) writes, which recordings have always held."""
+    from swarmlog.recorder.codec import _json
+    assert _json(pairs) == json.dumps(dict(pairs), sort_keys=True, separators=(",", ":"))
