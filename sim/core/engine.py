@@ -144,7 +144,7 @@ class Simulation(Observing, Applying):
             (e.lambda_, e.margin, e.reserve, self.decides, self.capacity, r.want_partner,
              r.partner, self.transfer_range, r.parked),
             self._woke)
-        self._odometry_args = (self.battery, self.alive, self.drain, e.lambda_, e.per_radian,
+        self._odometry_args = (self.senses, r.state, self.battery, self.alive, self.drain, e.lambda_, e.per_radian,
                                self.sense_cost, self.counters.distance, self.counters.min_battery)
         m.bind(r, self.alive, self._steered[4], self._prox)
 
@@ -180,14 +180,14 @@ class Simulation(Observing, Applying):
             self._apply(i, mem, fx, pos, tk)
         battery32, buffer16, state8 = ledger.tally(self.counters.state_ticks, self.robots.state,
                                                      self.battery, self.robots.buffer_n)
-        arrays = dict(x=logged[0], y=logged[1], theta=logged[2], battery=battery32, buffer=buffer16,
-                      state=state8)
         self._check_end(tk)
         if not self.done:
             self._act(tk, pos, theta)
         self.tick += 1
-        return TickOutput.of(tick=tk.t, **arrays, transitions=tuple(tk.transitions),
-                             messages=tuple(tk.messages), events=tuple(tk.events))
+        return TickOutput.of(tick=tk.t, x=logged[0], y=logged[1], theta=logged[2],
+                             battery=battery32, buffer=buffer16, state=state8,
+                             transitions=tuple(tk.transitions), messages=tuple(tk.messages),
+                             events=tuple(tk.events))
 
     def run(self) -> Iterator[TickOutput]:
         while not self.done:

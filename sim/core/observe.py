@@ -27,8 +27,7 @@ class Observing:
         first = self._pos32_prev is None
         c = self.counters
         empty = ledger.odometry(p64, p64 if first else self._pos32_prev, th64,
-                                 th64 if first else self._theta32_prev, self.senses[self.robots.state],
-                                 *self._odometry_args, first)
+                                 th64 if first else self._theta32_prev, *self._odometry_args, first)
         self._pos32_prev, self._theta32_prev = p64, th64
         if not empty:
             return

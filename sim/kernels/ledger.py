@@ -29,11 +29,11 @@ def poses(pos, theta, p64, th64):
 
 
 @njit(cache=True)
-def odometry(p64, prev, th, prev_th, sensing, battery, alive, drain, lam, per_radian,
+def odometry(p64, prev, th, prev_th, senses, state, battery, alive, drain, lam, per_radian,
              sense_cost, distance, min_battery, first):
     """Distance moved and angle turned since the last tick (from the logged float32 poses) and
     the battery drain: lam per metre, per_radian per radian turned, sense_cost per tick spent
-    sensing (`sensing` marks the robots that were). Updates the arrays in place; returns how
+    sensing (the robots whose state `senses` marks). Updates the arrays in place; returns how
     many batteries hit 0."""
     n = p64.shape[0]
     empty = 0
@@ -45,7 +45,7 @@ def odometry(p64, prev, th, prev_th, sensing, battery, alive, drain, lam, per_ra
             if not first and per_radian > 0.0:
                 turn = (th[i] - prev_th[i] + math.pi) % (2 * math.pi) - math.pi
                 used += per_radian * abs(turn)
-            if sensing[i]:
+            if senses[state[i]]:
                 used += sense_cost
             battery[i] -= used * drain[i]
             if battery[i] <= 0.0:
