@@ -12,18 +12,21 @@ seconds per wall second (x real time), microseconds per robot-tick, the microsec
 robot-tick of a bare pymunk space with the same bodies stepped the same way (the baseline), and
 the ratio of the two, and how the run ended (a whole run's outcome; `(window)` for a window).
 Ratios hold across machines; absolute figures drift. No recording is written: this is the
-tick alone.
+tick alone, stepped by the loop that steps every run (sim/core/driver.py `drive`, as `swarmlog
+record` and `sweep` step theirs) with no observer but the one that ends a window.
 """
 
 from __future__ import annotations
 
 import argparse
+import threading
 import time
 
 import numpy as np
 
 from swarmlog.sim import Simulation, load_config
 from swarmlog.sim.config import DATA_DIR
+from swarmlog.sim.core.driver import drive
 from swarmlog.sim.world.physics import Physics
 
 
@@ -70,13 +73,14 @@ def warm() -> None:
 
 def measure(n: int, ticks: int) -> dict:
     sim = window_sim(n)
+    stop = threading.Event()
+
+    def window(out) -> None:  # the window's last tick: drive stops before the next
+        if out.tick + 1 >= ticks:
+            stop.set()
+
     t0 = time.perf_counter()
-    done = 0
-    for _ in range(ticks):
-        if sim.done:
-            break
-        sim.step()
-        done += 1
+    done = drive(sim, [window], stop).ticks
     wall = time.perf_counter() - t0
     us_rt = wall / done / n * 1e6
     base = baseline_us_per_rt(sim, max(20, min(done, 400)))

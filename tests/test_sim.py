@@ -272,3 +272,64 @@ def test_physics_calls_pymunk_as_its_batch_api_does():
         ref.space.step(0.05)
     assert [b.velocity for b in ours.bodies] == [b.velocity for b in ref.bodies]
     assert not np.array_equal(pos, slots)  # they moved
+
+
+@pytest.mark.parametrize("scenario, count, ticks", [(None, 20, 10**6), ("scaled", 200, 400)])
+def test_a_run_leaves_no_cyclic_garbage(scenario, count, ticks):
+    """The engine frees what it makes by reference counting (messages, hand-offs, deaths and
+    all): a run's ticks leave nothing for the cyclic collector, which `drive` therefore
+    pauses while it steps a run."""
+    import gc
+
+    from swarmlog.sim.config import DATA_DIR
+    path = None if scenario is None else DATA_DIR / "scenarios" / f"{scenario}.toml"
+
+    def run() -> int:
+        sim = Simulation(load_config(path, [f"robots.count={count}"], seed=1))
+        gc.collect()
+        gc.disable()
+        try:
+            k = 0
+            while not sim.done and k < ticks:
+                sim.step()
+                k += 1
+            assert k >= 400 and sim.counters.messages_sent > 0
+            return gc.collect()
+        finally:
+            gc.enable()
+
+    run()  # the first run loads the compiled kernels (numba's loading does leave cycles)
+    assert run() == 0
+
+
+def test_drive_pauses_the_collector_and_still_collects_an_observers_cycles(monkeypatch):
+    import gc
+    import weakref
+
+    from swarmlog.sim.core import driver
+
+    class Cycle:
+        def __init__(self):
+            self.me = self
+
+    freed = []
+    seen = []
+
+    def observer(out):
+        seen.append(gc.isenabled())
+        for _ in range(50):
+            weakref.finalize(Cycle(), freed.append, out.tick)
+
+    monkeypatch.setattr(driver, "GC_CHECK", 10)
+    monkeypatch.setattr(driver, "GC_BACKLOG", 1_000)
+    assert gc.isenabled()
+    driver.drive(Simulation(load_config(None, ["run.time_limit=30"], seed=0)), [observer])
+    assert seen and not any(seen)  # paused while it stepped
+    assert gc.isenabled()  # and back after
+    assert freed and min(freed) < 200  # the observer's cycles went during the run, not after
+    gc.disable()
+    try:
+        driver.drive(Simulation(load_config(None, ["run.time_limit=2"], seed=0)))
+        assert not gc.isenabled()  # a collector that was off stays off
+    finally:
+        gc.enable()

@@ -4,10 +4,18 @@
 observer in order (the MCAP writer, a live view, a progress bar, a pacer), Ctrl-C stops the run
 between two ticks (never inside an observer), and at the end each observer that has `close` is
 told the outcome. Observers never change the simulation.
+
+While it steps a run, `drive` pauses Python's cyclic garbage collector (and restores it after).
+The engine frees everything it makes by reference counting: a tick leaves no cycles behind
+(tests/test_sim.py checks it), so the collector's passes found nothing, and at N = 10,000 its
+passes over the swarm's live objects were a tenth of the run. Every GC_CHECK ticks the count
+of objects made since the last pass is looked at: above GC_BACKLOG (an observer that does
+make cycles), the youngest generation is collected, so no run grows its memory that way.
 """
 
 from __future__ import annotations
 
+import gc
 import signal
 import threading
 import time
@@ -81,6 +89,22 @@ def sigint_sets(stop: threading.Event):
             signal.signal(signal.SIGINT, previous)
 
 
+GC_CHECK = 256  # ticks between looks at the collector's count while it is paused
+GC_BACKLOG = 200_000  # objects made (net) since the last pass above which one runs anyway
+
+
+@contextmanager
+def collector_paused():
+    """Python's cyclic collector off inside, back as it was after (see the module's doc)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
 def drive(sim: Simulation, observers: Sequence[Observer] = (),
           stop: threading.Event | None = None) -> Driven:
     """Step `sim` to its end (or until `stop` is set; without one, until Ctrl-C), handing every
@@ -92,13 +116,16 @@ def drive(sim: Simulation, observers: Sequence[Observer] = (),
             return drive(sim, observers, own)
     ticks = 0
     first = None
-    while not sim.done and not stop.is_set():
-        out = sim.step()
-        for ob in observers:
-            ob(out)
-        ticks += 1
-        if first is None:
-            first = time.perf_counter() - t0
+    with collector_paused():
+        while not sim.done and not stop.is_set():
+            out = sim.step()
+            for ob in observers:
+                ob(out)
+            ticks += 1
+            if first is None:
+                first = time.perf_counter() - t0
+            if ticks % GC_CHECK == 0 and gc.get_count()[0] > GC_BACKLOG:
+                gc.collect(0)
     done = Driven(sim.outcome if sim.done else "interrupted", ticks, 0.0, first or 0.0)
     for ob in observers:
         close = getattr(ob, "close", None)
