@@ -130,8 +130,11 @@ class Simulation(Observing, Applying):
     def _bind_kernels(self) -> None:
         """The arguments of the per-tick kernels that never change (parameters, and the arrays
         the engine keeps and writes in place), gathered once: a tick passes them on as tuples
-        (steering's 28 arguments read off five objects cost more than its call at N = 20)."""
-        cfg, nav, r, m, s, e = self.cfg, self.cfg.nav, self.robots, self.monitor, self.sensors, self.cfg.energy
+        (steering's 28 arguments read off five objects cost more than its call at N = 20). So
+        these arrays are written in place, never rebound (`sim.battery[:] = ...`, not
+        `sim.battery = ...`)."""
+        cfg, r, m, s = self.cfg, self.robots, self.monitor, self.sensors
+        nav, e = cfg.nav, cfg.energy
         self._steer_args = (
             (s.radius, s.range, s.side, s.n_sensors, s.front_half_angle, nav.mode == "field",
              nav.field_range, nav.field_repulsion, nav.field_tangent, r.goal, r.has_goal,
@@ -144,8 +147,9 @@ class Simulation(Observing, Applying):
             (e.lambda_, e.margin, e.reserve, self.decides, self.capacity, r.want_partner,
              r.partner, self.transfer_range, r.parked),
             self._woke)
-        self._odometry_args = (self.senses, r.state, self.battery, self.alive, self.drain, e.lambda_, e.per_radian,
-                               self.sense_cost, self.counters.distance, self.counters.min_battery)
+        self._odometry_args = (self.senses, r.state, self.battery, self.alive, self.drain,
+                               e.lambda_, e.per_radian, self.sense_cost, self.counters.distance,
+                               self.counters.min_battery)
         m.bind(r, self.alive, self._steered[4], self._prox)
 
     def _outputs(self, n: int) -> None:

@@ -32,7 +32,7 @@ class Physics:
     cpSpaceStep), with their arguments built once here: the Python around them (a new
     pmBatchedData and an iterator address per call, the Space's bookkeeping for shapes added
     or removed during a step, which never happens here) cost more than the calls at N = 20.
-    pymunk is pinned (pyproject.toml); tests/test_physics.py holds this to the batch API.
+    pymunk is pinned (pyproject.toml); a test in tests/test_sim.py holds this to the batch API.
     """
 
     def __init__(self, slots: np.ndarray, side: float, radius: float, dt: float,
