@@ -9,7 +9,8 @@ hands those results back in order instead of deciding, so it is the same run (ch
 poses and states at the end) at the cost of the engine, its compiled passes, pymunk and the
 seam's per-decision observation and effects alone. Printed per size: us per robot-tick as it is
 and with decide free, their difference (the controller's share), and decisions a tick. The
-windows are bench/sim_speed.py's (the thesis run: its first 3,000 ticks).
+windows are bench/sim_speed.py's (the thesis run: its first 3,000 ticks), stepped as it steps
+them (through sim/core/driver.py `drive`).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import gc
 import time
 
 import numpy as np
-from sim_speed import warm, window_sim
+from sim_speed import drive_window, warm, window_sim
 
 WINDOWS = {20: 3000, 200: 1000, 1000: 300, 2000: 200}
 
@@ -45,8 +46,7 @@ def _timed(n: int, ticks: int, results: list | None) -> tuple[float, tuple[np.nd
         given = iter(results)
         sim.controller.decide = lambda m, o, p: next(given)
     t0 = time.process_time()
-    for _ in range(ticks):
-        sim.step()
+    drive_window(sim, ticks)
     us = (time.process_time() - t0) / ticks / n * 1e6
     return us, (sim.physics.read()[0], sim.robots.state)
 

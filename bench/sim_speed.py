@@ -71,16 +71,22 @@ def warm() -> None:
             sim.step()
 
 
-def measure(n: int, ticks: int) -> dict:
-    sim = window_sim(n)
+def drive_window(sim: Simulation, ticks: int) -> int:
+    """Step `sim` through `drive` (the loop every command steps a run with) for its first
+    `ticks` ticks, or to its end; returns the ticks stepped."""
     stop = threading.Event()
 
     def window(out) -> None:  # the window's last tick: drive stops before the next
         if out.tick + 1 >= ticks:
             stop.set()
 
+    return drive(sim, [window], stop).ticks
+
+
+def measure(n: int, ticks: int) -> dict:
+    sim = window_sim(n)
     t0 = time.perf_counter()
-    done = drive(sim, [window], stop).ticks
+    done = drive_window(sim, ticks)
     wall = time.perf_counter() - t0
     us_rt = wall / done / n * 1e6
     base = baseline_us_per_rt(sim, max(20, min(done, 400)))
