@@ -7,7 +7,8 @@ told the outcome. Observers never change the simulation.
 
 While it steps a run, `drive` pauses Python's cyclic garbage collector (and restores it after).
 The engine frees everything it makes by reference counting: a tick leaves no cycles behind
-(tests/test_sim.py checks it), so the collector's passes found nothing, and at N = 10,000 its
+(tests/test_sim.py checks it; a simulation's pymunk space, once dropped, is one, collected
+after the run), so the collector's passes found nothing, and at N = 10,000 its
 passes over the swarm's live objects were a tenth of the run. Every GC_CHECK ticks the count
 of objects made since the last pass is looked at: above GC_BACKLOG (an observer that does
 make cycles), the youngest generation is collected, so no run grows its memory that way.
