@@ -96,11 +96,12 @@ class Simulation(Observing, Applying):
         self.decides = masks["decides"]
         self.robots = RobotArrays.create(n, cfg.nav.reach)
         self._outputs(n)
-        self.monitor = ProgressMonitor(cfg, n, self.world.stations, rng_tie, self.vocabulary)
         self.capacity = cap = cfg.derived.energy_capacity
         # physical state the world owns (the FSM reads it through Obs)
         self.battery = np.full(n, cap, dtype=np.float64)
         self.alive = np.ones(n, dtype=bool)
+        self.monitor = ProgressMonitor(cfg, n, self.world.stations, rng_tie, self.vocabulary,
+                                       self.robots, self.alive, self._steered[4], self._prox)
         self.drain = np.ones(n)  # fault: battery drain factor
         self.can_hear = np.ones(n, dtype=bool)  # fault: mute
         self.notes: dict[int, Notes] = {}
@@ -150,7 +151,6 @@ class Simulation(Observing, Applying):
         self._odometry_args = (self.senses, r.state, self.battery, self.alive, self.drain,
                                e.lambda_, e.per_radian, self.sense_cost, self.counters.distance,
                                self.counters.min_battery)
-        m.bind(r, self.alive, self._steered[4], self._prox)
 
     def _outputs(self, n: int) -> None:
         """The compiled passes' outputs, kept (a new array handed back each tick costs more):

@@ -57,9 +57,9 @@ class Observing:
         """The robots that must decide this tick, in id order, with what they observe."""
         t = self.tick
         self.robots.steer_followers(pos, self.cfg.robots.radius)
-        before, after, outputs = self._wake_args
+        before, after, woke = self._wake_args
         woken = kernels.wake_scan(pos, *before, t, *after,
-                                  self.cells.free_count() > 0 and t % 10 == 0, *outputs).tolist()
+                                  self.cells.free_count() > 0 and t % 10 == 0, *woke).tolist()
         if inbox or self.notes:
             woken = sorted(set(woken) | set(inbox) | set(self.notes))
         if not woken:  # most ticks of a small swarm: nothing to observe
@@ -71,7 +71,7 @@ class Observing:
             active = len(self.section_of) - len(free)
         common = {"tick": t, "cells": self.cells, "home": self.home,
                   "free_section": free_section, "chargers_active": active}
-        arrived, low, partner_d = self._woke
+        arrived, low, partner_d = woke
         for i in woken:
             if not self.alive[i]:
                 self.notes.pop(i, None)

@@ -43,7 +43,10 @@ class ProgressMonitor:
     """Per-robot progress trackers, reset whenever a robot's goal or state changes."""
 
     def __init__(self, cfg: Config, n: int, stations: np.ndarray, rng: np.random.Generator,
-                 vocabulary: Vocabulary):
+                 vocabulary: Vocabulary, r: RobotArrays, alive: np.ndarray, dgoal: np.ndarray,
+                 prox: Proximity):
+        """`r`, `alive`, `dgoal` (steering's distance to goal) and `prox` are the engine's
+        arrays, kept by it and written in place, that the detector reads every tick."""
         nav, dt = cfg.nav, cfg.run.dt
         self.rng = rng
         masks = vocabulary.masks  # what the states mean here: the controller's declaration
@@ -69,6 +72,14 @@ class ProgressMonitor:
         self.term_since = np.zeros(n, np.int64)  # tick of the last real progress home
         self.home_best = np.full(n, np.inf)  # not reset by escapes, unlike best_d
         self._flags = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, bool))  # term, stuck, crowded
+        self._r, self._dgoal, self._prox = r, dgoal, prox
+        # the kernel's arguments but the tick, gathered once
+        self._kernel_args = (
+            (r.has_goal, alive, self.escape_until, r.state, self.going_home, dgoal, self.best_d,
+             self.best_tick, self.home_best, self.term_since),
+            (self.progress, self.window, self.fallback_ticks, self.park_anywhere_ticks,
+             self.fallback_radius, self.to_station, prox.in_collision, r.reach, self.area,
+             *self._flags))
 
     def reset(self, i: int, tick: int) -> None:
         self.best_d[i] = np.inf
@@ -84,17 +95,6 @@ class ProgressMonitor:
         st = self.stations
         d = np.hypot(pos[:, None, 0] - st[None, :, 0], pos[:, None, 1] - st[None, :, 1])
         return d.min(axis=1) >= self.keepout
-
-    def bind(self, r: RobotArrays, alive: np.ndarray, dgoal: np.ndarray, prox: Proximity) -> None:
-        """The engine's arrays the detector reads every tick (kept by the engine, written in
-        place): the robots', who lives, steering's distance to goal and proximity's readings."""
-        self._r, self._dgoal, self._prox = r, dgoal, prox
-        self._kernel_args = (
-            (r.has_goal, alive, self.escape_until, r.state, self.going_home, dgoal, self.best_d,
-             self.best_tick, self.home_best, self.term_since),
-            (self.progress, self.window, self.fallback_ticks, self.park_anywhere_ticks,
-             self.fallback_radius, self.to_station, prox.in_collision, r.reach, self.area,
-             *self._flags))
 
     def check(self, t: int, pos: np.ndarray) -> Verdicts | None:
         """Detect, escape, report (None: nothing to report, most ticks). Updates the trackers
