@@ -71,3 +71,39 @@ def test_persistent_messages_keep_the_hop_limit_and_loss():
             break
     assert status.count(DELIVERED) == 1 and status[-1] == DELIVERED
     assert all(s == DROPPED for s in status[:-1])  # dropped deliveries are retried, and logged
+
+
+def _traffic(exact: bool, seed: int = 7):
+    """A swarm of 60 moving robots, muted ones among them, sending ordinary and persistent
+    broadcasts and addressed messages and retiring some, for 120 ticks: every record."""
+    rng = np.random.default_rng(seed)
+    r = Radio(60, 3.0, 4, 0.0, np.random.default_rng(0), side=15.0, period=3)
+    r.exact = exact
+    pos = rng.uniform(0.5, 14.5, (60, 2))
+    out = []
+    for t in range(120):
+        pos = np.clip(pos + rng.normal(0, 0.3, pos.shape), 0.5, 14.5)
+        hear = rng.random(60) > 0.1
+        deliveries, records = r.step(pos, hear, t)
+        out.append(([(who, m.id) for who, m in deliveries],
+                    [(rec.msg.id, rec.receiver, rec.hop, rec.status) for rec in records]))
+        for _ in range(rng.integers(0, 4)):
+            sender, kind = int(rng.integers(60)), rng.integers(3)
+            addressee = int(rng.integers(60)) if kind == 2 else -1
+            until = -1 if kind == 0 else t + int(rng.integers(1, 40))
+            rec = r.send(Msg.RELAY_REQUEST if kind < 2 else Msg.RELAY_ACCEPT, sender, addressee,
+                         t, (), until=until)
+            out.append(rec.msg.id)
+        if rng.random() < 0.1:
+            r.retire(int(rng.integers(60)), Msg.RELAY_REQUEST)
+        out.append(sorted(f.msg.id for f in r.active))
+    return out
+
+
+def test_the_compiled_spread_of_every_persistent_message_is_the_one_at_a_time_spread():
+    # without loss the radio spreads its persistent messages in one compiled pass a tick; the
+    # one-at-a-time path (the lossy radio's) at loss 0 is the reference: the same deliveries,
+    # hops and records in the same order, and the same messages left in flight
+    exact, one_by_one = _traffic(True), _traffic(False)
+    assert sum(len(tick[1]) for tick in exact if isinstance(tick, tuple)) > 300
+    assert exact == one_by_one

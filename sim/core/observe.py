@@ -46,7 +46,7 @@ class Observing:
     def _radio(self, pos: np.ndarray, tk: Tick) -> dict[int, list[Message]]:
         """One hop for every message in flight; returns each robot's deliveries."""
         inbox: dict[int, list[Message]] = {}
-        if self.radio.active:
+        if self.radio.in_flight:
             deliveries, recs = self.radio.step(pos, self.can_hear & self.alive, tk.t)
             tk.messages.extend(recs)
             for r, m in deliveries:

@@ -1,5 +1,5 @@
-"""Compiled searches (numba): the radio's neighbourhoods and the spread of a persistent
-message through them, the nearest free cell through the cell table's blocks, and the stations
+"""Compiled searches (numba): the radio's neighbourhoods and the spread of the persistent
+messages through them, the nearest free cell through the cell table's blocks, and the stations
 nearest a point. The radio's neighbourhoods walk grid.py's fine cell list, as proximity's and the
 field's pairs do."""
 
@@ -59,37 +59,69 @@ def _insertion_sort(a, lo, hi):
 
 
 @njit(cache=True)
-def persist_spread(indptr, indices, frontier, full, seen, hops, can_hear, hop_limit, best,
-                   reached):
-    """One tick of a persistent message without loss: the robots that transmit it this tick
-    (every holder when `full`, else the ids in `frontier`) below the hop limit offer it to their
-    neighbours that can hear and lack it. Marks them in `seen`, sets their hop (one more than the
-    lowest-hop holder that reached them: the order the holders offer in does not matter);
-    returns them by id. `best` and `reached` (N,) are scratch the caller keeps: `best` all -1,
-    and left so; the robots reached go in `reached` (a new N-array each call, and a pass over
-    it for the answer, had cost O(N) a message)."""
-    n = seen.shape[0]
-    count = 0
-    for q in range(n if full else frontier.shape[0]):
-        i = q if full else frontier[q]
-        if (full and not seen[i]) or not can_hear[i] or hops[i] >= hop_limit:
+def persist_senders(live, full, hold, hcount, fresh, wanted):
+    """Mark in `wanted` the robots that transmit a persistent message this tick (the messages
+    in the rows s with live[s]): every holder when `full`, else the holders that got it last
+    tick (the last fresh[s] of hold[s, :hcount[s]]). Whether anyone does."""
+    anyone = False
+    for s in range(live.shape[0]):
+        if not live[s]:
             continue
-        for k in range(indptr[i], indptr[i + 1]):
-            j = indices[k]
-            if seen[j] or not can_hear[j]:
+        lo = 0 if full else hcount[s] - fresh[s]
+        for k in range(lo, hcount[s]):
+            wanted[hold[s, k]] = True
+            anyone = True
+    return anyone
+
+
+@njit(cache=True)
+def persist_spread(indptr, indices, live, addressee, full, seen, hops, hold, hcount, fresh,
+                   can_hear, hop_limit, best, reached, status):
+    """One tick of every persistent message without loss, each in its row s of the radio's
+    tables (sim/world/radio.py): the robots that transmit it (every holder when `full`, else
+    those that got it last tick) below the hop limit offer it to their neighbours that can hear
+    and lack it. Each robot reached gets the hop one more than the lowest-hop holder that reached
+    it (so the order the holders offer in does not matter), and joins the row's holders, in id
+    order: they are its next tick's fresh holders. status[s]: 1 its addressee now holds it, 2 a
+    broadcast reached someone, else 0 (and 0 for the rows not live). `best` (all -1, and left
+    so) and `reached` (N,) are scratch the caller keeps."""
+    for s in range(live.shape[0]):
+        status[s] = 0
+        if not live[s] or (not full and fresh[s] == 0):  # nobody new to offer it this tick
+            continue
+        count = 0
+        for k in range(0 if full else hcount[s] - fresh[s], hcount[s]):
+            i = hold[s, k]
+            h = hops[s, i]
+            if not can_hear[i] or h >= hop_limit:
                 continue
-            if best[j] < 0:
-                reached[count] = j
-                count += 1
-                best[j] = hops[i] + 1
-            elif hops[i] + 1 < best[j]:
-                best[j] = hops[i] + 1
-    got = np.sort(reached[:count])
-    for j in got:
-        seen[j] = True
-        hops[j] = best[j]
-        best[j] = -1
-    return got
+            for e in range(indptr[i], indptr[i + 1]):
+                j = indices[e]
+                if seen[s, j] or not can_hear[j]:
+                    continue
+                if best[j] < 0:
+                    reached[count] = j
+                    count += 1
+                    best[j] = h + 1
+                elif h + 1 < best[j]:
+                    best[j] = h + 1
+        got = reached[:count]
+        got.sort()
+        n_held = hcount[s]
+        for k in range(count):
+            j = got[k]
+            seen[s, j] = True
+            hops[s, j] = best[j]
+            best[j] = -1
+            hold[s, n_held + k] = j
+        hcount[s] = n_held + count
+        fresh[s] = count
+        a = addressee[s]
+        if a >= 0:
+            if seen[s, a]:
+                status[s] = 1
+        elif count:
+            status[s] = 2
 
 
 @njit(cache=True)
