@@ -169,3 +169,25 @@ def test_the_engines_transitions_and_events_are_the_dataclasses_their_fields_mak
         for x in objs:
             made = cls(**vars(x))
             assert set(vars(x)) == names and x == made and hash(x) == hash(made)
+
+
+def test_the_fsms_memories_are_the_dataclasses_their_fields_make():
+    # the thesis FSM makes each new memory as a copy of the old one's fields with its changes
+    # (memory.replaced, no __init__): after a run that moved every robot through its tasks,
+    # each memory equals, and hashes as, the one __init__ makes from its fields, and a change
+    # to a field a memory does not have is refused as dataclasses.replace refuses it
+    import dataclasses
+
+    from swarmlog.sim.controllers.thesis.memory import Mem, replace
+    sim = Simulation(load_config(None, ["robots.count=20"], seed=0))
+    for _ in range(1500):
+        sim.step()
+    names = {f.name for f in dataclasses.fields(Mem)}
+    assert len({int(m.state) for m in sim.mems}) > 1 and any(m.buffer for m in sim.mems)
+    for m in sim.mems:
+        fresh = Mem(**vars(m))
+        assert set(vars(m)) == names and m == fresh and hash(m) == hash(fresh)
+        moved = replace(m, wake=m.wake + 7, goal=(1.0, 2.0))
+        assert moved == dataclasses.replace(m, wake=m.wake + 7, goal=(1.0, 2.0)) and m == fresh
+    with pytest.raises(TypeError):
+        replace(sim.mems[0], not_a_field=1)

@@ -51,6 +51,8 @@ RECRUITING, CONFIRMING = "", "confirm"  # the gatherer's phases in `recruit`
 
 # -- what a robot knows of the open requests ---------------------------------------------------
 def still_open(m: Mem, tick: int) -> tuple[Request, ...]:
+    if not m.heard:  # (most robots have heard none: the dispatcher asks at every decision)
+        return ()
     return tuple(r for r in m.heard if r.expires > tick and r.gatherer != m.id)
 
 
@@ -89,6 +91,8 @@ def volunteers(m: Mem, o: Obs, p: FsmParams) -> bool:
     """Does robot m take up relaying now? The thesis's rule: whenever it can serve an open
     request. The response-threshold model's (p.thresholds): with probability
     s^2 / (s^2 + theta^2), s the open requests it can serve, theta its threshold."""
+    if not m.heard:
+        return False
     s = len(_servable(m, o, p))
     return s > 0 and (p.thresholds is None or responds(p, m.id, s, 2 * o.tick))
 
