@@ -142,6 +142,15 @@ class Obs:
         o.__dict__.update(fields)
         return o
 
+    @classmethod
+    def owning(cls, fields: dict) -> Obs:
+        """An observation whose fields are this dict, every field in it, taken as it is (the
+        caller hands over a fresh one: the engine copies a per-tick dict of the fields every
+        robot shares and writes each robot's own into the copy, 0.46 us where `of` takes 1.26)."""
+        o = object.__new__(cls)
+        object.__setattr__(o, "__dict__", fields)
+        return o
+
 
 @dataclass
 class Effects:

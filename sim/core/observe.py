@@ -8,14 +8,15 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from swarmlog.sim.core.apply import Notes
 from swarmlog.sim.core.controller import Obs
 from swarmlog.sim.core.progress import ticks_of
 from swarmlog.sim.core.types import Event, Message, Tick
 from swarmlog.sim.kernels import ledger
 from swarmlog.sim.kernels import motion as kernels
 
-_NO_NOTES = Notes()
+# what an observation says of the notes (apply.py Notes) when the world left none
+_QUIET = {"handoff": "", "handoff_units": (), "stuck_giveup": False, "make_way": None,
+          "charged": False}
 
 
 class Observing:
@@ -69,21 +70,29 @@ class Observing:
             free = np.flatnonzero(self.section_of < 0)
             free_section = int(free[0]) if len(free) else -1
             active = len(self.section_of) - len(free)
-        common = {"tick": t, "cells": self.cells, "home": self.home,
-                  "free_section": free_section, "chargers_active": active}
+        shared = {"tick": t, "cells": self.cells, "home": self.home,
+                  "free_section": free_section, "chargers_active": active, **_QUIET}
         arrived, low, partner_d = woke
+        battery, alive, notes = self.battery, self.alive, self.notes
         for i in woken:
-            if not self.alive[i]:
-                self.notes.pop(i, None)
+            if not alive[i]:
+                notes.pop(i, None)
                 continue
-            note = self.notes.pop(i, _NO_NOTES)
-            x, y = pos[i].tolist()
-            yield i, Obs.of(common, x=x, y=y, battery=float(self.battery[i]),
-                            arrived=bool(arrived[i]) or note.arrived, battery_low=bool(low[i]),
-                            inbox=tuple(inbox.get(i, ())), partner_dist=float(partner_d[i]),
-                            handoff=note.handoff, handoff_units=note.handoff_units,
-                            stuck_giveup=note.giveup, make_way=note.make_way,
-                            charged=note.charged)
+            f = shared.copy()
+            f["x"], f["y"] = pos[i].tolist()
+            f["battery"] = float(battery[i])
+            f["battery_low"] = bool(low[i])
+            f["inbox"] = tuple(inbox.get(i, ()))
+            f["partner_dist"] = float(partner_d[i])
+            note = notes.pop(i, None)
+            if note is None:
+                f["arrived"] = bool(arrived[i])
+            else:
+                f["arrived"] = bool(arrived[i]) or note.arrived
+                f["handoff"], f["handoff_units"] = note.handoff, note.handoff_units
+                f["stuck_giveup"], f["make_way"] = note.giveup, note.make_way
+                f["charged"] = note.charged
+            yield i, Obs.owning(f)
 
     def _notice_losses(self, tk: Tick) -> None:
         """recovery.enabled: a robot refreshes its entries in the shared table (the units it
