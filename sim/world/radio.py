@@ -104,7 +104,6 @@ class _OneAtATime:
         return True
 
 
-
 class _Rows:
     """The persistent messages' tables, a row each (a message's row is free again once it
     leaves): who holds it and at which hop, its holders in the order they got it (the last
@@ -114,7 +113,7 @@ class _Rows:
 
     def __init__(self, n: int, rows: int = 8):
         self.n = n
-        self.free_rows: list[int] = []  # lowest last
+        self.free_rows: list[int] = []  # a stack: the row freed last is taken first
         self.message: list[_InFlight | None] = []
         self._grow(rows)
 
