@@ -189,12 +189,17 @@ def test_home_slot_search_gives_the_rules_slot(scenario, count):
     rng = np.random.default_rng(count)
     side = float(home.xy.max()) + 5
     for share in (0.0, 0.3, 0.7, 0.95, 1.0):
-        home.taken[:] = rng.random(len(home.taken)) < share
+        home.set_taken(rng.random(len(home.taken)) < share)
         for _ in range(40):
             x, y = rng.uniform(0, side, 2)
             if rng.random() < 0.3:  # halfway between two blocks' centres: a tie (when exact)
                 a, b = home.centres[rng.integers(len(home.centres), size=2)]
                 x, y = (a + b) / 2
+            assert home.choose(x, y) == _home_choice(home, x, y)
+        for _ in range(60):  # the table's free counts follow claims and releases (twice, too)
+            slot = int(rng.integers(len(home.taken)))
+            (home.claim if rng.random() < 0.5 else home.release)(slot)
+            x, y = rng.uniform(0, side, 2)
             assert home.choose(x, y) == _home_choice(home, x, y)
 
 

@@ -197,22 +197,19 @@ def near_candidates(xy, x, y):
 
 
 @njit(cache=True)
-def home_slot(taken, tile_of, by_tile, tile_start, xy, centres, x, y, spacing):
+def home_slot(taken, free_in_tile, by_tile, tile_start, xy, centres, x, y, spacing):
     """The home slot a robot at (x, y) takes (sim/cells.py HomeSlots.choose), or -1 if none is
     free: in the home block (tile) nearest (x, y) that has a free slot (ties: lowest tile), the
     first free slot in start order whose column has no taken slot farther from the wall (within
     0.75 spacing across, beyond it in y), else that block's first free slot. by_tile lists the
-    slots tile by tile, ascending inside each (tile_start: where each tile's run begins)."""
+    slots tile by tile, ascending inside each (tile_start: where each tile's run begins);
+    free_in_tile counts each tile's free slots (late in a scaled run the first free slot of a
+    block lies deep in it, and finding it in every one of N = 10,000's 484 blocks cost 17 us)."""
     ntile = centres.shape[0]
     best = -1
     bd = np.inf
     for j in range(ntile):
-        free = False
-        for q in range(tile_start[j], tile_start[j + 1]):
-            if not taken[by_tile[q]]:
-                free = True
-                break
-        if free:
+        if free_in_tile[j] > 0:
             d = np.hypot(centres[j, 0] - x, centres[j, 1] - y)
             if best < 0 or d < bd:
                 best = j

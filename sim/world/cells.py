@@ -168,6 +168,7 @@ class HomeSlots:
                                  else (np.inf, np.inf) for j in range(t)]).reshape(-1, 2)
         self.by_tile = np.argsort(self.tile_of, kind="stable")  # slots tile by tile, ascending
         self.tile_start = np.concatenate([[0], np.cumsum(np.bincount(self.tile_of, minlength=t))])
+        self.free_in_tile = np.diff(self.tile_start)  # each tile's free slots (all, at first)
 
     def position(self, slot: int) -> tuple[float, float]:
         return (float(self.xy[slot, 0]), float(self.xy[slot, 1]))
@@ -175,11 +176,20 @@ class HomeSlots:
     def choose(self, x: float = 0.0, y: float = 0.0) -> int:
         """The slot a robot at (x, y) that terminates now should take (-1: none left): in the
         nearest home block that has one free (one compiled call: search.home_slot)."""
-        return search.home_slot(self.taken, self.tile_of, self.by_tile, self.tile_start,
+        return search.home_slot(self.taken, self.free_in_tile, self.by_tile, self.tile_start,
                                 self.xy, self.centres, float(x), float(y), float(self.spacing))
 
     def claim(self, slot: int) -> None:
-        self.taken[slot] = True
+        if not self.taken[slot]:
+            self.taken[slot] = True
+            self.free_in_tile[self.tile_of[slot]] -= 1
 
     def release(self, slot: int) -> None:
-        self.taken[slot] = False
+        if self.taken[slot]:
+            self.taken[slot] = False
+            self.free_in_tile[self.tile_of[slot]] += 1
+
+    def set_taken(self, taken: np.ndarray) -> None:
+        """Which slots are taken, all at once (tests set up a table so)."""
+        self.taken[:] = taken
+        self.free_in_tile = np.bincount(self.tile_of[~self.taken], minlength=len(self.centres))
