@@ -135,7 +135,7 @@ def test_the_report_compares_the_controllers(tmp_path):
 
 
 def test_the_engines_observations_carry_every_field_as_the_dataclass_would():
-    # the engine builds observations with Obs.of (no __init__): each must be the Obs its fields
+    # the engine builds observations with types.made (no __init__): each must be the Obs its fields
     # make, with no field missing, or a controller reading a new field would fail mid-run
     import dataclasses
 

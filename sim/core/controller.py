@@ -34,7 +34,7 @@ import numpy as np
 
 from swarmlog import SwarmlogError
 from swarmlog.sim.config.models import Point
-from swarmlog.sim.core.types import Event, Message, made
+from swarmlog.sim.core.types import Event, Message
 
 
 @dataclass(frozen=True)
@@ -131,25 +131,6 @@ class Obs:
     charged: bool = False  # an energy robot has topped this robot's battery up
     free_section: int = -1  # a section no energy robot serves
     chargers_active: int = 0  # sections served
-
-    @classmethod
-    def of(cls, common: dict | tuple = (), **fields) -> Obs:
-        """An observation with every field given (`common`: those every robot of the tick shares,
-        in one dict the engine builds once a tick), built without the frozen dataclass's
-        __init__ (types.made: 2.25 us through __init__, 1.5 so). The engine builds one per
-        decision; tests/test_controllers.py checks it gives them all."""
-        o = made(cls, common)
-        o.__dict__.update(fields)
-        return o
-
-    @classmethod
-    def owning(cls, fields: dict) -> Obs:
-        """An observation whose fields are this dict, every field in it, taken as it is (the
-        caller hands over a fresh one: the engine copies a per-tick dict of the fields every
-        robot shares and writes each robot's own into the copy, 0.46 us where `of` takes 1.26)."""
-        o = object.__new__(cls)
-        object.__setattr__(o, "__dict__", fields)
-        return o
 
 
 @dataclass

@@ -8,15 +8,21 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from swarmlog.sim.core.apply import Notes
 from swarmlog.sim.core.controller import Obs
 from swarmlog.sim.core.progress import ticks_of
-from swarmlog.sim.core.types import Event, Message, Tick
+from swarmlog.sim.core.types import Event, Message, Tick, made
 from swarmlog.sim.kernels import ledger
 from swarmlog.sim.kernels import motion as kernels
 
-# what an observation says of the notes (apply.py Notes) when the world left none
-_QUIET = {"handoff": "", "handoff_units": (), "stuck_giveup": False, "make_way": None,
-          "charged": False}
+
+def _told(note: Notes) -> dict:
+    """The observation's fields a note gives (but `arrived`, which the wake scan's joins)."""
+    return {"handoff": note.handoff, "handoff_units": note.handoff_units,
+            "stuck_giveup": note.giveup, "make_way": note.make_way, "charged": note.charged}
+
+
+_QUIET = _told(Notes())  # what an observation says of the notes when the world left none
 
 
 class Observing:
@@ -89,10 +95,8 @@ class Observing:
                 f["arrived"] = bool(arrived[i])
             else:
                 f["arrived"] = bool(arrived[i]) or note.arrived
-                f["handoff"], f["handoff_units"] = note.handoff, note.handoff_units
-                f["stuck_giveup"], f["make_way"] = note.giveup, note.make_way
-                f["charged"] = note.charged
-            yield i, Obs.owning(f)
+                f.update(_told(note))
+            yield i, made(Obs, f)
 
     def _notice_losses(self, tk: Tick) -> None:
         """recovery.enabled: a robot refreshes its entries in the shared table (the units it

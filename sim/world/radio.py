@@ -61,15 +61,6 @@ class _OneAtATime:
             elif not self._hop(f, indptr, indices, can_hear, deliveries, records):
                 del self._ordinary[f.msg.id]
 
-    def _links(self, src: np.ndarray, dst: np.ndarray):
-        """Which receivers got it over at least one surviving link, and which lost every link."""
-        if self.loss > 0 and len(dst):
-            survived = self.rng.random(len(dst)) >= self.loss
-            got = np.unique(dst[survived])
-            missed = np.setdiff1d(np.unique(dst[~survived]), got, assume_unique=True)
-            return got, missed, src[survived], dst[survived]
-        return np.unique(dst), dst[:0], src, dst
-
     def _persist(self, f: _InFlight, indptr, indices, can_hear, deliveries, records,
                  full: bool) -> bool:
         """One tick of a persistent message, one at a time (with loss; without, _step_exact
@@ -195,7 +186,8 @@ class Radio(_OneAtATime):
         self._ordinary: dict[int, _InFlight] = {}  # by message id, in the order sent
         self._persistent: dict[int, _InFlight] = {}
         self._expiry: list[tuple[int, int]] = []  # heap of (until, message id)
-        self._by_origin: dict[tuple[int, int], list[int]] = {}  # (sender, type): persistent ids
+        # (sender, type): the ids of its persistent messages in flight, for retire
+        self._by_origin: dict[tuple[int, int], list[int]] = {}
         self._wanted = np.zeros(n, dtype=bool)
         self._best = np.full(n, -1, np.int64)  # persist_spread's scratch
         self._reached = np.empty(n, np.int64)
@@ -212,8 +204,14 @@ class Radio(_OneAtATime):
 
     def _leave(self, f: _InFlight) -> None:
         """A persistent message is carried no further (expired, retired or consumed)."""
-        del self._persistent[f.msg.id]
+        m = f.msg
+        del self._persistent[m.id]
         self.rows.free(f.slot)
+        same = self._by_origin.get((m.sender, m.type))
+        if same is not None:  # (retire has taken the whole list out already)
+            same.remove(m.id)
+            if not same:
+                del self._by_origin[(m.sender, m.type)]
 
     def send(self, type_: int, sender: int, addressee: int, tick: int, payload: tuple,
              transmit: bool = True, until: int = -1) -> MessageRecord:
@@ -237,9 +235,7 @@ class Radio(_OneAtATime):
     def retire(self, sender: int, type_: int) -> None:
         """Stop spreading the persistent broadcasts of this type from this sender."""
         for mid in self._by_origin.pop((sender, type_), ()):
-            f = self._persistent.get(mid)
-            if f is not None:
-                self._leave(f)
+            self._leave(self._persistent[mid])
 
     def step(self, pos: np.ndarray, can_hear: np.ndarray, tick: int = 0):
         """Advance every message one hop. Returns (inbox deliveries, log records)."""
@@ -296,6 +292,15 @@ class Radio(_OneAtATime):
                 for r in rows.fresh_holders(f.slot):
                     deliveries.append((r, m))
                     records.append(MessageRecord(m, r, int(hops[r]), DELIVERED))
+
+    def _links(self, src: np.ndarray, dst: np.ndarray):
+        """Which receivers got it over at least one surviving link, and which lost every link."""
+        if self.loss > 0 and len(dst):
+            survived = self.rng.random(len(dst)) >= self.loss
+            got = np.unique(dst[survived])
+            missed = np.setdiff1d(np.unique(dst[~survived]), got, assume_unique=True)
+            return got, missed, src[survived], dst[survived]
+        return np.unique(dst), dst[:0], src, dst
 
     def _hop(self, f: _InFlight, indptr, indices, can_hear, deliveries, records) -> bool:
         src, dst = _gather(indptr, indices, f.frontier)

@@ -13,6 +13,7 @@ import numpy as np
 from swarmlog.sim.config.models import Point
 from swarmlog.sim.controllers.thesis.vocabulary import State
 from swarmlog.sim.core.controller import CellQuery, Effects, HomeQuery, Obs  # noqa: F401 - the FSM's vocabulary
+from swarmlog.sim.core.types import made
 from swarmlog.sim.kernels import search
 from swarmlog.sim.world.arena import STATION_CLEARANCE
 
@@ -147,21 +148,14 @@ def replace(obj, **changes):
 
 
 def replaced(obj, changes: dict):
-    """replace() with the changes as a dict (moves.py enter builds one). The new record's
-    fields are a copy of the old one's dict with the changes written over it, set as its
-    __dict__ at once: a Mem's 27 fields copied so cost half of writing them one by one into a
-    new instance's dict (tests/test_controllers.py holds the result to dataclasses.replace's)."""
+    """replace() with the changes as a dict (moves.py enter builds one): a copy of the old
+    record's fields with the changes written over it (types.made)."""
     cls = type(obj)
     if not changes.keys() <= _field_names(cls):
         return _dc_replace(obj, **changes)  # let dataclasses raise its usual error
     fields_ = obj.__dict__.copy()
     fields_.update(changes)
-    new = _new(cls)
-    _set(new, "__dict__", fields_)
-    return new
-
-
-_new, _set = object.__new__, object.__setattr__
+    return made(cls, fields_)
 
 
 @functools.cache

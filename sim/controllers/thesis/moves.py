@@ -58,11 +58,11 @@ def enter(m: Mem, fx: Effects, state: State, cause: str, **kw) -> Mem:
     """Move to `state` (logged with its cause); goal, follow, timer and phase reset unless given.
     A robot leaving its parking place gives its home slot back."""
     fx.transitions.append((m.state, state, cause))
+    changes = {"state": state, "goal": None, "follow": -1, "wake": -1, "phase": ""}
     if m.home >= 0 and state not in _KEEPS_HOME:
-        fx.home_release = m.home
-        return replaced(m, {"state": state, "goal": None, "follow": -1, "wake": -1, "phase": "",
-                            "home": -1, **kw})
-    return replaced(m, {"state": state, "goal": None, "follow": -1, "wake": -1, "phase": "", **kw})
+        fx.home_release, changes["home"] = m.home, -1
+    changes.update(kw)
+    return replaced(m, changes)
 
 
 def energy_ok(m: Mem, o: Obs, p: FsmParams, fx: Effects, goal: Point, tail: float) -> bool:
