@@ -14,6 +14,7 @@ import json
 import multiprocessing
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -88,16 +89,24 @@ class Measured:
                         self.config_keys, None)
 
 
+def pool(jobs: int) -> ProcessPoolExecutor:
+    """`jobs` worker processes for measuring (and a report's figures). Spawned, not forked:
+    polars' thread pool does not survive a fork (it deadlocks)."""
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
+
+
 def measure(items: Iterable[str | Path], jobs: int = 1,
-            progress: Callable[[int, int], None] | None = None) -> Measured:
+            progress: Callable[[int, int], None] | None = None,
+            executor: ProcessPoolExecutor | None = None) -> Measured:
+    """The metrics of every recording in `items` (files, or folders searched for *.mcap), in
+    `jobs` processes, or in the processes of `executor` when one is given (of `jobs`
+    workers: the work is cut in chunks for that many)."""
     paths = expand_paths(items)
     if not paths:
         raise SwarmlogError("no recordings given (no .mcap files found)")
     results = []
-    if jobs > 1 and len(paths) > 1:
-        # spawn, not fork: polars' thread pool does not survive a fork (it deadlocks)
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as ex:
+    if executor is not None or (jobs > 1 and len(paths) > 1):
+        with nullcontext(executor) if executor is not None else pool(jobs) as ex:
             for k, res in enumerate(ex.map(_one, paths, chunksize=max(1, len(paths) // (jobs * 8)))):
                 results.append(res)
                 if progress:

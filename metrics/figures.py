@@ -6,6 +6,9 @@ are over runs (metrics/stats.py)."""
 
 from __future__ import annotations
 
+import pickle
+from concurrent.futures import Executor
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -33,18 +36,54 @@ def plt_agg():
     return plt
 
 
+_RENDERING: list[tuple] = []  # (executor, futures) of the open `rendering` blocks, innermost last
+
+
+@contextmanager
+def rendering(executor: Executor):
+    """Inside, `save_figure` hands each figure, pickled, to `executor`'s processes to lay out
+    and write, and returns its paths at once: the drawing of one figure overlaps the writing
+    of the others (a figure's layout and its SVG and PNG are most of a report's figure time).
+    On leaving, every figure is written; the first that failed raises its error there. The
+    files are byte for byte those `save_figure` writes itself (a figure pickles whole)."""
+    pending: list = []
+    _RENDERING.append((executor, pending))
+    try:
+        yield
+    except BaseException:
+        for f in pending:
+            f.cancel()
+        raise
+    finally:
+        _RENDERING.pop()
+    for f in pending:
+        f.result()
+
+
 def save_figure(fig, path: Path) -> list[Path]:
     """`path` as SVG (text as text; no date: same data, same bytes) and as a 300 dpi PNG. The
-    caption belongs to the document that shows the figure, not to the image."""
-    fig.tight_layout()
+    caption belongs to the document that shows the figure, not to the image. Inside
+    `rendering`, the files are written by its processes and exist once it ends."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    out = []
-    for ext in ("svg", "png"):
-        p = path.with_name(f"{path.name}.{ext}")  # the name may hold dots (metric names)
-        fig.savefig(p, dpi=DPI, metadata={"Date": None} if ext == "svg" else None)
-        out.append(p)
-    plt_agg().close(fig)
+    out = [path.with_name(f"{path.name}.{ext}") for ext in ("svg", "png")]  # names may hold dots
+    if _RENDERING:
+        executor, pending = _RENDERING[-1]
+        pending.append(executor.submit(_write, pickle.dumps(fig), out))
+        plt_agg().close(fig)
+    else:
+        _write(fig, out)
     return out
+
+
+def _write(fig, paths: list[Path]) -> None:
+    """Lay out `fig` (or the pickled bytes of one) and write it to its SVG and PNG paths."""
+    plt = plt_agg()  # first: the backend and the save-time settings, in a worker too
+    if isinstance(fig, bytes):
+        fig = pickle.loads(fig)  # noqa: S301 - our own figure, from this process's parent
+    fig.tight_layout()
+    for p in paths:
+        fig.savefig(p, dpi=DPI, metadata={"Date": None} if p.suffix == ".svg" else None)
+    plt.close(fig)
 
 
 def _label(key: str, level: str) -> str:

@@ -11,7 +11,7 @@ import polars as pl
 from swarmlog import SwarmlogError, cannot_write
 from swarmlog.levels import GRID_PARAMS
 from swarmlog.metrics import figures
-from swarmlog.metrics.api import Measured, expand_paths, measure
+from swarmlog.metrics.api import Measured, expand_paths, measure, pool
 from swarmlog.metrics.compare import compare, describe_test, level_key, levels, with_groups
 from swarmlog.metrics.labels import metric_name
 from swarmlog.metrics.report_controllers import controller_sections
@@ -244,8 +244,24 @@ def report(items, out: str | Path, jobs: int = 2, progress=None) -> Path:
     why = cannot_write(out)
     if why:
         raise SwarmlogError(f"{out}: cannot write the report there ({why})")
-    m = measure(paths, jobs=jobs, progress=progress)
-    out.mkdir(parents=True, exist_ok=True)
+    if jobs > 1 and len(paths) > 1:  # one pool measures, then writes the figures
+        with pool(jobs) as ex:
+            m = measure(paths, jobs=jobs, progress=progress, executor=ex)
+            out.mkdir(parents=True, exist_ok=True)
+            with figures.rendering(ex):
+                doc = _document(m, out)
+    else:
+        m = measure(paths, jobs=jobs, progress=progress)
+        out.mkdir(parents=True, exist_ok=True)
+        doc = _document(m, out)
+    (out / "report.html").write_text(render_html(doc, "swarmlog report"), encoding="utf-8")
+    path = out / "report.md"
+    path.write_text(render_md(doc, out), encoding="utf-8")
+    return path
+
+
+def _document(m: Measured, out: Path) -> list[Block]:
+    """The report's blocks, its figures saved into `out` as they are drawn."""
     versions = ", ".join(sorted(set(m.runs["swarmlog_version"].to_list())))
     doc = [Block("h1", "swarmlog report"),
            Block("p", f"{m.runs.height} recordings, written by swarmlog {versions}. {INTRO}"),
@@ -261,7 +277,4 @@ def report(items, out: str | Path, jobs: int = 2, progress=None) -> Path:
     doc += [Block("h2", "Run groups"),
             Block("p", "Runs that differ only by their seed, with the hash of their config "
                        "without the seed."), Block("table", df=run_groups(m))]
-    (out / "report.html").write_text(render_html(doc, "swarmlog report"), encoding="utf-8")
-    path = out / "report.md"
-    path.write_text(render_md(doc, out), encoding="utf-8")
-    return path
+    return doc

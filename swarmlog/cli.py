@@ -380,7 +380,7 @@ def sweep(
 def report(
     runs: Annotated[list[Path], typer.Argument(metavar="RUNS", help="Folders (or files) of recordings.")],
     output: Annotated[Path, typer.Option("-o", "--output", metavar="DIR", help="Folder for report.html, report.md and the figures.")],
-    jobs: Annotated[int, typer.Option("-j", "--jobs", metavar="N", min=1, help="Processes for the metrics.")] = 2,
+    jobs: Annotated[int, typer.Option("-j", "--jobs", metavar="N", min=1, help="Processes for the metrics and the figures.")] = 2,
 ) -> None:
     """The thesis's figures and tables from folders of recordings: report.html (one
     self-contained page) and report.md (with PNG figures) in DIR."""

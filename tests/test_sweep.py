@@ -140,6 +140,27 @@ def test_report_has_every_figure_and_equals_compare(smoke_runs, tmp_path):
     assert all(0 <= v <= 1 for v in table["handed off"].to_list())
 
 
+def test_a_report_in_two_processes_writes_the_same_files(smoke_runs, tmp_path):
+    # jobs=2: the figures are laid out and written by the measuring processes, from pickles
+    one, two = report([smoke_runs], tmp_path / "one", jobs=1), report([smoke_runs], tmp_path / "two", jobs=2)
+    files = sorted(p.relative_to(one.parent) for p in one.parent.rglob("*") if p.is_file())
+    assert sorted(p.relative_to(two.parent) for p in two.parent.rglob("*") if p.is_file()) == files
+    assert len([f for f in files if f.suffix == ".svg"]) >= 4
+    for f in files:
+        assert (one.parent / f).read_bytes() == (two.parent / f).read_bytes(), f
+
+
+def test_a_figure_that_cannot_be_written_in_a_worker_fails_its_rendering(tmp_path):
+    from swarmlog.metrics.api import pool
+    from swarmlog.metrics.figures import plt_agg, rendering, save_figure
+    (tmp_path / "fig.svg").mkdir()  # where the SVG should go
+    fig, ax = plt_agg().subplots()
+    ax.plot([0, 1], [1, 0])
+    with pool(1) as ex, pytest.raises(IsADirectoryError), rendering(ex):
+        paths = save_figure(fig, tmp_path / "fig")
+        assert paths == [tmp_path / "fig.svg", tmp_path / "fig.png"]  # named at once, written later
+
+
 def test_bad_experiment_file_is_one_line(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('[axes]\n"robots.cont" = [1, 2]\n')
