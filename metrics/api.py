@@ -14,7 +14,8 @@ import json
 import multiprocessing
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import nullcontext
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -95,6 +96,16 @@ def pool(jobs: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
 
 
+@contextmanager
+def died_as_error():
+    """A worker of the pool that died (killed, out of memory) as swarmlog's one-line error."""
+    try:
+        yield
+    except BrokenProcessPool:
+        raise SwarmlogError("a worker process died before the work was done (killed, or out of "
+                            "memory?): run it again, or with -j 1 to work in one process") from None
+
+
 def measure(items: Iterable[str | Path], jobs: int = 1,
             progress: Callable[[int, int], None] | None = None,
             executor: ProcessPoolExecutor | None = None) -> Measured:
@@ -106,7 +117,7 @@ def measure(items: Iterable[str | Path], jobs: int = 1,
         raise SwarmlogError("no recordings given (no .mcap files found)")
     results = []
     if executor is not None or (jobs > 1 and len(paths) > 1):
-        with nullcontext(executor) if executor is not None else pool(jobs) as ex:
+        with nullcontext(executor) if executor is not None else pool(jobs) as ex, died_as_error():
             for k, res in enumerate(ex.map(_one, paths, chunksize=max(1, len(paths) // (jobs * 8)))):
                 results.append(res)
                 if progress:

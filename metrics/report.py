@@ -11,7 +11,7 @@ import polars as pl
 from swarmlog import SwarmlogError, cannot_write
 from swarmlog.levels import GRID_PARAMS
 from swarmlog.metrics import figures
-from swarmlog.metrics.api import Measured, expand_paths, measure, pool
+from swarmlog.metrics.api import Measured, died_as_error, expand_paths, measure, pool
 from swarmlog.metrics.compare import compare, describe_test, level_key, levels, with_groups
 from swarmlog.metrics.labels import metric_name
 from swarmlog.metrics.report_controllers import controller_sections
@@ -248,7 +248,7 @@ def report(items, out: str | Path, jobs: int = 2, progress=None) -> Path:
         with pool(jobs) as ex:
             m = measure(paths, jobs=jobs, progress=progress, executor=ex)
             out.mkdir(parents=True, exist_ok=True)
-            with figures.rendering(ex):
+            with died_as_error(), figures.rendering(ex):
                 doc = _document(m, out)
     else:
         m = measure(paths, jobs=jobs, progress=progress)

@@ -161,6 +161,15 @@ def test_a_figure_that_cannot_be_written_in_a_worker_fails_its_rendering(tmp_pat
         assert paths == [tmp_path / "fig.svg", tmp_path / "fig.png"]  # named at once, written later
 
 
+def test_a_measuring_worker_that_dies_is_one_error_not_a_broken_pool(smoke_runs):
+    from swarmlog import SwarmlogError
+    from swarmlog.metrics.api import pool
+    with pool(2) as ex:
+        ex.submit(os._exit, 1)  # one worker ends as a killed one would: the pool is broken
+        with pytest.raises(SwarmlogError, match="worker process died"):
+            measure([smoke_runs], jobs=2, executor=ex)
+
+
 def test_bad_experiment_file_is_one_line(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('[axes]\n"robots.cont" = [1, 2]\n')
