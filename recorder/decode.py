@@ -12,7 +12,7 @@ import numpy as np
 
 from swarmlog.recorder import codec
 from swarmlog.recorder.layout import MESSAGE_HEADER
-from swarmlog.recorder.schema import CLASSES, ChannelSpec, columns
+from swarmlog.recorder.schema import CLASSES, ROW_CLASSES, ChannelSpec, columns
 
 if TYPE_CHECKING:  # polars and the compiled decoder load when a table is first decoded
     import polars as pl
@@ -23,9 +23,31 @@ if TYPE_CHECKING:  # polars and the compiled decoder load when a table is first 
 def decode_table(channel: ChannelSpec, raw: list[bytes], vocabulary: dict) -> pl.DataFrame:
     """The messages of a table channel (fsm, messages, events) as one frame: a `tick` column
     and one column per repeated field of its schema, decoded as the schema's field list says
-    (integer codes named through the recording's vocabulary)."""
-    import polars as pl
-    dtypes = {"i32": pl.Int32, "i64": pl.Int64, "str": pl.String}
+    (integer codes named through the recording's vocabulary).
+
+    Protobuf parses concatenated messages as one whose repeated fields are the messages'
+    fields in order, so the columns come from one parse of all the messages joined; each
+    message's tick and row count from a parse of it as `ROW_CLASSES` declares it (its tick and
+    first column alone: the same numbers and types). That holds only when every message parses
+    on its own: otherwise (a damaged payload; invalid text, which only the full parse checks)
+    the messages are decoded one by one, which raises what a damaged message raises. Both give
+    the same frame (tests/test_recorder.py); the joined parse takes some 40% of the time
+    (a thesis-grid recording's three tables: 4.3 -> 1.6 ms)."""
+    fields = columns(channel.message)
+    first = fields[0].name
+    try:
+        rows = ROW_CLASSES[channel.message]
+        heads = [rows.FromString(data) for data in raw]
+        joined = CLASSES[channel.message].FromString(b"".join(raw))
+    except Exception:  # noqa: BLE001 - a message that does not parse alone: decoded one by one
+        return decode_table_one_by_one(channel, raw, vocabulary)
+    ticks = np.repeat(np.array([h.tick for h in heads], np.int64),
+                      np.array([len(getattr(h, first)) for h in heads], np.int64))
+    return _table(fields, ticks, {f.name: getattr(joined, f.name) for f in fields}, vocabulary)
+
+
+def decode_table_one_by_one(channel: ChannelSpec, raw: list[bytes], vocabulary: dict) -> pl.DataFrame:
+    """decode_table, message by message: the reference, and the path for damaged messages."""
     fields = columns(channel.message)
     cls = CLASSES[channel.message]
     ticks: list[int] = []
@@ -36,10 +58,16 @@ def decode_table(channel: ChannelSpec, raw: list[bytes], vocabulary: dict) -> pl
         ticks += [m.tick] * len(getattr(m, first))
         for name, values in cols.items():
             values += getattr(m, name)
+    return _table(fields, ticks, cols, vocabulary)
+
+
+def _table(fields, ticks, cols: dict, vocabulary: dict) -> pl.DataFrame:
+    import polars as pl
+    dtypes = {"i32": pl.Int32, "i64": pl.Int64, "str": pl.String}
     out = {"tick": pl.Series(ticks, dtype=pl.Int64)}
     for f in fields:
         if f.column in dtypes:
-            out[f.name] = pl.Series(cols[f.name], dtype=dtypes[f.column])
+            out[f.name] = pl.Series(list(cols[f.name]), dtype=dtypes[f.column])
         else:
             names = vocabulary[f.column]
             out[f.name] = pl.Series([names[v] for v in cols[f.name]], dtype=pl.String)

@@ -96,6 +96,26 @@ _POOL = descriptor_pool.DescriptorPool()
 _POOL.Add(_FD)
 CLASSES = {name: message_factory.GetMessageClass(_POOL.FindMessageTypeByName(f"{PACKAGE}.{name}"))
            for name in _MESSAGES}
+
+
+def _rows_descriptor() -> descriptor_pb2.FileDescriptorProto:
+    """Each table message's `tick` and first column alone, under the same field numbers: what
+    a reader needs to give every row its tick without decoding the rest (recorder/decode.py)."""
+    fd = descriptor_pb2.FileDescriptorProto(name="swarmlog_rows.proto", package=f"{PACKAGE}.rows",
+                                            syntax="proto3")
+    for name, fields in _MESSAGES.items():
+        first = next(f for f in fields if f.repeated)
+        m = fd.message_type.add(name=name)
+        for num, f in enumerate(fields, start=1):
+            if f.name == "tick" or f is first:
+                m.field.add(name=f.name, number=num, type=f.type, label=_REP if f.repeated else _OPT)
+    return fd
+
+
+_ROWS_POOL = descriptor_pool.DescriptorPool()  # apart from _POOL: not in the files' schema data
+_ROWS_POOL.Add(_rows_descriptor())
+ROW_CLASSES = {name: message_factory.GetMessageClass(
+    _ROWS_POOL.FindMessageTypeByName(f"{PACKAGE}.rows.{name}")) for name in _MESSAGES}
 RobotStates = CLASSES["RobotStates"]
 FsmTransitions = CLASSES["FsmTransitions"]
 Messages = CLASSES["Messages"]

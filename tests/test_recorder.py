@@ -560,3 +560,63 @@ def test_payload_text_is_json_dumps_text(pairs):
     json.dumps(sort_keys=True, separators=(",", ":")) writes, which recordings have always held."""
     from swarmlog.recorder.codec import _json
     assert _json(pairs) == json.dumps(dict(pairs), sort_keys=True, separators=(",", ":"))
+
+
+def _same_table(channel, raw, vocabulary):
+    """decode_table and its one-by-one reference: the same frame, or the same error (its text
+    too: a reader's one line quotes it)."""
+    from swarmlog.recorder.decode import decode_table, decode_table_one_by_one
+    try:
+        want = decode_table_one_by_one(channel, raw, vocabulary)
+    except Exception as e:  # noqa: BLE001
+        with pytest.raises(type(e)) as got:
+            decode_table(channel, raw, vocabulary)
+        assert str(got.value) == str(e)
+        return None
+    got = decode_table(channel, raw, vocabulary)
+    assert got.equals(want) and got.schema == want.schema
+    return got
+
+
+def test_the_joined_parse_of_a_table_channel_is_the_one_by_one_decode(small_run):
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    from swarmlog.recorder.schema import CLASSES
+    from swarmlog.recorder.writer import EVENTS, FSM, MESSAGES
+    rec = open_recording(small_run[0].path)
+    raws = {ch: rec._payloads(ch.topic) for ch in (FSM, MESSAGES, EVENTS)}
+    for ch, raw in raws.items():  # the recording's channels, whole: rows with their ticks
+        frame = _same_table(ch, raw, rec.vocabulary)
+        assert frame.height > len(raw) > 10 and frame["tick"].is_sorted()
+    bad_text = CLASSES["Events"](tick=7, kind=["x"], robot=[1], data=["{}"]).SerializeToString()
+    bad_text = bad_text.replace(b"{}", b"\xff\xfe")  # not UTF-8: only the full parse refuses it
+    assert _same_table(EVENTS, [raws[EVENTS][0], bad_text], rec.vocabulary) is None
+
+    @settings(max_examples=150, deadline=None, suppress_health_check=list(HealthCheck))
+    @given(st.sampled_from(list(raws)), st.data())
+    def damaged(ch, data):
+        raw = list(raws[ch][:data.draw(st.integers(0, 12))])
+        for _ in range(data.draw(st.integers(0, 3))):  # cut, flip or insert bytes in some
+            if not raw:
+                break
+            k = data.draw(st.integers(0, len(raw) - 1))
+            b = bytearray(raw[k])
+            at = data.draw(st.integers(0, len(b)))
+            op = data.draw(st.sampled_from(["cut", "flip", "insert", "tick"]))
+            if op == "cut":
+                b = b[:at]
+            elif op == "flip" and b:
+                b[min(at, len(b) - 1)] ^= data.draw(st.integers(1, 255))
+            elif op == "insert":
+                b[at:at] = data.draw(st.binary(min_size=1, max_size=6))
+            elif data.draw(st.booleans()):  # the tick written twice: the last one counts
+                b = b"\x08\x05" + bytes(b)
+            elif raw[k] == raws[ch][k]:  # tick 0 (of an intact message), which is not written
+                m = CLASSES[ch.message].FromString(raw[k])
+                m.tick = 0
+                b = m.SerializeToString()
+            raw[k] = bytes(b)
+        _same_table(ch, raw, rec.vocabulary)
+
+    damaged()
