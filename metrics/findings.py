@@ -240,9 +240,15 @@ def best_setting(m: Measured, runs: pl.DataFrame) -> dict:
     score = (per["distance_iqr"].rank() + per["idle_recharge"].rank()
              + (-per["relayer_share"]).rank() + per["recharges_mean"].rank()) / 4
     # ties share a rank (1 + the settings that score strictly better), and the best among ties
-    # is the first in level order: nothing depends on the order polars groups in
-    scored = sorted(zip(score.to_list(), per.select(keys).iter_rows(), strict=True),
-                    key=lambda r: (r[0], [level_key(str(v)) for v in r[1]]))
+    # is the first in level order: nothing depends on the order polars groups in. A setting
+    # whose runs leave a criterion undefined (no median: an incomplete run alone, say) has no
+    # score and ranks after every scored one.
+    scored = sorted(((sc, setting) for sc, setting in
+                     zip(score.to_list(), per.select(keys).iter_rows(), strict=True)
+                     if sc is not None), key=lambda r: (r[0], [level_key(str(v)) for v in r[1]]))
+    if not scored:
+        return {"figure": "4.3.4", "claim": BEST_CLAIM, "slice": f"all {per.height} settings",
+                "outcome": "not reproduced", "medians": "no setting has all four criteria"}
     target = tuple(BEST[k] for k in "ETNS")
     mine = [sc for sc, setting in scored if setting == target]
     at = 1 + sum(sc < mine[0] for sc, _ in scored) if mine else per.height + 1
@@ -250,8 +256,9 @@ def best_setting(m: Measured, runs: pl.DataFrame) -> dict:
     outcome = "reproduced" if at == 1 else ("partly" if at <= max(1, per.height // 4) else "not reproduced")
     return {"figure": "4.3.4", "claim": BEST_CLAIM,
             "slice": f"all {per.height} settings", "metric": "mean rank of 4 criteria",
-            "kind": "best", "levels": "", "medians": f"its rank {at} of {per.height}; best here: "
-            + ", ".join(f"{k}={v}" for k, v in best.items()), "runs": runs.height,
+            "kind": "best", "levels": "", "medians": (
+                f"its rank {at} of {per.height}" if mine else "not among these settings' scores")
+            + "; best here: " + ", ".join(f"{k}={v}" for k, v in best.items()), "runs": runs.height,
             "outcome": outcome}
 
 

@@ -141,6 +141,7 @@ def slices(m: Measured, out: Path) -> list[Slice]:
 
 def invariants(m: Measured) -> pl.DataFrame:
     r = m.runs
+    low = r["min_battery"].min()  # None when no run has a tick (a recording cut before one)
     return pl.DataFrame({
         "runs": [r.height],
         "completed": [int((r["outcome"] == "completed").sum())],
@@ -152,7 +153,7 @@ def invariants(m: Measured) -> pl.DataFrame:
         "units lost": [int(r["units_lost"].sum())],
         "units deposited": [int(r["units_deposited"].sum())],
         "stuck events": [int(r["stuck_events"].sum())],
-        "min battery": [float(r["min_battery"].min())],
+        "min battery": [None if low is None else float(low)],
     })
 
 

@@ -138,3 +138,20 @@ def test_settings_that_tie_share_the_best_settings_rank_whatever_the_row_order()
         rows.append(evaluate(shuffled).row(-1, named=True))
     assert {r["medians"] for r in rows} == {"its rank 1 of 54; best here: E=emin, T=tmin, N=10, S=0"}
     assert {r["outcome"] for r in rows} == {"reproduced"}
+
+
+def test_a_setting_without_every_criterion_ranks_after_the_scored_ones():
+    # a setting whose runs leave relayer_share undefined (an incomplete run alone, no deposit)
+    # has no score: it ranks after every scored setting instead of failing the comparison
+    m = _grid(plant=0.0)
+    flat = {"distance": 100.0, "recharges": 1, "frac_idle": 0.1, "frac_recharge": 0.1,
+            "frac_deposition": 0.1}
+    robots = m.robots.with_columns(**{k: pl.lit(v) for k, v in flat.items()})
+    unscored = (pl.col("cfg:energy.level") == "emin") & (pl.col("cfg:robots.count") == "10")
+    runs = m.runs.with_columns(relayer_share=pl.when(unscored).then(None).otherwise(0.3))
+    row = evaluate(Measured(robots, runs, [], [], None)).row(-1, named=True)
+    # the thesis's best (2emin, 2tmin, 20, 1) still ties for first among the 48 scored
+    assert row["medians"] == "its rank 1 of 54; best here: E=emin, T=tmin, N=14, S=0"
+    everything = runs.with_columns(relayer_share=pl.lit(None, pl.Float64))
+    row = evaluate(Measured(robots, everything, [], [], None)).row(-1, named=True)
+    assert row["outcome"] == "not reproduced" and row["medians"] == "no setting has all four criteria"

@@ -161,6 +161,19 @@ def test_a_figure_that_cannot_be_written_in_a_worker_fails_its_rendering(tmp_pat
         assert paths == [tmp_path / "fig.svg", tmp_path / "fig.png"]  # named at once, written later
 
 
+def test_a_report_of_a_recording_cut_before_its_first_tick(smoke_runs, tmp_path):
+    from mcap.reader import make_reader
+    good = sorted(smoke_runs.glob("*.mcap"))[0]
+    with open(good, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    (tmp_path / "runs").mkdir()
+    cut = tmp_path / "runs" / "cut.mcap"  # its config and world, no tick: a run killed at once
+    cut.write_bytes(good.read_bytes()[:chunks[1].chunk_start_offset])
+    assert open_recording(cut).ticks == 0
+    md = report([tmp_path / "runs"], tmp_path / "rep", jobs=1).read_text()
+    assert "| 1 | 0 | 0 | 1 | 1 | 0 | 0 | 0 | 0 | 0 | - |" in md  # no minimum battery to give
+
+
 def test_a_measuring_worker_that_dies_is_one_error_not_a_broken_pool(smoke_runs):
     from swarmlog import SwarmlogError
     from swarmlog.metrics.api import pool
