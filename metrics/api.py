@@ -90,9 +90,12 @@ class Measured:
                         self.config_keys, None)
 
 
-def pool(jobs: int) -> ProcessPoolExecutor:
-    """`jobs` worker processes for measuring (and a report's figures). Spawned, not forked:
-    polars' thread pool does not survive a fork (it deadlocks)."""
+def pool(jobs: int, tasks: int):
+    """`jobs` worker processes for measuring `tasks` recordings (and a report's figures), as a
+    context; None in it when one process does (one job, or one recording). Spawned, not
+    forked: polars' thread pool does not survive a fork (it deadlocks)."""
+    if jobs <= 1 or tasks <= 1:
+        return nullcontext(None)
     return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
 
 
@@ -116,15 +119,12 @@ def measure(items: Iterable[str | Path], jobs: int = 1,
     if not paths:
         raise SwarmlogError("no recordings given (no .mcap files found)")
     results = []
-    if executor is not None or (jobs > 1 and len(paths) > 1):
-        with nullcontext(executor) if executor is not None else pool(jobs) as ex, died_as_error():
-            for k, res in enumerate(ex.map(_one, paths, chunksize=max(1, len(paths) // (jobs * 8)))):
-                results.append(res)
-                if progress:
-                    progress(k + 1, len(paths))
-    else:
-        for k, p in enumerate(paths):
-            results.append(_one(p))
+    with nullcontext(executor) if executor is not None else pool(jobs, len(paths)) as ex, \
+            died_as_error():
+        done = (map(_one, paths) if ex is None else
+                ex.map(_one, paths, chunksize=max(1, len(paths) // (jobs * 8))))
+        for k, res in enumerate(done):
+            results.append(res)
             if progress:
                 progress(k + 1, len(paths))
     robots, rows, errors, keys, series = [], [], [], set(), []

@@ -40,12 +40,16 @@ _RENDERING: list[tuple] = []  # (executor, futures) of the open `rendering` bloc
 
 
 @contextmanager
-def rendering(executor: Executor):
+def rendering(executor: Executor | None):
     """Inside, `save_figure` hands each figure, pickled, to `executor`'s processes to lay out
     and write, and returns its paths at once: the drawing of one figure overlaps the writing
     of the others (a figure's layout and its SVG and PNG are most of a report's figure time).
     On leaving, every figure is written; the first that failed raises its error there. The
-    files are byte for byte those `save_figure` writes itself (a figure pickles whole)."""
+    files are byte for byte those `save_figure` writes itself (a figure pickles whole). With
+    no executor, figures are written where they are drawn, as outside."""
+    if executor is None:
+        yield
+        return
     pending: list = []
     _RENDERING.append((executor, pending))
     try:

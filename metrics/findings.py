@@ -231,8 +231,7 @@ def best_setting(m: Measured, runs: pl.DataFrame) -> dict:
     a rank); reproduced at rank 1, partly in the best quarter."""
     keys = [f"cfg:{GRID_PARAMS[k]}" for k in "ETNS"]
     if not all(k in runs.columns for k in keys):
-        return {"figure": "4.3.4", "claim": BEST_CLAIM,
-                "slice": "all settings", "outcome": "not reproduced", "medians": "no grid"}
+        return _unranked("all settings", "no grid")
     rec = m.robots.group_by("path").agg(pl.col("recharges").mean().alias("recharges_mean"))
     per = (runs.join(rec, on="path", how="left").group_by(keys)
            .agg(pl.col("distance_iqr").median(), pl.col("idle_recharge").median(),
@@ -247,8 +246,7 @@ def best_setting(m: Measured, runs: pl.DataFrame) -> dict:
                      zip(score.to_list(), per.select(keys).iter_rows(), strict=True)
                      if sc is not None), key=lambda r: (r[0], [level_key(str(v)) for v in r[1]]))
     if not scored:
-        return {"figure": "4.3.4", "claim": BEST_CLAIM, "slice": f"all {per.height} settings",
-                "outcome": "not reproduced", "medians": "no setting has all four criteria"}
+        return _unranked(f"all {per.height} settings", "no setting has all four criteria")
     target = tuple(BEST[k] for k in "ETNS")
     mine = [sc for sc, setting in scored if setting == target]
     at = 1 + sum(sc < mine[0] for sc, _ in scored) if mine else per.height + 1
@@ -260,6 +258,12 @@ def best_setting(m: Measured, runs: pl.DataFrame) -> dict:
                 f"its rank {at} of {per.height}" if mine else "not among these settings' scores")
             + "; best here: " + ", ".join(f"{k}={v}" for k, v in best.items()), "runs": runs.height,
             "outcome": outcome}
+
+
+def _unranked(slice_: str, why: str) -> dict:
+    """The best-setting row when no setting can be ranked."""
+    return {"figure": "4.3.4", "claim": BEST_CLAIM, "slice": slice_, "outcome": "not reproduced",
+            "medians": why}
 
 
 def counts(table: pl.DataFrame) -> dict[str, int]:

@@ -245,16 +245,11 @@ def report(items, out: str | Path, jobs: int = 2, progress=None) -> Path:
     why = cannot_write(out)
     if why:
         raise SwarmlogError(f"{out}: cannot write the report there ({why})")
-    if jobs > 1 and len(paths) > 1:  # one pool measures, then writes the figures
-        with pool(jobs) as ex:
-            m = measure(paths, jobs=jobs, progress=progress, executor=ex)
-            out.mkdir(parents=True, exist_ok=True)
-            with died_as_error(), figures.rendering(ex):
-                doc = _document(m, out)
-    else:
-        m = measure(paths, jobs=jobs, progress=progress)
+    with pool(jobs, len(paths)) as ex:  # one pool measures, then writes the figures
+        m = measure(paths, jobs=jobs, progress=progress, executor=ex)
         out.mkdir(parents=True, exist_ok=True)
-        doc = _document(m, out)
+        with died_as_error(), figures.rendering(ex):
+            doc = _document(m, out)
     (out / "report.html").write_text(render_html(doc, "swarmlog report"), encoding="utf-8")
     path = out / "report.md"
     path.write_text(render_md(doc, out), encoding="utf-8")

@@ -82,12 +82,17 @@ def columns(message: str) -> tuple[Field, ...]:
     return tuple(f for f in _MESSAGES[message] if f.repeated)
 
 
-def _file_descriptor() -> descriptor_pb2.FileDescriptorProto:
-    fd = descriptor_pb2.FileDescriptorProto(name="swarmlog.proto", package=PACKAGE, syntax="proto3")
-    for name, fields in _MESSAGES.items():
-        m = fd.message_type.add(name=name)
+def _file_descriptor(name: str = "swarmlog.proto", package: str = PACKAGE,
+                     keep=lambda fields: fields) -> descriptor_pb2.FileDescriptorProto:
+    """The messages of _MESSAGES as a protobuf file, each with the fields `keep` keeps of its
+    own (numbered by their place in _MESSAGES whatever is left out)."""
+    fd = descriptor_pb2.FileDescriptorProto(name=name, package=package, syntax="proto3")
+    for message, fields in _MESSAGES.items():
+        m = fd.message_type.add(name=message)
+        kept = keep(fields)
         for num, f in enumerate(fields, start=1):
-            m.field.add(name=f.name, number=num, type=f.type, label=_REP if f.repeated else _OPT)
+            if f in kept:
+                m.field.add(name=f.name, number=num, type=f.type, label=_REP if f.repeated else _OPT)
     return fd
 
 
@@ -98,22 +103,15 @@ CLASSES = {name: message_factory.GetMessageClass(_POOL.FindMessageTypeByName(f"{
            for name in _MESSAGES}
 
 
-def _rows_descriptor() -> descriptor_pb2.FileDescriptorProto:
-    """Each table message's `tick` and first column alone, under the same field numbers: what
-    a reader needs to give every row its tick without decoding the rest (recorder/decode.py)."""
-    fd = descriptor_pb2.FileDescriptorProto(name="swarmlog_rows.proto", package=f"{PACKAGE}.rows",
-                                            syntax="proto3")
-    for name, fields in _MESSAGES.items():
-        first = next(f for f in fields if f.repeated)
-        m = fd.message_type.add(name=name)
-        for num, f in enumerate(fields, start=1):
-            if f.name == "tick" or f is first:
-                m.field.add(name=f.name, number=num, type=f.type, label=_REP if f.repeated else _OPT)
-    return fd
+def _tick_and_first_column(fields: tuple[Field, ...]) -> tuple[Field, ...]:
+    """A table message's `tick` and first column alone: what a reader needs to give every row
+    its tick without decoding the rest (recorder/decode.py)."""
+    first = next(f for f in fields if f.repeated)
+    return tuple(f for f in fields if f.name == "tick" or f is first)
 
 
 _ROWS_POOL = descriptor_pool.DescriptorPool()  # apart from _POOL: not in the files' schema data
-_ROWS_POOL.Add(_rows_descriptor())
+_ROWS_POOL.Add(_file_descriptor("swarmlog_rows.proto", f"{PACKAGE}.rows", _tick_and_first_column))
 ROW_CLASSES = {name: message_factory.GetMessageClass(
     _ROWS_POOL.FindMessageTypeByName(f"{PACKAGE}.rows.{name}")) for name in _MESSAGES}
 RobotStates = CLASSES["RobotStates"]

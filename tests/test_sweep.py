@@ -156,7 +156,7 @@ def test_a_figure_that_cannot_be_written_in_a_worker_fails_its_rendering(tmp_pat
     (tmp_path / "fig.svg").mkdir()  # where the SVG should go
     fig, ax = plt_agg().subplots()
     ax.plot([0, 1], [1, 0])
-    with pool(1) as ex, pytest.raises(IsADirectoryError), rendering(ex):
+    with pool(jobs=2, tasks=2) as ex, pytest.raises(IsADirectoryError), rendering(ex):
         paths = save_figure(fig, tmp_path / "fig")
         assert paths == [tmp_path / "fig.svg", tmp_path / "fig.png"]  # named at once, written later
 
@@ -177,7 +177,7 @@ def test_a_report_of_a_recording_cut_before_its_first_tick(smoke_runs, tmp_path)
 def test_a_measuring_worker_that_dies_is_one_error_not_a_broken_pool(smoke_runs):
     from swarmlog import SwarmlogError
     from swarmlog.metrics.api import pool
-    with pool(2) as ex:
+    with pool(jobs=2, tasks=2) as ex:
         ex.submit(os._exit, 1)  # one worker ends as a killed one would: the pool is broken
         with pytest.raises(SwarmlogError, match="worker process died"):
             measure([smoke_runs], jobs=2, executor=ex)

@@ -180,14 +180,16 @@ class HomeSlots:
                                 self.xy, self.centres, float(x), float(y), float(self.spacing))
 
     def claim(self, slot: int) -> None:
-        if not self.taken[slot]:
-            self.taken[slot] = True
-            self.free_in_tile[self.tile_of[slot]] -= 1
+        self._set_taken(slot, True)
 
     def release(self, slot: int) -> None:
-        if self.taken[slot]:
-            self.taken[slot] = False
-            self.free_in_tile[self.tile_of[slot]] += 1
+        self._set_taken(slot, False)
+
+    def _set_taken(self, slot: int, value: bool) -> None:
+        """As CellTable._set_free: the slot's flag and its block's free count, together."""
+        if bool(self.taken[slot]) is not value:
+            self.taken[slot] = value
+            self.free_in_tile[self.tile_of[slot]] += -1 if value else 1
 
     def set_taken(self, taken: np.ndarray) -> None:
         """Which slots are taken, all at once (tests set up a table so)."""
