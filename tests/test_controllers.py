@@ -171,23 +171,23 @@ def test_the_engines_transitions_and_events_are_the_dataclasses_their_fields_mak
             assert set(vars(x)) == names and x == made and hash(x) == hash(made)
 
 
-def test_the_fsms_memories_are_the_dataclasses_their_fields_make():
-    # the thesis FSM makes each new memory as a copy of the old one's fields with its changes
-    # (memory.replaced, no __init__): after a run that moved every robot through its tasks,
-    # each memory equals, and hashes as, the one __init__ makes from its fields, and a change
-    # to a field a memory does not have is refused as dataclasses.replace refuses it
-    import dataclasses
-
+def test_the_fsms_memories_are_the_records_their_fields_make():
+    # the thesis FSM makes each new memory (a named tuple) as a copy of the old one's fields
+    # with its changes (memory.replaced: its fields as a list, the changes written in): after
+    # a run that moved every robot through its tasks, each memory equals, and hashes as, the
+    # one the constructor makes from its fields, its copy with changes is the one _replace
+    # makes, and a change to a field a memory does not have is refused
     from swarmlog.sim.controllers.thesis.memory import Mem, replace
     sim = Simulation(load_config(None, ["robots.count=20"], seed=0))
     for _ in range(1500):
         sim.step()
-    names = {f.name for f in dataclasses.fields(Mem)}
     assert len({int(m.state) for m in sim.mems}) > 1 and any(m.buffer for m in sim.mems)
     for m in sim.mems:
-        fresh = Mem(**vars(m))
-        assert set(vars(m)) == names and m == fresh and hash(m) == hash(fresh)
+        fresh = Mem(**m._asdict())
+        assert type(m) is Mem and len(m) == len(Mem._fields)
+        assert m == fresh and hash(m) == hash(fresh)
         moved = replace(m, wake=m.wake + 7, goal=(1.0, 2.0))
-        assert moved == dataclasses.replace(m, wake=m.wake + 7, goal=(1.0, 2.0)) and m == fresh
-    with pytest.raises(TypeError):
+        assert type(moved) is Mem and moved == m._replace(wake=m.wake + 7, goal=(1.0, 2.0))
+        assert m == fresh  # the old memory is untouched
+    with pytest.raises(TypeError, match="not_a_field"):
         replace(sim.mems[0], not_a_field=1)

@@ -1,7 +1,6 @@
 """The task-allocation FSM as tables: no physics, no engine."""
 
 import math
-from dataclasses import replace
 
 import pytest
 from hypothesis import given, settings
@@ -19,6 +18,7 @@ from swarmlog.sim.controllers.thesis.dispatch import (
     needed_energy,
 )
 from swarmlog.sim.controllers.thesis.dispatch import Effects as Fx
+from swarmlog.sim.controllers.thesis.memory import replace  # memories are named tuples
 from swarmlog.sim.controllers.thesis.params import fsm_params
 from swarmlog.sim.controllers.thesis.vocabulary import Msg, State
 from swarmlog.sim.core.types import Message

@@ -2,7 +2,6 @@
 buffers with multi-gatherer collection, dynamic exchange points, data-loss recovery. FSM
 tables first (pure decisions), then whole runs."""
 
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +14,7 @@ from test_fsm import FULL, Cells, P, mem, msg, obs, recruiting, sends
 from swarmlog.sim import Simulation, load_config
 from swarmlog.sim.controllers.thesis.dispatch import Applicant, Request, decide, dispatch
 from swarmlog.sim.controllers.thesis.dispatch import Effects as Fx
+from swarmlog.sim.controllers.thesis.memory import replace  # memories are named tuples
 from swarmlog.sim.controllers.thesis.vocabulary import Msg, State
 
 ROOT = Path(__file__).resolve().parents[1]

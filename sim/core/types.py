@@ -57,10 +57,10 @@ def made(cls, fields: dict):
     """An instance of the frozen dataclass `cls` whose fields are this dict (every field in it;
     the dict becomes the instance's own, so hand over a fresh one), built without its __init__,
     which sets each field through object.__setattr__ (2-4x the cost; the engine builds
-    observations, transitions, events and a tick's output so, and the thesis controller its
-    memories: a copy of the old memory's dict with the changes written over it, half the cost
-    of writing 27 fields one by one into a new instance's dict). tests/test_controllers.py
-    holds what the engine and the controller make this way to what __init__ makes."""
+    observations, transitions, events and a tick's output so, and the thesis controller the
+    copies of its frozen dataclasses that its `replace` makes: the old record's dict with the
+    changes written over it). tests/test_controllers.py holds what the engine and the
+    controller make this way to what __init__ makes."""
     obj = object.__new__(cls)
     object.__setattr__(obj, "__dict__", fields)
     return obj

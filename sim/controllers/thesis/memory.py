@@ -7,6 +7,7 @@ import functools
 import math
 from dataclasses import dataclass, fields
 from dataclasses import replace as _dc_replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -106,9 +107,14 @@ class Applicant:
     room: int = 1 << 30  # units it can still take (sent only by a relayer already holding data)
 
 
-@dataclass(frozen=True)
-class Mem:
-    """A robot's own memory. Everything the FSM knows between ticks."""
+class Mem(NamedTuple):
+    """A robot's own memory. Everything the FSM knows between ticks.
+
+    A named tuple rather than a frozen dataclass: the FSM makes two or three new memories a
+    decision, each a copy of the old one with a few fields changed (`replace`), and a tuple is
+    one object to allocate and collect where a dataclass is two (the instance and its dict),
+    and its fields read a fifth faster (docs/decisions.md "Speed": the scaled N = 200 window
+    ran 5-8% faster so). Immutable and hashable as before."""
 
     id: int
     slot: Point  # its home slot (the start slot, then the one it parks at)
@@ -139,9 +145,13 @@ class Mem:
     client_at: Point | None = None  # where that client waits
 
 
+_MEM_INDEX = {f: i for i, f in enumerate(Mem._fields)}
+
+
 def replace(obj, **changes):
-    """dataclasses.replace for the FSM's frozen records without re-running __init__: the FSM
-    makes a few new memories per decision, and the generic replace was a fifth of a tick."""
+    """dataclasses.replace for the FSM's records (its memory, a named tuple, and its frozen
+    dataclasses) without re-running __init__: the FSM makes a few new memories per decision,
+    and the generic replace was a fifth of a tick."""
     if not changes:
         return obj
     return replaced(obj, changes)
@@ -149,8 +159,17 @@ def replace(obj, **changes):
 
 def replaced(obj, changes: dict):
     """replace() with the changes as a dict (moves.py enter builds one): a copy of the old
-    record's fields with the changes written over it (types.made)."""
+    record's fields with the changes written over it (a memory's as a list made a tuple, a
+    dataclass's as its dict, types.made). A field the record lacks is a TypeError."""
     cls = type(obj)
+    if cls is Mem:
+        vals = list(obj)
+        for k, v in changes.items():
+            i = _MEM_INDEX.get(k)
+            if i is None:
+                raise TypeError(f"Mem has no field {k!r}")
+            vals[i] = v
+        return tuple.__new__(Mem, vals)
     if not changes.keys() <= _field_names(cls):
         return _dc_replace(obj, **changes)  # let dataclasses raise its usual error
     fields_ = obj.__dict__.copy()
