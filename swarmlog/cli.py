@@ -382,8 +382,9 @@ def report(
     output: Annotated[Path, typer.Option("-o", "--output", metavar="DIR", help="Folder for report.html, report.md and the figures.")],
     jobs: Annotated[int, typer.Option("-j", "--jobs", metavar="N", min=1, help="Processes for the metrics and the figures.")] = 2,
 ) -> None:
-    """The thesis's figures and tables from folders of recordings: report.html (one
-    self-contained page) and report.md (with PNG figures) in DIR."""
+    """The thesis's figures and tables from folders of recordings, written to DIR.
+
+    report.html is one self-contained page (figures inline as SVG); report.md shows PNGs."""
     with _errors():
         from swarmlog.metrics.report import report as do_report
         check()

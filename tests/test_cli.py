@@ -156,6 +156,19 @@ def test_help_reads_like_a_well_kept_cli(command):
     assert cli(*args, "--help", columns=120).stdout == text
 
 
+def test_every_help_paragraph_wraps_to_the_terminal():
+    # --help keeps a newline inside a docstring's paragraph as a hard break (it cut the report
+    # command's summary at "report.html (one" in `swarmlog --help`): a paragraph is one line
+    import typer
+
+    from swarmlog.cli import app
+    commands = typer.main.get_command(app).commands
+    assert set(commands) >= set(COMMANDS)
+    for name, command in commands.items():
+        for paragraph in (command.help or "").split("\n\n"):
+            assert "\n" not in paragraph.strip(), (name, paragraph)
+
+
 def test_every_output_is_o_and_jobs_are_at_least_one(runs):
     for command in ("record", "metrics", "sweep", "report", "replay"):
         assert re.search(r"--(output|save)\s.*-o\b", cli(command, "-h", columns=160).stdout), command
