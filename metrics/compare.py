@@ -115,6 +115,7 @@ def compare(m: Measured, keys: list[str], metrics: tuple[str, ...] | None = None
     for t, ph in zip(tests, stats.holm([t["p_value"] for t in tests]), strict=True):
         t["p_holm"] = ph
         t["significant"] = bool(ph is not None and ph < stats.ALPHA)
+        t["verdict"] = stats.verdict(t["shift"], t["ci_low"], t["ci_high"], ph)
     return pl.DataFrame(rows), pl.DataFrame(tests)
 
 
@@ -127,7 +128,7 @@ def _test(scope: str, metric: str, groups: list[str], runs: list[np.ndarray]) ->
             "unit": "run (median over its robots)" if scope == "robot" else "run",
             "runs": int(sum(len(r) for r in runs)), "test": test, "p_value": p,
             "shift": shift, "ci_low": lo, "ci_high": hi,
-            "verdict": stats.verdict(shift, lo, hi),
+            "verdict": stats.verdict(shift, lo, hi),  # with its corrected p in compare()
             "direction": f"{groups[-1]} vs {groups[0]}" if len(groups) >= 2 else ""}
 
 

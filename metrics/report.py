@@ -223,7 +223,8 @@ INTRO = ("Every number below is computed from the recordings alone (`swarmlog me
          "over the metrics of a figure, significant at p < 0.05. The effect is the "
          "Hodges-Lehmann shift of the last level over the first (a positive shift: higher at "
          "the last level) with its 95% interval; \"no difference found\" when the interval "
-         "spans zero, \"too few runs for an interval\" when there are too few runs for one.")
+         "spans zero, \"not significant after Holm\" on a direction the corrected p does "
+         "not carry, \"too few runs for an interval\" when there are too few runs for one.")
 
 
 def _inputs(items) -> list[Path]:

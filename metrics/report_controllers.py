@@ -90,9 +90,9 @@ def controller_sections(m: Measured, out: Path) -> list[Block]:
     for row, test in zip(rows, tests, strict=True):
         row["p (Holm)"] = test["p_holm"]
         row["shift"] = test["shift"]
-        # the interval's verdict, kept only where the corrected test agrees there is a difference
-        row["verdict"] = test["verdict"] if test["p_holm"] < stats.ALPHA else stats.NO_DIFFERENCE
-        test["verdict"] = row["verdict"]
+        # the interval's verdict, with the family's corrected p (metrics/stats.py verdict)
+        row["verdict"] = test["verdict"] = stats.verdict(test["shift"], test["ci_low"],
+                                                         test["ci_high"], test["p_holm"])
     for e in energies:
         files = _figure(m, controllers, e, sizes, out / f"controllers_{e}")
         doc.append(Block("fig", f"Thesis allocation vs response threshold at energy {e}: a box per "

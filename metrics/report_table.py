@@ -155,4 +155,5 @@ def print_compare(summary: pl.DataFrame, tests: pl.DataFrame, keys: list[str],
     con.print(f"Groups by {what}, in level order. Medians over robots x seeds (robot metrics) or "
               "runs; tests over runs (a robot metric: each run's median over its robots), p "
               f"Holm-corrected over every metric; {SHIFT_CONVENTION}; verdict: higher or lower "
-              "in the last group, or no difference found.", highlight=False)
+              "in the last group (\"not significant after Holm\" when the corrected p is 0.05 "
+              "or more), or no difference found.", highlight=False)

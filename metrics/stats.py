@@ -12,7 +12,10 @@ resampling, so the same files always give the same interval and 540 runs cost mi
 The verdict reads the interval: "higher" or "lower" (in the last group) when it excludes zero,
 "no difference found" when it spans zero, and "too few runs for an interval" when the groups
 are too small for a 95% interval to exist (fewer than 4 runs a side for two groups).
-p-values of the metrics compared together are corrected by Holm's step-down method (`p_holm`).
+p-values of the metrics compared together are corrected by Holm's step-down method (`p_holm`),
+and a direction whose test does not stay below ALPHA after the correction is said so ("higher,
+not significant after Holm"): the interval is one comparison's (and, over more than two groups,
+the first and last alone), the corrected p the test's over every metric compared together.
 """
 
 from __future__ import annotations
@@ -68,14 +71,20 @@ def holm(pvalues: list[float | None]) -> list[float | None]:
 SHIFT_CONVENTION = "shift = last group - first group (Hodges-Lehmann over runs, 95% interval)"
 TOO_FEW = "too few runs for an interval"
 NO_DIFFERENCE = "no difference found"
+NOT_AFTER_HOLM = "not significant after Holm"
 
 
-def verdict(shift: float, lo: float, hi: float) -> str:
-    """What the interval of the shift (last group over first) says, in words."""
+def verdict(shift: float, lo: float, hi: float, p_holm: float | None = None) -> str:
+    """What the interval of the shift (last group over first) says, in words; given the test's
+    Holm-corrected p, a direction the corrected test does not carry (p_holm >= ALPHA) is
+    "higher, not significant after Holm" (or "lower, ...")."""
     if np.isnan(shift):
         return "no test"
     if np.isnan(lo) or np.isnan(hi):
         return TOO_FEW
     if lo <= 0.0 <= hi:
         return NO_DIFFERENCE
-    return "higher" if lo > 0 else "lower"
+    word = "higher" if lo > 0 else "lower"
+    if p_holm is not None and not p_holm < ALPHA:
+        return f"{word}, {NOT_AFTER_HOLM}"
+    return word

@@ -216,6 +216,29 @@ def test_robots_of_one_run_are_not_independent_samples():
     assert t["ci_low"] <= 0 <= t["ci_high"]
 
 
+def test_a_direction_the_holm_corrected_test_does_not_carry_is_said_so():
+    # 8 runs a side, the last group 3.5 higher: alone, Mann-Whitney p 0.021 and the interval
+    # [0.5, 6.5] excludes zero ("higher"); compared with two more such metrics, Holm makes
+    # every p 0.062, and the verdict must not claim a difference the corrected test rejects
+    from swarmlog.metrics.api import Measured
+    a = np.arange(8.0)
+    runs = pl.DataFrame({"path": [f"r{i}" for i in range(16)],
+                         "cfg:task.strategy": ["0"] * 8 + ["1"] * 8,
+                         **{k: np.concatenate([a, a + 3.5])
+                            for k in ("units_deposited", "recharges", "messages_sent")}})
+    robots = pl.DataFrame({"path": runs["path"], "cfg:task.strategy": runs["cfg:task.strategy"]})
+    m = Measured(robots, runs, [], ["task.strategy"])
+    _, one = compare(m, ["task.strategy"], metrics=("units_deposited",), scopes=("run",))
+    t = one.row(0, named=True)
+    assert t["p_holm"] < 0.05 and t["ci_low"] > 0 and t["verdict"] == "higher"
+    _, three = compare(m, ["task.strategy"], scopes=("run",),
+                       metrics=("units_deposited", "recharges", "messages_sent"))
+    assert three.height == 3
+    for t in three.iter_rows(named=True):
+        assert t["ci_low"] > 0 and t["p_holm"] >= 0.05 and not t["significant"]
+        assert t["verdict"] == "higher, not significant after Holm", t
+
+
 def test_a_real_shift_is_found_at_the_run_level_too():
     from swarmlog.metrics.stats import rank_test
     m = _constructed(shift=4.0)
