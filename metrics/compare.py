@@ -112,11 +112,18 @@ def compare(m: Measured, keys: list[str], metrics: tuple[str, ...] | None = None
                          "iqr": float(q3 - q1), "mean": float(v.mean()) if len(v) else np.nan,
                          "runs": len(r), "run_median": float(np.median(r)) if len(r) else np.nan})
         tests.append(_test(scope, metric, groups, runs))
+    return pl.DataFrame(rows), pl.DataFrame(holm_corrected(tests))
+
+
+def holm_corrected(tests: list[dict]) -> list[dict]:
+    """Holm over these tests' p-values, one family: each test's p_holm, whether it is
+    significant, and its verdict, which reads the corrected p (metrics/stats.py verdict), set
+    together. A report section that corrects over a family of its own calls this on it."""
     for t, ph in zip(tests, stats.holm([t["p_value"] for t in tests]), strict=True):
         t["p_holm"] = ph
         t["significant"] = bool(ph is not None and ph < stats.ALPHA)
         t["verdict"] = stats.verdict(t["shift"], t["ci_low"], t["ci_high"], ph)
-    return pl.DataFrame(rows), pl.DataFrame(tests)
+    return tests
 
 
 def _test(scope: str, metric: str, groups: list[str], runs: list[np.ndarray]) -> dict:
@@ -128,7 +135,6 @@ def _test(scope: str, metric: str, groups: list[str], runs: list[np.ndarray]) ->
             "unit": "run (median over its robots)" if scope == "robot" else "run",
             "runs": int(sum(len(r) for r in runs)), "test": test, "p_value": p,
             "shift": shift, "ci_low": lo, "ci_high": hi,
-            "verdict": stats.verdict(shift, lo, hi),  # with its corrected p in compare()
             "direction": f"{groups[-1]} vs {groups[0]}" if len(groups) >= 2 else ""}
 
 

@@ -10,9 +10,8 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from swarmlog.metrics import stats
 from swarmlog.metrics.api import Measured
-from swarmlog.metrics.compare import compare, describe_test, levels
+from swarmlog.metrics.compare import compare, describe_test, holm_corrected, levels
 from swarmlog.metrics.figures import boxes, plt_agg, save_figure
 from swarmlog.metrics.labels import metric_name
 from swarmlog.metrics.report_doc import Block
@@ -84,15 +83,11 @@ def controller_sections(m: Measured, out: Path) -> list[Block]:
                 tests.append(test | {"energy": e, "robots": n})
                 rows.append(row)
     for _, col in METRICS:  # Holm over the slices of each metric: one family a metric
-        family = [t for t in tests if t["metric"] == col]
-        for test, ph in zip(family, stats.holm([t["p_value"] for t in family]), strict=True):
-            test["p_holm"] = ph if ph is not None else np.nan
+        holm_corrected([t for t in tests if t["metric"] == col])
     for row, test in zip(rows, tests, strict=True):
-        row["p (Holm)"] = test["p_holm"]
+        row["p (Holm)"] = test["p_holm"] if test["p_holm"] is not None else np.nan
         row["shift"] = test["shift"]
-        # the interval's verdict, with the family's corrected p (metrics/stats.py verdict)
-        row["verdict"] = test["verdict"] = stats.verdict(test["shift"], test["ci_low"],
-                                                         test["ci_high"], test["p_holm"])
+        row["verdict"] = test["verdict"]
     for e in energies:
         files = _figure(m, controllers, e, sizes, out / f"controllers_{e}")
         doc.append(Block("fig", f"Thesis allocation vs response threshold at energy {e}: a box per "

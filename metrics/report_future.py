@@ -11,9 +11,15 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from swarmlog.metrics import stats
 from swarmlog.metrics.api import Measured
-from swarmlog.metrics.compare import compare, describe_test, group_values, levels, with_groups
+from swarmlog.metrics.compare import (
+    compare,
+    describe_test,
+    group_values,
+    holm_corrected,
+    levels,
+    with_groups,
+)
 from swarmlog.metrics.figures import boxes, plt_agg, save_figure
 from swarmlog.metrics.labels import key_name, metric_name, value_name
 from swarmlog.metrics.report_doc import Block
@@ -145,8 +151,8 @@ def _figure(sub: Measured, ext: Extension, keys: list[str], path: Path) -> list[
     return save_figure(fig, path)
 
 
-def _tests(tests: pl.DataFrame) -> list[str]:
-    return [describe_test(t) + f" ({t['scope']})" for t in tests.iter_rows(named=True)]
+def _tests(tests: list[dict]) -> list[str]:
+    return [describe_test(t) + f" ({t['scope']})" for t in tests]
 
 
 def _table(summary: pl.DataFrame, ext: Extension) -> pl.DataFrame:
@@ -180,8 +186,7 @@ def future_sections(m: Measured, out: Path) -> list[Block]:
             keep_t = [scope_of.get(mt) == sc for mt, sc in zip(tests["metric"], tests["scope"], strict=True)]
             tests = tests.filter(pl.Series(keep_t))
             # Holm over this comparison's own tests (compare() corrected over both scopes)
-            tests = tests.with_columns(p_holm=pl.Series(stats.holm(tests["p_value"].to_list()),
-                                                        dtype=pl.Float64))
+            tests = holm_corrected(tests.to_dicts())
             where = ", ".join(f"{k} = {v}" for k, v in held.items()) or "the thesis default otherwise"
             slug = ext.name.split(" (")[0].lower().replace(" ", "_").replace("-", "_")
             stem = out / (f"future_{slug}" + "".join(f"_{v}" for v in held.values()))

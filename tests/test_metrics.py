@@ -237,6 +237,11 @@ def test_a_direction_the_holm_corrected_test_does_not_carry_is_said_so():
     for t in three.iter_rows(named=True):
         assert t["ci_low"] > 0 and t["p_holm"] >= 0.05 and not t["significant"]
         assert t["verdict"] == "higher, not significant after Holm", t
+    # a report section correcting over a family of its own (one test here) re-reads the verdict
+    from swarmlog.metrics.compare import holm_corrected
+    (alone,) = holm_corrected([three.row(0, named=True)])
+    assert alone["p_holm"] == alone["p_value"] < 0.05 and alone["significant"]
+    assert alone["verdict"] == "higher"
 
 
 def test_a_real_shift_is_found_at_the_run_level_too():
