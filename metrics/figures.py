@@ -46,10 +46,7 @@ def rendering(executor: Executor | None):
     of the others (a figure's layout and its SVG and PNG are most of a report's figure time).
     On leaving, every figure is written; the first that failed raises its error there. The
     files are byte for byte those `save_figure` writes itself (a figure pickles whole). With
-    no executor, figures are written where they are drawn, as outside."""
-    if executor is None:
-        yield
-        return
+    no executor, figures are written where they are drawn (inside an outer block too)."""
     pending: list = []
     _RENDERING.append((executor, pending))
     try:
@@ -70,12 +67,12 @@ def save_figure(fig, path: Path) -> list[Path]:
     `rendering`, the files are written by its processes and exist once it ends."""
     path.parent.mkdir(parents=True, exist_ok=True)
     out = [path.with_name(f"{path.name}.{ext}") for ext in ("svg", "png")]  # names may hold dots
-    if _RENDERING:
-        executor, pending = _RENDERING[-1]
+    executor, pending = _RENDERING[-1] if _RENDERING else (None, [])
+    if executor is None:
+        _write(fig, out)
+    else:
         pending.append(executor.submit(_write, pickle.dumps(fig), out))
         plt_agg().close(fig)
-    else:
-        _write(fig, out)
     return out
 
 

@@ -186,7 +186,7 @@ class HomeSlots:
         self._set_taken(slot, False)
 
     def _set_taken(self, slot: int, value: bool) -> None:
-        """As CellTable._set_free: the slot's flag and its block's free count, together."""
+        """As CellTable._set_free: the slot's flag and its tile's free count, together."""
         if bool(self.taken[slot]) is not value:
             self.taken[slot] = value
             self.free_in_tile[self.tile_of[slot]] += -1 if value else 1
