@@ -10,6 +10,7 @@ from numba import njit
 
 from swarmlog.sim.kernels import motion as kernels
 from swarmlog.sim.kernels import search
+from swarmlog.sim.kernels.exact import hypot
 from swarmlog.sim.kernels.grid import cell_list, close_pairs
 
 
@@ -68,6 +69,31 @@ def _scan(points, p):
         if d < bd:
             best, bd = i, d
     return best, bd
+
+
+@njit
+def _hypots(x, y):
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        out[i] = hypot(x[i], y[i])
+    return out
+
+
+@pytest.mark.parametrize("scale", [1e-300, 1e-6, 1.0, 15.0, 400.0, 1e300])
+def test_compiled_hypot_is_cpythons_to_the_bit(scale):
+    # numba's math.hypot (the C library's) differs from CPython's in the last place on ~0.6% of
+    # pairs: this one must differ on none, at any magnitude, one coordinate much the smaller too
+    rng = np.random.default_rng(int(-math.log10(scale) * 10) % 2**16)
+    x = rng.uniform(-scale, scale, 100_000)
+    y = rng.uniform(-scale, scale, 100_000)
+    y[::4] *= 1e-9
+    y[1::4] = 0.0
+    want = np.array([math.hypot(a, b) for a, b in zip(x.tolist(), y.tolist(), strict=True)])
+    assert np.array_equal(_hypots(x, y), want)
+    for a, b in [(0.0, 0.0), (-0.0, 5.0), (3.0, -4.0), (math.inf, math.nan), (1.0, -math.inf),
+                 (5e-324, 1e-310)]:
+        assert hypot(a, b) == math.hypot(a, b)
+    assert math.isnan(hypot(math.nan, 1.0))
 
 
 @settings(max_examples=300, deadline=None)

@@ -67,7 +67,9 @@ class RobotArrays:
             self.has_goal[i] = self.mem_has_goal[i] = False
         else:
             self.has_goal[i] = self.mem_has_goal[i] = True
-            self.goal[i] = self.mem_goal[i] = m.goal
+            x, y = m.goal  # (element by element: a row from a tuple costs twice as much)
+            self.goal[i, 0] = self.mem_goal[i, 0] = x
+            self.goal[i, 1] = self.mem_goal[i, 1] = y
             self.reach[i] = self.mem_reach[i] = m.reach
             self.tail[i] = m.tail
 

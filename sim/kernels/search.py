@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from swarmlog.numba_setup import njit
+from swarmlog.sim.kernels.exact import hypot
 from swarmlog.sim.kernels.grid import FINE, cell_list, near_of
 
 
@@ -174,9 +175,12 @@ def nearest_free_block(x, y, exclude, free, cx, cy, by_block, block_start, block
 
 
 @njit(cache=True)
-def near_candidates(xy, x, y):
-    """Indices (ascending) of the points of xy (k, 2) within a hair of the nearest to (x, y),
-    by squared distance: the exact scan (sim/memory.py nearest) then runs over these alone."""
+def nearest_point(xy, x, y):
+    """(index, distance) of the point of xy (k, 2) nearest (x, y), the lowest index on a tie,
+    (0, inf) when there is none: memory.py `nearest`'s scan, compiled, its distances
+    CPython's (exact.hypot; numba's own hypot differs in the last place). Squared distances
+    first keep the points within a hair of the nearest (exact.hypot costs ten times the
+    square); the exact scan runs over those, in index order."""
     k = xy.shape[0]
     d2 = np.empty(k)
     lo = np.inf
@@ -187,13 +191,15 @@ def near_candidates(xy, x, y):
         if d2[i] < lo:
             lo = d2[i]
     cut = lo * (1 + 1e-9) + 1e-12
-    out = np.empty(k, np.int64)
-    m = 0
+    best = 0
+    bd = np.inf
     for i in range(k):
         if d2[i] <= cut:
-            out[m] = i
-            m += 1
-    return out[:m]
+            d = hypot(x - xy[i, 0], y - xy[i, 1])
+            if d < bd:
+                best = i
+                bd = d
+    return best, bd
 
 
 @njit(cache=True)

@@ -32,6 +32,9 @@ class CellTable:
         self.homes = np.asarray(world.home_slots, dtype=np.float64).reshape(-1, 2)
         self.cx = (ids % g + 0.5) * world.cell
         self.cy = (ids // g + 0.5) * world.cell
+        # the FSM's reads of one cell, through memoryviews of the arrays: a Python number
+        # straight away (a numpy scalar made into one cost twice as much, at every dispatch)
+        self._cx, self._cy, self._blob = memoryview(self.cx), memoryview(self.cy), memoryview(self.blob)
         nb = -(-g // block)
         self.block_of = (ids // g // block) * nb + (ids % g) // block
         order = np.argsort(self.block_of, kind="stable")
@@ -51,13 +54,13 @@ class CellTable:
 
     # -- queries (the FSM's CellQuery) --
     def centre(self, cell: int) -> tuple[float, float]:
-        return (float(self.cx[cell]), float(self.cy[cell]))
+        return (self._cx[cell], self._cy[cell])
 
     def free_count(self) -> int:
         return self.nfree
 
     def blob_at(self, cell: int) -> int:
-        return int(self.blob[cell])
+        return self._blob[cell]
 
     def all_visited(self) -> bool:
         return self.nvisited == self.n

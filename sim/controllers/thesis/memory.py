@@ -146,6 +146,9 @@ class Mem(NamedTuple):
 
 
 _MEM_INDEX = {f: i for i, f in enumerate(Mem._fields)}
+_STATE, _GOAL, _FOLLOW, _WAKE, _PHASE, _HOME = (_MEM_INDEX[f] for f in (
+    "state", "goal", "follow", "wake", "phase", "home"))
+_new_mem = tuple.__new__
 
 
 def replace(obj, **changes):
@@ -164,17 +167,35 @@ def replaced(obj, changes: dict):
     cls = type(obj)
     if cls is Mem:
         vals = list(obj)
-        for k, v in changes.items():
-            i = _MEM_INDEX.get(k)
-            if i is None:
-                raise TypeError(f"Mem has no field {k!r}")
-            vals[i] = v
-        return tuple.__new__(Mem, vals)
+        _write(vals, changes)
+        return _new_mem(Mem, vals)
     if not changes.keys() <= _field_names(cls):
         return _dc_replace(obj, **changes)  # let dataclasses raise its usual error
     fields_ = obj.__dict__.copy()
     fields_.update(changes)
     return made(cls, fields_)
+
+
+def entered(m: Mem, state: State, give_home_back: bool, changes: dict) -> Mem:
+    """The memory a move to `state` leaves (moves.py enter): goal, follow, timer and phase
+    reset (and the home slot, when it is given back), then `changes` written over them; one
+    copy, the resets written by index (a dict of them merged with the changes was a quarter of
+    enter's cost, and enter runs two or three times a decision)."""
+    vals = list(m)
+    vals[_STATE], vals[_GOAL], vals[_FOLLOW], vals[_WAKE], vals[_PHASE] = state, None, -1, -1, ""
+    if give_home_back:
+        vals[_HOME] = -1
+    _write(vals, changes)
+    return _new_mem(Mem, vals)
+
+
+def _write(vals: list, changes: dict) -> None:
+    """Write `changes` into a memory's field values (a list in Mem's field order)."""
+    for k, v in changes.items():
+        i = _MEM_INDEX.get(k)
+        if i is None:
+            raise TypeError(f"Mem has no field {k!r}")
+        vals[i] = v
 
 
 @functools.cache
@@ -194,12 +215,12 @@ def dist(a: Point, b: Point) -> float:
     return math.hypot(a[0] - b[0], a[1] - b[1])
 
 
-_MANY = 16  # stations: above this many, a compiled pass narrows the candidates first
+_MANY = 16  # points: above this many, `nearest` is one compiled scan
 
 
 class Points(tuple):
     """A fixed set of points (a world's sinks, docks, exchange points), a tuple that keeps its
-    own (k, 2) array for the compiled narrowing in `nearest`."""
+    own (k, 2) array for the compiled scan in `nearest`."""
 
     @functools.cached_property
     def xy(self) -> np.ndarray:
@@ -207,15 +228,14 @@ class Points(tuple):
 
 
 def nearest(points: tuple[Point, ...], p: Point) -> tuple[int, float]:
-    """Index of the nearest point (ties: lowest index) and its distance. In a tiled world's
-    many stations numpy first keeps the points within a hair of the nearest, and the exact
-    scan below runs over those alone (same answer, to the bit, as the scan over all)."""
-    cand: range | np.ndarray = range(len(points))
+    """Index of the nearest point (ties: lowest index) and its distance. Over a tiled world's
+    many stations one compiled scan (search.nearest_point) finds it, with the same distances
+    to the bit (CPython's hypot, compiled: kernels/exact.py)."""
     if len(points) > _MANY:
         xy = points.xy if isinstance(points, Points) else np.asarray(points, dtype=np.float64)
-        cand = search.near_candidates(xy, float(p[0]), float(p[1])).tolist()
+        return search.nearest_point(xy, float(p[0]), float(p[1]))
     best, bd = 0, math.inf
-    for i in cand:
+    for i in range(len(points)):
         d = dist(p, points[i])
         if d < bd:
             best, bd = i, d

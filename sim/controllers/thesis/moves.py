@@ -17,11 +17,11 @@ from swarmlog.sim.controllers.thesis.memory import (
     Mem,
     Obs,
     Point,
+    entered,
     in_station_approach,
     nearest,
     needed_energy,
     replace,
-    replaced,
     request_id,
 )
 from swarmlog.sim.controllers.thesis.vocabulary import Msg, State
@@ -58,11 +58,10 @@ def enter(m: Mem, fx: Effects, state: State, cause: str, **kw) -> Mem:
     """Move to `state` (logged with its cause); goal, follow, timer and phase reset unless given.
     A robot leaving its parking place gives its home slot back."""
     fx.transitions.append((m.state, state, cause))
-    changes = {"state": state, "goal": None, "follow": -1, "wake": -1, "phase": ""}
-    if m.home >= 0 and state not in _KEEPS_HOME:
-        fx.home_release, changes["home"] = m.home, -1
-    changes.update(kw)
-    return replaced(m, changes)
+    give_back = m.home >= 0 and state not in _KEEPS_HOME
+    if give_back:
+        fx.home_release = m.home
+    return entered(m, state, give_back, kw)
 
 
 def energy_ok(m: Mem, o: Obs, p: FsmParams, fx: Effects, goal: Point, tail: float) -> bool:
