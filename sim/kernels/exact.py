@@ -6,7 +6,9 @@ while CPython 3.11 computes its own, better-rounded norm, and the two disagree i
 place on about 0.6% of random pairs (measured on a million, at every scale from 1e-3 to 100).
 The controller's distances (memory.py `dist`) are CPython's, so a compiled search over them
 must be too. tests/test_kernels.py holds `hypot` to math.hypot on random pairs over many
-magnitudes.
+magnitudes. (CPython 3.12 and 3.13 compute their norm another way, with fma; both round
+correctly in practice, and they gave the same doubles as this one on 1.5 million random
+pairs.)
 """
 
 from __future__ import annotations
