@@ -173,7 +173,7 @@ def test_the_engines_transitions_and_events_are_the_dataclasses_their_fields_mak
 
 def test_the_fsms_memories_are_the_records_their_fields_make():
     # the thesis FSM makes each new memory (a named tuple) as a copy of the old one's fields
-    # with its changes (memory.replaced: its fields as a list, the changes written in): after
+    # with its changes (memory.replace: its fields as a list, the changes written in): after
     # a run that moved every robot through its tasks, each memory equals, and hashes as, the
     # one the constructor makes from its fields, its copy with changes is the one _replace
     # makes, and a change to a field a memory does not have is refused

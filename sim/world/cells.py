@@ -32,8 +32,9 @@ class CellTable:
         self.homes = np.asarray(world.home_slots, dtype=np.float64).reshape(-1, 2)
         self.cx = (ids % g + 0.5) * world.cell
         self.cy = (ids // g + 0.5) * world.cell
-        # the FSM's reads of one cell, through memoryviews of the arrays: a Python number
-        # straight away (a numpy scalar made into one cost twice as much, at every dispatch)
+        # one cell's reads (the FSM's centre and blob_at, the engine's take_blob), through
+        # memoryviews of the arrays: a Python number straight away (a numpy scalar made into
+        # one cost twice as much, at every dispatch)
         self._cx, self._cy, self._blob = memoryview(self.cx), memoryview(self.cy), memoryview(self.blob)
         nb = -(-g // block)
         self.block_of = (ids // g // block) * nb + (ids % g) // block
@@ -102,7 +103,7 @@ class CellTable:
         self._set_free(cell, False)
 
     def take_blob(self, cell: int) -> int:
-        colour = int(self.blob[cell])
+        colour = self._blob[cell]
         self.blob[cell] = -1
         return colour
 

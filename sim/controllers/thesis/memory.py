@@ -154,16 +154,11 @@ _new_mem = tuple.__new__
 def replace(obj, **changes):
     """dataclasses.replace for the FSM's records (its memory, a named tuple, and its frozen
     dataclasses) without re-running __init__: the FSM makes a few new memories per decision,
-    and the generic replace was a fifth of a tick."""
+    and the generic replace was a fifth of a tick. A copy of the old record's fields with the
+    changes written over it (a memory's as a list made a tuple, a dataclass's as its dict,
+    types.made); a field the record lacks is a TypeError."""
     if not changes:
         return obj
-    return replaced(obj, changes)
-
-
-def replaced(obj, changes: dict):
-    """replace() with the changes as a dict (moves.py enter builds one): a copy of the old
-    record's fields with the changes written over it (a memory's as a list made a tuple, a
-    dataclass's as its dict, types.made). A field the record lacks is a TypeError."""
     cls = type(obj)
     if cls is Mem:
         vals = list(obj)
