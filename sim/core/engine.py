@@ -148,6 +148,8 @@ class Simulation(Observing, Applying):
             (e.lambda_, e.margin, e.reserve, self.decides, self.capacity, r.want_partner,
              r.partner, self.transfer_range, r.parked),
             self._woke)
+        # (what the observations read of each robot that decides, as memoryviews: observe.py)
+        self._woke_mv = tuple(memoryview(a) for a in (*self._woke, self.battery, self.alive))
         self._odometry_args = (self.senses, r.state, self.battery, self.alive, self.drain,
                                e.lambda_, e.per_radian, self.sense_cost, self.counters.distance,
                                self.counters.min_battery)

@@ -78,23 +78,26 @@ class Observing:
             active = len(self.section_of) - len(free)
         shared = {"tick": t, "cells": self.cells, "home": self.home,
                   "free_section": free_section, "chargers_active": active, **_QUIET}
-        arrived, low, partner_d = woke
-        battery, alive, notes = self.battery, self.alive, self.notes
+        # one robot's numbers read through memoryviews: Python numbers straight away (a numpy
+        # item made into one costs two to three times as much, for each of six a robot)
+        arrived, low, partner_d, battery, alive = self._woke_mv
+        xy, notes = memoryview(pos), self.notes
         for i in woken:
             if not alive[i]:
                 notes.pop(i, None)
                 continue
             f = shared.copy()
-            f["x"], f["y"] = pos[i].tolist()
-            f["battery"] = float(battery[i])
-            f["battery_low"] = bool(low[i])
+            f["x"] = xy[i, 0]
+            f["y"] = xy[i, 1]
+            f["battery"] = battery[i]
+            f["battery_low"] = low[i]
             f["inbox"] = tuple(inbox.get(i, ()))
-            f["partner_dist"] = float(partner_d[i])
+            f["partner_dist"] = partner_d[i]
             note = notes.pop(i, None)
             if note is None:
-                f["arrived"] = bool(arrived[i])
+                f["arrived"] = arrived[i]
             else:
-                f["arrived"] = bool(arrived[i]) or note.arrived
+                f["arrived"] = arrived[i] or note.arrived
                 f.update(_told(note))
             yield i, made(Obs, f)
 

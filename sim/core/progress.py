@@ -21,6 +21,7 @@ from swarmlog.sim.kernels import motion as kernels
 from swarmlog.sim.kernels.motion import CROWD_FAR, CROWD_NEAR
 from swarmlog.sim.world.sensing import Proximity
 
+INF = math.inf
 RECHARGE_CROWD = 4  # x area_radius: a robot bound for the dock stuck this close is recharged
 MAKE_WAY_RADIUS = 0.45  # m centre to centre: waiting robots this close to a stuck one move
 
@@ -71,6 +72,9 @@ class ProgressMonitor:
         self.blocked_turn = np.zeros(n)  # rad turned while blocked ahead (control kernel)
         self.term_since = np.zeros(n, np.int64)  # tick of the last real progress home
         self.home_best = np.full(n, np.inf)  # not reset by escapes, unlike best_d
+        self._w = tuple(memoryview(a) for a in (self.best_d, self.best_tick, self.term_since,
+                                                self.home_best, self.stuck_count,
+                                                self.escape_until, self.blocked_turn))
         self._flags = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, bool))  # term, stuck, crowded
         self._r, self._dgoal, self._prox = r, dgoal, prox
         # the kernel's arguments but the tick, gathered once
@@ -82,13 +86,14 @@ class ProgressMonitor:
              *self._flags))
 
     def reset(self, i: int, tick: int) -> None:
-        self.best_d[i] = np.inf
-        self.best_tick[i] = tick
-        self.term_since[i] = tick
-        self.home_best[i] = np.inf
-        self.stuck_count[i] = 0
-        self.escape_until[i] = -1
-        self.blocked_turn[i] = 0.0
+        """Robot i has a new goal or state: its tracking starts again (at every such decision:
+        through memoryviews of the arrays, whose item stores cost about half numpy's)."""
+        best_d, best_tick, term_since, home_best, stuck_count, escape_until, blocked_turn = self._w
+        best_d[i] = home_best[i] = INF
+        best_tick[i] = term_since[i] = tick
+        stuck_count[i] = 0
+        escape_until[i] = -1
+        blocked_turn[i] = 0.0
 
     def _clear_of_stations(self, pos: np.ndarray) -> np.ndarray:
         """For the given positions (k, 2): farther than the keepout from every sink and dock."""

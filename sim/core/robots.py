@@ -51,27 +51,33 @@ class RobotArrays:
                    mem_goal=np.zeros((n, 2)), mem_has_goal=np.zeros(n, bool),
                    mem_reach=np.full(n, reach))
 
+    def __post_init__(self) -> None:
+        # the same buffers as memoryviews, for derive's writes of one robot's Python numbers (a
+        # numpy item store costs 35-70 ns, a memoryview's 20-50; the kernels read the arrays)
+        self._w = tuple(memoryview(a) for a in (
+            self.state, self.buffer_n, self.wake_at, self.partner, self.follow, self.want_partner,
+            self.parked, self.waiting, self.has_goal, self.mem_has_goal, self.goal, self.mem_goal,
+            self.reach, self.mem_reach, self.tail))
+
     def derive(self, i: int, m: View) -> None:
         """Robot i's arrays from its view: the only writer of these arrays but the follow pass."""
-        self.state[i] = m.state
-        self.buffer_n[i] = len(m.units)
-        self.wake_at[i] = m.wake
-        self.partner[i] = m.partner
-        if (m.follow >= 0) != (int(self.follow[i]) >= 0):  # ints: numpy's bool compares slowly
-            self.followers += 1 if m.follow >= 0 else -1
-        self.follow[i] = m.follow
-        self.want_partner[i] = m.want_partner
-        self.parked[i] = m.parked
-        self.waiting[i] = m.waiting
-        if m.goal is None:
-            self.has_goal[i] = self.mem_has_goal[i] = False
+        (state, buffer_n, wake_at, partner, follow, want_partner, parked, waiting, has_goal,
+         mem_has_goal, goal, mem_goal, reach, mem_reach, tail) = self._w
+        (state[i], g, r, t, wake_at[i], partner[i], f, want_partner[i], parked[i], waiting[i],
+         units, _) = m
+        buffer_n[i] = len(units)
+        if (f >= 0) != (follow[i] >= 0):
+            self.followers += 1 if f >= 0 else -1
+        follow[i] = f
+        if g is None:
+            has_goal[i] = mem_has_goal[i] = False
         else:
-            self.has_goal[i] = self.mem_has_goal[i] = True
-            x, y = m.goal  # (element by element: a row from a tuple costs twice as much)
-            self.goal[i, 0] = self.mem_goal[i, 0] = x
-            self.goal[i, 1] = self.mem_goal[i, 1] = y
-            self.reach[i] = self.mem_reach[i] = m.reach
-            self.tail[i] = m.tail
+            has_goal[i] = mem_has_goal[i] = True
+            x, y = g
+            goal[i, 0] = mem_goal[i, 0] = x
+            goal[i, 1] = mem_goal[i, 1] = y
+            reach[i] = mem_reach[i] = r
+            tail[i] = t
 
     def steer_followers(self, pos: np.ndarray, radius: float) -> None:
         """A relayer near its gatherer closes in on it rather than on the exchange point (also

@@ -43,6 +43,10 @@ class CellTable:
         counts = np.bincount(self.block_of, minlength=nb * nb)
         self.block_start = np.concatenate([[0], np.cumsum(counts)])
         self.block_free = counts.astype(np.int64)
+        # the updates' reads and writes of one cell, through memoryviews too (half a numpy item's
+        # cost; claim, visit and release run in most decisions)
+        self._free, self._visited = memoryview(self.free), memoryview(self.visited)
+        self._block_of, self._block_free = memoryview(self.block_of), memoryview(self.block_free)
         bid = self.block_of[order]
         self.bxmin = np.full(nb * nb, np.inf)
         self.bxmax = np.full(nb * nb, -np.inf)
@@ -71,7 +75,7 @@ class CellTable:
 
     def nearest(self, x: float, y: float, exclude: int = -1) -> int:
         """The free cell nearest (x, y) other than `exclude`, or -1. Read-only."""
-        if self.nfree == 0 or (self.nfree == 1 and exclude >= 0 and self.free[exclude]):
+        if self.nfree == 0 or (self.nfree == 1 and exclude >= 0 and self._free[exclude]):
             return -1
         return search.nearest_free_block(float(x), float(y), int(exclude), self.free, self.cx,
                                           self.cy, self.by_block, self.block_start,
@@ -80,40 +84,40 @@ class CellTable:
 
     # -- updates (applied by the engine in robot-id order) --
     def _set_free(self, cell: int, value: bool) -> None:
-        if bool(self.free[cell]) is not value:  # (a numpy bool against a bool: 0.6 us)
-            self.free[cell] = value
+        if self._free[cell] is not value:
+            self._free[cell] = value
             delta = 1 if value else -1
             self.nfree += delta
-            self.block_free[self.block_of[cell]] += delta
+            self._block_free[self._block_of[cell]] += delta
 
     def claim(self, cell: int) -> bool:
-        if not self.free[cell]:
+        if not self._free[cell]:
             return False
         self._set_free(cell, False)
         return True
 
     def release(self, cell: int) -> None:
-        if not self.visited[cell]:
+        if not self._visited[cell]:
             self._set_free(cell, True)
 
     def visit(self, cell: int) -> None:
-        if not self.visited[cell]:
-            self.visited[cell] = True
+        if not self._visited[cell]:
+            self._visited[cell] = True
             self.nvisited += 1
         self._set_free(cell, False)
 
     def take_blob(self, cell: int) -> int:
         colour = self._blob[cell]
-        self.blob[cell] = -1
+        self._blob[cell] = -1
         return colour
 
     def revisit(self, cell: int, colour: int) -> None:
         """A unit read from this cell was lost: the cell is to be visited again, its blob (the
         physical thing the data was read from) sensed again (recovery.enabled)."""
-        if self.visited[cell]:
-            self.visited[cell] = False
+        if self._visited[cell]:
+            self._visited[cell] = False
             self.nvisited -= 1
-        self.blob[cell] = colour
+        self._blob[cell] = colour
         self._set_free(cell, True)
 
     def handoff_cell(self, x: float, y: float, avoid: tuple[tuple[float, float], ...] = ()) -> int:
