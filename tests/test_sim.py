@@ -122,7 +122,8 @@ def test_scaled_preset_builds_its_world():
 
 
 @pytest.mark.parametrize("scenario, count, keep", [(None, 20, 30), (None, 20, 200),
-                                                   ("scaled.toml", 1000, 30)])
+                                                   ("scaled.toml", 1000, 30),
+                                                   ("scaled.toml", 2000, 5000)])
 def test_nearest_cell_index_matches_brute_force(scenario, count, keep):
     # every world searches through the blocks, the thesis's 15 x 15 cells too
     from swarmlog.sim.world.cells import CellTable
@@ -133,8 +134,13 @@ def test_nearest_cell_index_matches_brute_force(scenario, count, keep):
     rng = np.random.default_rng(keep)
     for cell in rng.choice(table.n, size=table.n - keep, replace=False):
         table.visit(int(cell))
-    for _ in range(50):
-        x, y = rng.uniform(0, sim.world.side, 2)
+    # anywhere, and on the blocks' edges and corners (where the search's rings of blocks
+    # around the point's own block meet, a hair either side included)
+    w = table.block_width
+    edges = [(w * rng.integers(0, table.side_blocks + 1) + rng.choice([0.0, 1e-12, -1e-12]),
+              w * rng.integers(0, table.side_blocks + 1) + rng.choice([0.0, 1e-12, -1e-12]))
+             for _ in range(50)]
+    for x, y in [tuple(rng.uniform(0, sim.world.side, 2)) for _ in range(50)] + edges:
         ids = np.flatnonzero(table.free)
         d2 = (table.cx[ids] - x) ** 2 + (table.cy[ids] - y) ** 2
         assert table.nearest(x, y) == ids[np.argmin(d2)]

@@ -125,37 +125,104 @@ def persist_spread(indptr, indices, live, addressee, full, seen, hops, hold, hco
             status[s] = 2
 
 
+NEAR_RINGS = 2  # rings of blocks nearest_free_block searches around the point's own block
+
+
 @njit(cache=True)
 def nearest_free_block(x, y, exclude, free, cx, cy, by_block, block_start, block_free, bxmin,
-                       bxmax, bymin, bymax):
+                       bxmax, bymin, bymax, side_blocks, width):
     """The free cell nearest (x, y) other than `exclude` (ties: lowest id), or -1, through
-    blocks of cells (sim/cells.py CellTable): the blocks with free cells opened in order of
-    their lower bound on the distance, stopping once the bound exceeds the best found. The
-    answer is the least (squared distance, id) over the free cells, whatever order the blocks
-    open in; the next block is the least bound left among the blocks with free cells (a
-    handful open, so no sort of them all; late in a run few blocks have any, so the search
-    runs over those alone: 26 -> 4.5 us at N = 10,000 with 84 of 1,764 blocks left)."""
+    blocks of cells (sim/cells.py CellTable: `side_blocks` to a side, `width` m wide, block
+    (i, j) covering [i, i + 1) x [j, j + 1) widths). First ring by ring around the point's own
+    block (its block, then the ring of blocks around it, up to NEAR_RINGS), the ring's blocks
+    with free cells opened in order of their lower bound on the distance while it is not above
+    the best found; the rings stop once the window they have covered holds the point farther
+    than the best from its edge (every block left lies beyond it; a margin for rounding keeps
+    every cell beyond strictly farther). Where the window is not enough (free cells far away,
+    late in a run), the blocks beyond it are walked best-first by their bounds, as all of
+    them were before. The answer is the least (squared distance, id) over the free cells,
+    whatever order the blocks open in. On a run's own queries: 3.1 -> 1.8 us at N = 2,000's
+    361 blocks, 9.3 -> 1.9 at N = 10,000's 1,764, 2.3 -> 1.9 at N = 1,000's 196."""
+    bi0 = min(max(int(x / width), 0), side_blocks - 1)
+    bj0 = min(max(int(y / width), 0), side_blocks - 1)
+    last = max(bi0, side_blocks - 1 - bi0, bj0, side_blocks - 1 - bj0)
+    lb = np.empty(8 * NEAR_RINGS)  # a ring's blocks to open (8 r in ring r): bounds, ids
+    ids = np.empty(8 * NEAR_RINGS, np.int64)
+    best_d = np.inf
+    best_id = -1
+    for r in range(min(last, NEAR_RINGS) + 1):
+        if best_id >= 0 and _past(x, y, bi0, bj0, r, side_blocks, width, best_d):
+            return best_id
+        k = 0
+        lo_i, hi_i, lo_j, hi_j = bi0 - r, bi0 + r, bj0 - r, bj0 + r
+        for bj in range(max(lo_j, 0), min(hi_j, side_blocks - 1) + 1):
+            if bj == lo_j or bj == hi_j:  # the ring's first and last rows: every block
+                for bi in range(max(lo_i, 0), min(hi_i, side_blocks - 1) + 1):
+                    k = _consider(bj * side_blocks + bi, x, y, block_free, bxmin, bxmax, bymin,
+                                  bymax, best_d, lb, ids, k)
+            else:  # the rows between: their first and last block
+                if lo_i >= 0:
+                    k = _consider(bj * side_blocks + lo_i, x, y, block_free, bxmin, bxmax, bymin,
+                                  bymax, best_d, lb, ids, k)
+                if hi_i < side_blocks:
+                    k = _consider(bj * side_blocks + hi_i, x, y, block_free, bxmin, bxmax, bymin,
+                                  bymax, best_d, lb, ids, k)
+        best_d, best_id = _open(x, y, exclude, free, cx, cy, by_block, block_start, lb, ids, k,
+                                best_d, best_id)
+    if last <= NEAR_RINGS or (best_id >= 0 and _past(x, y, bi0, bj0, NEAR_RINGS + 1,
+                                                     side_blocks, width, best_d)):
+        return best_id  # the window is the whole grid, or holds the answer
+    return _beyond(x, y, exclude, free, cx, cy, by_block, block_start, block_free, bxmin, bxmax,
+                   bymin, bymax, side_blocks, bi0, bj0, best_d, best_id)
+
+
+@njit(cache=True, inline="always")
+def _past(x, y, bi0, bj0, r, side_blocks, width, best_d):
+    """Every block of ring r and beyond is farther from (x, y) than best_d (a squared
+    distance): the window of rings < r around block (bi0, bj0) holds the point farther than
+    that from each of its sides that has blocks beyond it (with a margin for rounding, so that
+    every cell out there is strictly farther)."""
+    gap = np.inf
+    if bi0 - r + 1 > 0:
+        gap = min(gap, x - (bi0 - r + 1) * width)
+    if bi0 + r < side_blocks:
+        gap = min(gap, (bi0 + r) * width - x)
+    if bj0 - r + 1 > 0:
+        gap = min(gap, y - (bj0 - r + 1) * width)
+    if bj0 + r < side_blocks:
+        gap = min(gap, (bj0 + r) * width - y)
+    return gap > 0.0 and gap * gap > best_d * (1.0 + 1e-9) + 1e-12
+
+
+@njit(cache=True)
+def _beyond(x, y, exclude, free, cx, cy, by_block, block_start, block_free, bxmin, bxmax, bymin,
+            bymax, side_blocks, bi0, bj0, best_d, best_id):
+    """nearest_free_block past its window of rings: the other blocks with free cells, opened
+    in order of their lower bound while it is not above the best (late in a run few blocks
+    have any, so the walk runs over those alone)."""
     nb = block_free.shape[0]
     lb = np.empty(nb)
     ids = np.empty(nb, np.int64)
-    k = 0  # blocks with free cells, not opened yet: their bounds and ids in lb[:k], ids[:k]
+    k = 0
     for b in range(nb):
-        if block_free[b] > 0:
-            dx = max(max(bxmin[b] - x, 0.0), x - bxmax[b])
-            dy = max(max(bymin[b] - y, 0.0), y - bymax[b])
-            lb[k] = dx * dx + dy * dy
-            ids[k] = b
-            k += 1
-    best_d = np.inf
-    best_id = -1
-    while True:
-        at = -1
-        low = np.inf
-        for q in range(k):
-            if lb[q] < low:
-                low = lb[q]
+        if block_free[b] > 0 and (abs(b % side_blocks - bi0) > NEAR_RINGS
+                                  or abs(b // side_blocks - bj0) > NEAR_RINGS):
+            k = _consider(b, x, y, block_free, bxmin, bxmax, bymin, bymax, best_d, lb, ids, k)
+    return _open(x, y, exclude, free, cx, cy, by_block, block_start, lb, ids, k, best_d,
+                 best_id)[1]
+
+
+@njit(cache=True, inline="always")
+def _open(x, y, exclude, free, cx, cy, by_block, block_start, lb, ids, k, best_d, best_id):
+    """Open the k blocks listed (bounds lb[:k], ids[:k]) least bound first while it is not
+    above the best, each one's free cells but `exclude` against the best (squared distance,
+    id); returns the new best. (A handful listed: a scan for the least, no sort.)"""
+    while k > 0:
+        at = 0
+        for q in range(1, k):
+            if lb[q] < lb[at]:
                 at = q
-        if at < 0 or low > best_d:
+        if lb[at] > best_d:
             break
         b = ids[at]
         k -= 1  # opened: the last one takes its place
@@ -171,7 +238,22 @@ def nearest_free_block(x, y, exclude, free, cx, cy, by_block, block_start, block
             if d2 < best_d or (d2 == best_d and c < best_id):
                 best_d = d2
                 best_id = c
-    return best_id
+    return best_d, best_id
+
+
+@njit(cache=True, inline="always")
+def _consider(b, x, y, block_free, bxmin, bxmax, bymin, bymax, best_d, lb, ids, k):
+    """Block b goes on nearest_free_block's list of the ring's blocks to open (lb, ids: the
+    first k taken) if it has free cells and its lower bound is not above the best so far."""
+    if block_free[b] > 0:
+        dx = max(max(bxmin[b] - x, 0.0), x - bxmax[b])
+        dy = max(max(bymin[b] - y, 0.0), y - bymax[b])
+        d = dx * dx + dy * dy
+        if d <= best_d:
+            lb[k] = d
+            ids[k] = b
+            k += 1
+    return k
 
 
 @njit(cache=True)

@@ -13,7 +13,8 @@ class CellTable:
 
     A cell is free while it is neither visited nor claimed. `nearest` returns the free cell
     whose centre is nearest (Euclidean, ties by lowest cell id), through blocks of cells with
-    free counts so a query costs O(blocks + cells in the blocks it opens), not O(cells).
+    free counts, searched ring by ring around the point's own block (search.nearest_free_block),
+    so a query costs the blocks near the point and the cells of those it opens, not O(cells).
     """
 
     def __init__(self, world: World, block: int = 8):
@@ -37,6 +38,7 @@ class CellTable:
         # one cost twice as much, at every dispatch)
         self._cx, self._cy, self._blob = memoryview(self.cx), memoryview(self.cy), memoryview(self.blob)
         nb = -(-g // block)
+        self.side_blocks, self.block_width = nb, block * world.cell  # (block (i, j): id j * nb + i)
         self.block_of = (ids // g // block) * nb + (ids % g) // block
         order = np.argsort(self.block_of, kind="stable")
         self.by_block = order  # cell ids grouped by block, ascending inside each block
@@ -80,7 +82,7 @@ class CellTable:
         return search.nearest_free_block(float(x), float(y), int(exclude), self.free, self.cx,
                                           self.cy, self.by_block, self.block_start,
                                           self.block_free, self.bxmin, self.bxmax, self.bymin,
-                                          self.bymax)
+                                          self.bymax, self.side_blocks, self.block_width)
 
     # -- updates (applied by the engine in robot-id order) --
     def _set_free(self, cell: int, value: bool) -> None:
