@@ -151,10 +151,11 @@ def test_the_engines_observations_carry_every_field_as_the_dataclass_would():
         assert set(vars(o)) == names and o == Obs(**vars(o))
 
 
-def test_the_engines_transitions_and_events_are_the_dataclasses_their_fields_make():
-    # the engine builds them with Transition.of / Event.of / TickOutput.of (no __init__): each
-    # must equal, and hash as, the one __init__ makes from its fields (a tick's output: carry
-    # every field; its arrays do not compare as one value)
+def test_the_engines_transitions_and_events_are_the_records_their_fields_make():
+    # the engine builds a tick's output with TickOutput.of (no __init__: it must carry every
+    # field; its arrays do not compare as one value) and its transitions and events, named
+    # tuples, with Transition.of / Event.of (tuple.__new__): each must be of its class and
+    # equal, and hash as, the one the constructor makes from its fields
     import dataclasses
 
     from swarmlog.sim.core.types import Event, TickOutput, Transition
@@ -165,10 +166,10 @@ def test_the_engines_transitions_and_events_are_the_dataclasses_their_fields_mak
     evs = [e for o in outs for e in o.events if e.kind.startswith("cell_")]
     assert len(trs) > 50 and {e.kind for e in evs} >= {"cell_claimed", "cell_visited"}
     for cls, objs in ((Transition, trs), (Event, evs)):
-        names = {f.name for f in dataclasses.fields(cls)}
         for x in objs:
-            made = cls(**vars(x))
-            assert set(vars(x)) == names and x == made and hash(x) == hash(made)
+            made = cls(**x._asdict())
+            assert type(x) is cls and len(x) == len(cls._fields)
+            assert x == made and hash(x) == hash(made)
 
 
 def test_the_fsms_memories_are_the_records_their_fields_make():

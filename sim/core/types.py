@@ -5,6 +5,7 @@ core/controller.py.)"""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -24,8 +25,12 @@ ENGINE_EVENTS = ("cell_claimed", "cell_released", "cell_visited", "data_transfer
                  "loss_noticed", "energy_transferred")
 
 
-@dataclass(frozen=True)
-class Transition:
+class Transition(NamedTuple):
+    """One robot's move from one state to another, with its cause. A named tuple, as Event is:
+    the engine makes one to three a decision (1.3 a robot-tick at N = 1,000's start), and a
+    tuple is one object, made in ~0.18 us where a frozen dataclass took 0.43 by `made` and
+    0.56 through __init__."""
+
     robot: int
     src: int  # state codes of the controller's vocabulary
     dst: int
@@ -33,13 +38,16 @@ class Transition:
 
     @classmethod
     def of(cls, robot: int, src: int, dst: int, cause: str) -> Transition:
-        """Transition(robot, src, dst, cause), made as `made` makes it (the engine makes one or
-        two a decision: 0.56 us through __init__, 0.3 so)."""
-        return made(cls, {"robot": robot, "src": src, "dst": dst, "cause": cause})
+        """Transition(robot, src, dst, cause), made without the named tuple's keyword-taking
+        __new__ (the engine's own)."""
+        return _new(cls, (robot, src, dst, cause))
 
 
-@dataclass(frozen=True)
-class Event:
+class Event(NamedTuple):
+    """Something that happened, of a kind, to a robot (-1: none), with its data as (key,
+    value) pairs. A named tuple (see Transition): a controller makes them with Event(kind,
+    robot, data), the engine with Event.of."""
+
     kind: str
     robot: int  # -1 when no robot
     data: tuple[tuple[str, float | int | str], ...] = ()
@@ -49,15 +57,18 @@ class Event:
 
     @classmethod
     def of(cls, kind: str, robot: int, data: tuple = ()) -> Event:
-        """Event(kind, robot, data), made as `made` makes it (the engine's cell events)."""
-        return made(cls, {"kind": kind, "robot": robot, "data": data})
+        """Event(kind, robot, data), made without the named tuple's __new__ (the engine's)."""
+        return _new(cls, (kind, robot, data))
+
+
+_new = tuple.__new__
 
 
 def made(cls, fields: dict):
     """An instance of the frozen dataclass `cls` whose fields are this dict (every field in it;
     the dict becomes the instance's own, so hand over a fresh one), built without its __init__,
     which sets each field through object.__setattr__ (2-4x the cost; the engine builds
-    observations, transitions, events and a tick's output so, and the thesis controller the
+    observations and a tick's output so, and the thesis controller the
     copies of its frozen dataclasses that its `replace` makes: the old record's dict with the
     changes written over it). tests/test_controllers.py holds what the engine and the
     controller make this way to what __init__ makes."""
