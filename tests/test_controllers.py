@@ -134,21 +134,25 @@ def test_the_report_compares_the_controllers(tmp_path):
     assert "| emin | 10 | completion time (s), per run |" in md
 
 
-def test_the_engines_observations_carry_every_field_as_the_dataclass_would():
-    # the engine builds observations with types.made (no __init__): each must be the Obs its fields
-    # make, with no field missing, or a controller reading a new field would fail mid-run
-    import dataclasses
-
+def test_the_engines_observations_carry_every_field_in_its_place():
+    # the engine builds observations as plain tuples of Obs's fields in order (tuple.__new__,
+    # no __init__): each must be the Obs its fields make, each field of the kind its name
+    # says (a field out of place would be read as another by a controller)
     from swarmlog.sim.core.controller import Obs
     sim = Simulation(load_config(None, ["robots.count=20"], seed=0))
     seen, decide = [], sim.controller.decide
     sim.controller.decide = lambda m, o, p: (seen.append(o), decide(m, o, p))[1]
     while sim.tick < 400:
         sim.step()
-    names = {f.name for f in dataclasses.fields(Obs)}
     assert len(seen) > 100 and any(o.inbox for o in seen) and any(o.arrived for o in seen)
-    for o in seen:
-        assert set(vars(o)) == names and o == Obs(**vars(o))
+    kinds = {"tick": int, "x": float, "y": float, "battery": float, "arrived": bool,
+             "battery_low": bool, "inbox": tuple, "partner_dist": float, "handoff": str,
+             "handoff_units": tuple, "stuck_giveup": bool, "charged": bool, "free_section": int,
+             "chargers_active": int}
+    for o in seen:  # made as a tuple in field order: each field holds what its name says
+        assert type(o) is Obs and o == Obs(**o._asdict())
+        assert all(type(getattr(o, f)) is t for f, t in kinds.items()), o
+        assert o.cells is sim.cells and o.home is sim.home
 
 
 def test_the_engines_transitions_and_events_are_the_records_their_fields_make():

@@ -110,9 +110,9 @@ class HomeQuery(Protocol):
     def position(self, slot: int) -> Point: ...
 
 
-@dataclass(frozen=True)
-class Obs:
-    """What the world tells a robot when it decides."""
+class Obs(NamedTuple):
+    """What the world tells a robot when it decides. (A named tuple, as a View is: the engine
+    makes one for every robot that decides, as a plain tuple of its fields in this order.)"""
 
     tick: int
     x: float

@@ -8,21 +8,13 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from swarmlog.sim.core.apply import Notes
 from swarmlog.sim.core.controller import Obs
 from swarmlog.sim.core.progress import ticks_of
-from swarmlog.sim.core.types import Event, Message, Tick, made
+from swarmlog.sim.core.types import Event, Message, Tick
 from swarmlog.sim.kernels import ledger
 from swarmlog.sim.kernels import motion as kernels
 
-
-def _told(note: Notes) -> dict:
-    """The observation's fields a note gives (but `arrived`, which the wake scan's joins)."""
-    return {"handoff": note.handoff, "handoff_units": note.handoff_units,
-            "stuck_giveup": note.giveup, "make_way": note.make_way, "charged": note.charged}
-
-
-_QUIET = _told(Notes())  # what an observation says of the notes when the world left none
+_obs = tuple.__new__  # an observation from its fields in order (Obs's keyword __new__ costs more)
 
 
 class Observing:
@@ -76,30 +68,26 @@ class Observing:
             free = np.flatnonzero(self.section_of < 0)
             free_section = int(free[0]) if len(free) else -1
             active = len(self.section_of) - len(free)
-        shared = {"tick": t, "cells": self.cells, "home": self.home,
-                  "free_section": free_section, "chargers_active": active, **_QUIET}
+        cells, home = self.cells, self.home
         # one robot's numbers read through memoryviews: Python numbers straight away (a numpy
-        # item made into one costs two to three times as much, for each of six a robot)
+        # item made into one costs two to three times as much, for each of six a robot); the
+        # observation made as the tuple it is (Obs: a named tuple), in its fields' order
         arrived, low, partner_d, battery, alive = self._woke_mv
         xy, notes = memoryview(pos), self.notes
         for i in woken:
             if not alive[i]:
                 notes.pop(i, None)
                 continue
-            f = shared.copy()
-            f["x"] = xy[i, 0]
-            f["y"] = xy[i, 1]
-            f["battery"] = battery[i]
-            f["battery_low"] = low[i]
-            f["inbox"] = tuple(inbox.get(i, ()))
-            f["partner_dist"] = partner_d[i]
             note = notes.pop(i, None)
             if note is None:
-                f["arrived"] = arrived[i]
+                yield i, _obs(Obs, (t, xy[i, 0], xy[i, 1], battery[i], cells, home, arrived[i],
+                                    low[i], tuple(inbox.get(i, ())), partner_d[i], "", (),
+                                    False, None, False, free_section, active))
             else:
-                f["arrived"] = arrived[i] or note.arrived
-                f.update(_told(note))
-            yield i, made(Obs, f)
+                yield i, _obs(Obs, (t, xy[i, 0], xy[i, 1], battery[i], cells, home,
+                                    arrived[i] or note.arrived, low[i], tuple(inbox.get(i, ())),
+                                    partner_d[i], note.handoff, note.handoff_units, note.giveup,
+                                    note.make_way, note.charged, free_section, active))
 
     def _notice_losses(self, tk: Tick) -> None:
         """recovery.enabled: a robot refreshes its entries in the shared table (the units it

@@ -40,6 +40,8 @@ from swarmlog.sim.controllers.thesis.vocabulary import MOVING_CHECKED, Msg, Stat
 from swarmlog.sim.core.types import Event
 
 IDLE_TOP_UP = 0.5  # a robot with nothing to do recharges first when below this share of E
+# the states a decision names most, as module globals (an enum member read off its class: 70 ns)
+_DEAD, _DISPATCH, _EXPLORE, _SENSE = State.DEAD, State.DISPATCH, State.EXPLORE, State.SENSE
 
 
 def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str, **changes) -> Mem:
@@ -49,8 +51,8 @@ def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str, **changes) -
     # the requests still open are kept, the others forgotten (an energy robot keeps its own)
     if m.section < 0:
         changes["heard"], changes["answered"] = relay.still_open(m, o.tick), ()
-    if m.state != State.DISPATCH:
-        m = enter(m, fx, State.DISPATCH, cause, **changes)
+    if m.state != _DISPATCH:
+        m = enter(m, fx, _DISPATCH, cause, **changes)
     else:
         m = replace(m, **changes)
     if m.section >= 0:  # an energy robot (Task C) does its own task
@@ -84,7 +86,7 @@ def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str, **changes) -
         if not energy_ok(m, o, p, fx, c, tail):
             return run_low(m, o, p, fx)
         fx.claim = cell
-        return enter(m, fx, State.EXPLORE, "nearest_cell", goal=c, reach=p.reach, tail=tail,
+        return enter(m, fx, _EXPLORE, "nearest_cell", goal=c, reach=p.reach, tail=tail,
                      cell=cell)
     # cells claimed but not visited yet (the table does not show this decision's own visit):
     # wait for work, idle
@@ -131,9 +133,6 @@ def _resolve(m: Mem | Redispatch, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     if isinstance(m, Redispatch):
         return dispatch(m.mem, o, p, fx, m.cause)
     return m
-
-
-_DEAD, _DISPATCH = State.DEAD, State.DISPATCH  # (module globals: an enum member costs 70 ns)
 
 
 def decide(m: Mem, o: Obs, p: FsmParams) -> tuple[Mem, Effects]:
@@ -189,7 +188,7 @@ def _explore(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     fx.visit = m.cell
     colour = o.cells.blob_at(m.cell)
     busy = p.sense_ticks if colour >= 0 else 0  # no blob: nothing to look at, 0 s
-    m = enter(m, fx, State.SENSE, "arrived", phase=str(colour), wake=o.tick + busy)
+    m = enter(m, fx, _SENSE, "arrived", phase=str(colour), wake=o.tick + busy)
     if busy == 0:
         return _sense(m, o, p, fx)
     return m

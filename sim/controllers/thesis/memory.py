@@ -156,7 +156,8 @@ def replace(obj, **changes):
     dataclasses) without re-running __init__: the FSM makes a few new memories per decision,
     and the generic replace was a fifth of a tick. A copy of the old record's fields with the
     changes written over it (a memory's as a list made a tuple, a dataclass's as its dict,
-    types.made); a field the record lacks is a TypeError."""
+    types.made); a field the record lacks is a TypeError. Another named tuple (an
+    observation) is copied by its own _replace (an unknown field: ValueError)."""
     if not changes:
         return obj
     cls = type(obj)
@@ -164,6 +165,8 @@ def replace(obj, **changes):
         vals = list(obj)
         _write(vals, changes)
         return _new_mem(Mem, vals)
+    if isinstance(obj, tuple):  # another named tuple (an observation)
+        return obj._replace(**changes)
     if not changes.keys() <= _field_names(cls):
         return _dc_replace(obj, **changes)  # let dataclasses raise its usual error
     fields_ = obj.__dict__.copy()
@@ -186,11 +189,12 @@ def entered(m: Mem, state: State, give_home_back: bool, changes: dict) -> Mem:
 
 def _write(vals: list, changes: dict) -> None:
     """Write `changes` into a memory's field values (a list in Mem's field order)."""
-    for k, v in changes.items():
-        i = _MEM_INDEX.get(k)
-        if i is None:
-            raise TypeError(f"Mem has no field {k!r}")
-        vals[i] = v
+    index = _MEM_INDEX
+    try:
+        for k, v in changes.items():
+            vals[index[k]] = v
+    except KeyError as e:
+        raise TypeError(f"Mem has no field {e.args[0]!r}") from None
 
 
 @functools.cache
