@@ -141,8 +141,10 @@ def nearest_free_block(x, y, exclude, free, cx, cy, by_block, block_start, block
     every cell beyond strictly farther). Where the window is not enough (free cells far away,
     late in a run), the blocks beyond it are walked best-first by their bounds, as all of
     them were before. The answer is the least (squared distance, id) over the free cells,
-    whatever order the blocks open in. On a run's own queries: 3.1 -> 1.8 us at N = 2,000's
-    361 blocks, 9.3 -> 1.9 at N = 10,000's 1,764, 2.3 -> 1.9 at N = 1,000's 196."""
+    whatever order the blocks open in. On a run's own queries, against the walk over every
+    block it replaced: 3.1 -> 1.5 us at N = 2,000's 361 blocks, 9.3 -> 1.5 at N = 10,000's
+    1,764, 2.2 -> 1.4-1.5 at N = 1,000's 196, 1.4 -> 1.55 at N = 200's 36 (bench/nearest_cell.py
+    times it against that walk, `_beyond` with no window, in the same run)."""
     bi0 = min(max(int(x / width), 0), side_blocks - 1)
     bj0 = min(max(int(y / width), 0), side_blocks - 1)
     last = max(bi0, side_blocks - 1 - bi0, bj0, side_blocks - 1 - bj0)
@@ -153,22 +155,26 @@ def nearest_free_block(x, y, exclude, free, cx, cy, by_block, block_start, block
     for r in range(min(last, NEAR_RINGS) + 1):
         if best_id >= 0 and _past(x, y, bi0, bj0, r, side_blocks, width, best_d):
             return best_id
+        # the ring's blocks with free cells (written out here: a helper called per block cost
+        # ~65 ns a call in reference counting of the arrays it was handed)
         k = 0
         lo_i, hi_i, lo_j, hi_j = bi0 - r, bi0 + r, bj0 - r, bj0 + r
         for bj in range(max(lo_j, 0), min(hi_j, side_blocks - 1) + 1):
+            row = bj * side_blocks
             if bj == lo_j or bj == hi_j:  # the ring's first and last rows: every block
                 for bi in range(max(lo_i, 0), min(hi_i, side_blocks - 1) + 1):
-                    k = _consider(bj * side_blocks + bi, x, y, block_free, bxmin, bxmax, bymin,
-                                  bymax, best_d, lb, ids, k)
+                    if block_free[row + bi] > 0:
+                        ids[k] = row + bi
+                        k += 1
             else:  # the rows between: their first and last block
-                if lo_i >= 0:
-                    k = _consider(bj * side_blocks + lo_i, x, y, block_free, bxmin, bxmax, bymin,
-                                  bymax, best_d, lb, ids, k)
-                if hi_i < side_blocks:
-                    k = _consider(bj * side_blocks + hi_i, x, y, block_free, bxmin, bxmax, bymin,
-                                  bymax, best_d, lb, ids, k)
-        best_d, best_id = _open(x, y, exclude, free, cx, cy, by_block, block_start, lb, ids, k,
-                                best_d, best_id)
+                if lo_i >= 0 and block_free[row + lo_i] > 0:
+                    ids[k] = row + lo_i
+                    k += 1
+                if hi_i < side_blocks and block_free[row + hi_i] > 0:
+                    ids[k] = row + hi_i
+                    k += 1
+        best_d, best_id = _open(x, y, exclude, free, cx, cy, by_block, block_start, bxmin, bxmax,
+                                bymin, bymax, lb, ids, k, best_d, best_id)
     if last <= NEAR_RINGS or (best_id >= 0 and _past(x, y, bi0, bj0, NEAR_RINGS + 1,
                                                      side_blocks, width, best_d)):
         return best_id  # the window is the whole grid, or holds the answer
@@ -204,19 +210,29 @@ def _beyond(x, y, exclude, free, cx, cy, by_block, block_start, block_free, bxmi
     lb = np.empty(nb)
     ids = np.empty(nb, np.int64)
     k = 0
-    for b in range(nb):
-        if block_free[b] > 0 and (abs(b % side_blocks - bi0) > NEAR_RINGS
-                                  or abs(b // side_blocks - bj0) > NEAR_RINGS):
-            k = _consider(b, x, y, block_free, bxmin, bxmax, bymin, bymax, best_d, lb, ids, k)
-    return _open(x, y, exclude, free, cx, cy, by_block, block_start, lb, ids, k, best_d,
-                 best_id)[1]
+    for bj in range(side_blocks):  # (by row and column, not by dividing each block's id)
+        far = abs(bj - bj0) > NEAR_RINGS
+        row = bj * side_blocks
+        for bi in range(side_blocks):
+            if block_free[row + bi] > 0 and (far or abs(bi - bi0) > NEAR_RINGS):
+                ids[k] = row + bi
+                k += 1
+    return _open(x, y, exclude, free, cx, cy, by_block, block_start, bxmin, bxmax, bymin, bymax,
+                 lb, ids, k, best_d, best_id)[1]
 
 
 @njit(cache=True, inline="always")
-def _open(x, y, exclude, free, cx, cy, by_block, block_start, lb, ids, k, best_d, best_id):
-    """Open the k blocks listed (bounds lb[:k], ids[:k]) least bound first while it is not
-    above the best, each one's free cells but `exclude` against the best (squared distance,
-    id); returns the new best. (A handful listed: a scan for the least, no sort.)"""
+def _open(x, y, exclude, free, cx, cy, by_block, block_start, bxmin, bxmax, bymin, bymax, lb,
+          ids, k, best_d, best_id):
+    """Open the k blocks listed in ids[:k] least lower bound first (their bounds into lb) while
+    the bound is not above the best, each one's free cells but `exclude` against the best
+    (squared distance, id); returns the new best. (A handful listed: a scan for the least, no
+    sort.)"""
+    for q in range(k):
+        b = ids[q]
+        dx = max(max(bxmin[b] - x, 0.0), x - bxmax[b])
+        dy = max(max(bymin[b] - y, 0.0), y - bymax[b])
+        lb[q] = dx * dx + dy * dy
     while k > 0:
         at = 0
         for q in range(1, k):
@@ -239,21 +255,6 @@ def _open(x, y, exclude, free, cx, cy, by_block, block_start, lb, ids, k, best_d
                 best_d = d2
                 best_id = c
     return best_d, best_id
-
-
-@njit(cache=True, inline="always")
-def _consider(b, x, y, block_free, bxmin, bxmax, bymin, bymax, best_d, lb, ids, k):
-    """Block b goes on nearest_free_block's list of the ring's blocks to open (lb, ids: the
-    first k taken) if it has free cells and its lower bound is not above the best so far."""
-    if block_free[b] > 0:
-        dx = max(max(bxmin[b] - x, 0.0), x - bxmax[b])
-        dy = max(max(bymin[b] - y, 0.0), y - bymax[b])
-        d = dx * dx + dy * dy
-        if d <= best_d:
-            lb[k] = d
-            ids[k] = b
-            k += 1
-    return k
 
 
 @njit(cache=True)
