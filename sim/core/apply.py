@@ -39,6 +39,11 @@ class Notes:
     make_way: tuple[float, float] | None = None  # parked: a stuck robot next to it is here
     charged: bool = False  # an energy robot has topped its battery up
 
+    def told(self) -> tuple:
+        """The observation's fields these notes give, in Obs's order (handoff to charged; its
+        `arrived` the wake scan's joins)."""
+        return (self.handoff, self.handoff_units, self.giveup, self.make_way, self.charged)
+
 
 class Applying:
     """The engine's effect handlers (mixed into Simulation, whose state they change)."""

@@ -8,13 +8,14 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from swarmlog.sim.core.apply import Notes
 from swarmlog.sim.core.controller import Obs
 from swarmlog.sim.core.progress import ticks_of
-from swarmlog.sim.core.types import Event, Message, Tick
+from swarmlog.sim.core.types import Event, Message, Tick, record
 from swarmlog.sim.kernels import ledger
 from swarmlog.sim.kernels import motion as kernels
 
-_obs = tuple.__new__  # an observation from its fields in order (Obs's keyword __new__ costs more)
+_QUIET = Notes().told()  # what an observation says of the notes when the world left none
 
 
 class Observing:
@@ -71,7 +72,7 @@ class Observing:
         cells, home = self.cells, self.home
         # one robot's numbers read through memoryviews: Python numbers straight away (a numpy
         # item made into one costs two to three times as much, for each of six a robot); the
-        # observation made as the tuple it is (Obs: a named tuple), in its fields' order
+        # observation made as the tuple it is (Obs: a named tuple), by types.record
         arrived, low, partner_d, battery, alive = self._woke_mv
         xy, notes = memoryview(pos), self.notes
         for i in woken:
@@ -80,14 +81,12 @@ class Observing:
                 continue
             note = notes.pop(i, None)
             if note is None:
-                yield i, _obs(Obs, (t, xy[i, 0], xy[i, 1], battery[i], cells, home, arrived[i],
-                                    low[i], tuple(inbox.get(i, ())), partner_d[i], "", (),
-                                    False, None, False, free_section, active))
+                came, told = arrived[i], _QUIET
             else:
-                yield i, _obs(Obs, (t, xy[i, 0], xy[i, 1], battery[i], cells, home,
-                                    arrived[i] or note.arrived, low[i], tuple(inbox.get(i, ())),
-                                    partner_d[i], note.handoff, note.handoff_units, note.giveup,
-                                    note.make_way, note.charged, free_section, active))
+                came, told = arrived[i] or note.arrived, note.told()
+            yield i, record(Obs, (t, xy[i, 0], xy[i, 1], battery[i], cells, home, came, low[i],
+                                  tuple(inbox.get(i, ())), partner_d[i], *told, free_section,
+                                  active))
 
     def _notice_losses(self, tk: Tick) -> None:
         """recovery.enabled: a robot refreshes its entries in the shared table (the units it

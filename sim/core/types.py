@@ -25,6 +25,12 @@ ENGINE_EVENTS = ("cell_claimed", "cell_released", "cell_visited", "data_transfer
                  "loss_noticed", "energy_transferred")
 
 
+# record(cls, values): the named tuple `cls` of these field values, in its fields' order, made
+# without its keyword-taking __new__ (a Python-level call: twice the cost); the engine's
+# transitions, events and observations and the thesis memory's copies are made so
+record = tuple.__new__
+
+
 class Transition(NamedTuple):
     """One robot's move from one state to another, with its cause. A named tuple, as Event is:
     the engine makes one to three a decision (1.3 a robot-tick at N = 1,000's start), and a
@@ -38,9 +44,8 @@ class Transition(NamedTuple):
 
     @classmethod
     def of(cls, robot: int, src: int, dst: int, cause: str) -> Transition:
-        """Transition(robot, src, dst, cause), made without the named tuple's keyword-taking
-        __new__ (the engine's own)."""
-        return _new(cls, (robot, src, dst, cause))
+        """Transition(robot, src, dst, cause), made by `record` (the engine's own)."""
+        return record(cls, (robot, src, dst, cause))
 
 
 class Event(NamedTuple):
@@ -57,18 +62,15 @@ class Event(NamedTuple):
 
     @classmethod
     def of(cls, kind: str, robot: int, data: tuple = ()) -> Event:
-        """Event(kind, robot, data), made without the named tuple's __new__ (the engine's)."""
-        return _new(cls, (kind, robot, data))
-
-
-_new = tuple.__new__
+        """Event(kind, robot, data), made by `record` (the engine's own)."""
+        return record(cls, (kind, robot, data))
 
 
 def made(cls, fields: dict):
     """An instance of the frozen dataclass `cls` whose fields are this dict (every field in it;
     the dict becomes the instance's own, so hand over a fresh one), built without its __init__,
-    which sets each field through object.__setattr__ (2-4x the cost; the engine builds
-    observations and a tick's output so, and the thesis controller the
+    which sets each field through object.__setattr__ (2-4x the cost; the engine builds a
+    tick's output so, and the thesis controller the
     copies of its frozen dataclasses that its `replace` makes: the old record's dict with the
     changes written over it). tests/test_controllers.py holds what the engine and the
     controller make this way to what __init__ makes."""

@@ -152,9 +152,12 @@ def nearest_free_block(x, y, exclude, free, cx, cy, by_block, block_start, block
     ids = np.empty(8 * NEAR_RINGS, np.int64)
     best_d = np.inf
     best_id = -1
-    for r in range(min(last, NEAR_RINGS) + 1):
+    for r in range(last + 1):
         if best_id >= 0 and _past(x, y, bi0, bj0, r, side_blocks, width, best_d):
-            return best_id
+            return best_id  # the window of rings < r holds the answer
+        if r > NEAR_RINGS:  # free cells are far: the blocks beyond the window, best-first
+            return _beyond(x, y, exclude, free, cx, cy, by_block, block_start, block_free, bxmin,
+                           bxmax, bymin, bymax, side_blocks, bi0, bj0, best_d, best_id)
         # the ring's blocks with free cells (written out here: a helper called per block cost
         # ~65 ns a call in reference counting of the arrays it was handed)
         k = 0
@@ -175,11 +178,7 @@ def nearest_free_block(x, y, exclude, free, cx, cy, by_block, block_start, block
                     k += 1
         best_d, best_id = _open(x, y, exclude, free, cx, cy, by_block, block_start, bxmin, bxmax,
                                 bymin, bymax, lb, ids, k, best_d, best_id)
-    if last <= NEAR_RINGS or (best_id >= 0 and _past(x, y, bi0, bj0, NEAR_RINGS + 1,
-                                                     side_blocks, width, best_d)):
-        return best_id  # the window is the whole grid, or holds the answer
-    return _beyond(x, y, exclude, free, cx, cy, by_block, block_start, block_free, bxmin, bxmax,
-                   bymin, bymax, side_blocks, bi0, bj0, best_d, best_id)
+    return best_id  # the rings covered the whole grid
 
 
 @njit(cache=True, inline="always")

@@ -14,7 +14,7 @@ import numpy as np
 from swarmlog.sim.config.models import Point
 from swarmlog.sim.controllers.thesis.vocabulary import State
 from swarmlog.sim.core.controller import CellQuery, Effects, HomeQuery, Obs  # noqa: F401 - the FSM's vocabulary
-from swarmlog.sim.core.types import made
+from swarmlog.sim.core.types import made, record
 from swarmlog.sim.kernels import search
 from swarmlog.sim.world.arena import STATION_CLEARANCE
 
@@ -148,7 +148,6 @@ class Mem(NamedTuple):
 _MEM_INDEX = {f: i for i, f in enumerate(Mem._fields)}
 _STATE, _GOAL, _FOLLOW, _WAKE, _PHASE, _HOME = (_MEM_INDEX[f] for f in (
     "state", "goal", "follow", "wake", "phase", "home"))
-_new_mem = tuple.__new__
 
 
 def replace(obj, **changes):
@@ -164,7 +163,7 @@ def replace(obj, **changes):
     if cls is Mem:
         vals = list(obj)
         _write(vals, changes)
-        return _new_mem(Mem, vals)
+        return record(Mem, vals)
     if isinstance(obj, tuple):  # another named tuple (an observation)
         return obj._replace(**changes)
     if not changes.keys() <= _field_names(cls):
@@ -184,7 +183,7 @@ def entered(m: Mem, state: State, give_home_back: bool, changes: dict) -> Mem:
     if give_home_back:
         vals[_HOME] = -1
     _write(vals, changes)
-    return _new_mem(Mem, vals)
+    return record(Mem, vals)
 
 
 def _write(vals: list, changes: dict) -> None:
