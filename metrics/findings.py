@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import polars as pl
-from scipy import stats as sps
 
 from swarmlog.levels import GRID_PARAMS
 from swarmlog.metrics import stats
@@ -176,7 +175,7 @@ def _level_test(values: np.ndarray, bound: float) -> tuple[float, float]:
     med = float(np.median(values))
     if np.all(d == 0):
         return med, 1.0
-    return med, float(sps.wilcoxon(d[d != 0]).pvalue)
+    return med, stats.signed_rank_p(d[d != 0])
 
 
 def outcome(kind: str, groups: list[np.ndarray], p: float | None, level: int | None = None,

@@ -20,13 +20,24 @@ the first and last alone), the corrected p the test's over every metric compared
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
-from scipy import stats
 
 ALPHA = 0.05
 
 
+@functools.cache
+def _scipy_stats():
+    """scipy.stats, imported where a statistic is first computed, not with this module: the
+    processes that only measure recordings (a report's workers) import it through
+    swarmlog.metrics, and never use it (0.8 s of a worker's 1.2 s start)."""
+    from scipy import stats
+    return stats
+
+
 def rank_test(samples: list[np.ndarray]) -> tuple[str, float | None]:
+    stats = _scipy_stats()
     samples = [s for s in samples if len(s)]
     if len(samples) < 2:
         return "none", None
@@ -45,6 +56,7 @@ def shift_interval(a: np.ndarray, b: np.ndarray, level: float = 0.95) -> tuple[f
     for the interval to exist."""
     if not len(a) or not len(b):
         return np.nan, np.nan, np.nan
+    stats = _scipy_stats()
     d = np.sort(np.subtract.outer(b, a).ravel())
     na, nb, n = len(a), len(b), len(a) * len(b)
     z = stats.norm.ppf(0.5 + level / 2)
@@ -53,6 +65,23 @@ def shift_interval(a: np.ndarray, b: np.ndarray, level: float = 0.95) -> tuple[f
     if k < 1:
         return shift, np.nan, np.nan
     return shift, float(d[k - 1]), float(d[n - k])
+
+
+def signed_rank_p(d: np.ndarray) -> float:
+    """The two-sided Wilcoxon signed-rank p of `d` (no zeros), as `scipy.stats.wilcoxon(d)`
+    gives it. For n <= 13 with ties scipy takes every one of the 2^n sign flips through a
+    permutation test whose statistic it computes once a flip, in Python (0.5 s a test); here
+    the same test is handed the statistic for all flips at once. Otherwise scipy's own."""
+    stats = _scipy_stats()
+    a = np.abs(d)
+    if len(d) > 13 or len(np.unique(a)) == len(a):
+        return float(stats.wilcoxon(d).pvalue)  # exact (no ties) or asymptotic: fast already
+    ranks = stats.rankdata(a)  # a flip changes signs, never |d|: the ranks are the data's
+
+    def r_plus(x, axis):  # the sum of the positive values' ranks, per flip
+        return np.sum((x > 0) * ranks, axis=axis)
+    return float(stats.permutation_test((d,), r_plus, permutation_type="samples",
+                                        vectorized=True, alternative="two-sided").pvalue)
 
 
 def holm(pvalues: list[float | None]) -> list[float | None]:

@@ -35,6 +35,7 @@ import polars as pl
 from swarmlog import SwarmlogError, cannot_write, describe_os_error, os_cause
 from swarmlog.interrupts import INTERRUPTED
 from swarmlog.sim.config import ConfigError, config_hash, find_file, load_config
+from swarmlog.sim.config.files import parse_toml
 from swarmlog.sim.core.controller import load_controller
 from swarmlog.workers import Died, WorkerPool
 
@@ -59,6 +60,12 @@ class Experiment:
     seeds: list[int]
 
     def jobs(self) -> list[Job]:
+        """The grid's runs in order, each resolved (its config hash names its file). Resolved
+        once: `load_experiment` checks every run resolves, and the sweep goes on with them."""
+        return list(self._jobs)
+
+    @functools.cached_property
+    def _jobs(self) -> tuple[Job, ...]:
         out = []
         keys = list(self.axes)
         fixed = [f"{k}={_toml_value(v)}" for k, v in self.fixed.items()]
@@ -68,7 +75,7 @@ class Experiment:
             for seed in self.seeds:
                 cfg = load_config(self.scenario, list(ov), seed)
                 out.append(Job(config_hash(cfg), ov, seed, point, self.scenario))
-        return out
+        return tuple(out)
 
 
 def _toml_value(v) -> str:
@@ -91,7 +98,7 @@ def load_experiment(path: str | Path) -> Experiment:
     except ConfigError as e:
         raise SwarmlogError(str(e)) from None
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
+        data = parse_toml(p.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise SwarmlogError(f"{p}: not valid TOML ({e})") from None
     unknown = set(data) - {"name", "scenario", "seeds", "axes", "set"}
@@ -115,7 +122,7 @@ def load_experiment(path: str | Path) -> Experiment:
             raise SwarmlogError(f"{p}: axes.{k} must be a non-empty list of values")
     exp = Experiment(data.get("name", p.stem), scenario, dict(axes), dict(data.get("set", {})), seeds)
     try:
-        exp.jobs()[:1]
+        exp.jobs()  # every run resolves (kept: the sweep goes on with them)
         first = load_config(scenario, [f"{k}={_toml_value(v[0])}" for k, v in axes.items()]
                             + [f"{k}={_toml_value(v)}" for k, v in exp.fixed.items()])
         for name in {first.controller, *map(str, axes.get("controller", []))}:

@@ -155,3 +155,23 @@ def test_a_setting_without_every_criterion_ranks_after_the_scored_ones():
     everything = runs.with_columns(relayer_share=pl.lit(None, pl.Float64))
     row = evaluate(Measured(robots, everything, [], [], None)).row(-1, named=True)
     assert row["outcome"] == "not reproduced" and row["medians"] == "no setting has all four criteria"
+
+
+def test_the_level_tests_p_is_scipys_wilcoxon():
+    """stats.signed_rank_p hands scipy's permutation test (n <= 13 with ties) the statistic of
+    every sign flip at once: its p must be wilcoxon's own, ties, no ties and large n alike."""
+    from scipy.stats import wilcoxon
+    rng = np.random.default_rng(7)
+    seen = set()
+    for trial in range(36):  # scipy's own takes ~0.3 s a test with ties at n <= 13
+        n = int(rng.integers(1, 18))
+        d = rng.integers(-4, 5, n) * 0.25  # half-steps and quarter-steps: many ties
+        if trial % 3 == 0:
+            d = d + rng.normal(0, 1, n)  # no ties
+        d = d[d != 0]
+        if not len(d):
+            continue
+        tied = len(np.unique(np.abs(d))) < len(d)
+        seen.add((len(d) <= 13, tied))
+        assert stats.signed_rank_p(d) == float(wilcoxon(d).pvalue)
+    assert seen == {(True, True), (True, False), (False, True), (False, False)}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import pickle
 import tomllib
 from pathlib import Path
 
@@ -31,12 +32,25 @@ def find_file(name: str | Path, kind: str) -> Path:
                       f"(bundled: {', '.join(ship) or 'none'}; see `swarmlog scenarios`)")
 
 
+@functools.lru_cache(maxsize=256)
+def _parsed(text: str) -> bytes:
+    return pickle.dumps(tomllib.loads(text), protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def parse_toml(text: str) -> dict:
+    """`tomllib.loads(text)`, a new dict each call, parsed once per distinct text: a sweep
+    reads the same scenario, the thesis defaults and the same `--set` values for each of its
+    runs (540 parses of the defaults took 0.4 s before its first run; unpickling the parse
+    takes ~2% of parsing it again). Raises what tomllib raises."""
+    return pickle.loads(_parsed(text))  # noqa: S301 - our own bytes, made just above
+
+
 def read_toml(path: str | Path) -> dict:
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"{p}: no such scenario file")
     try:
-        return tomllib.loads(p.read_text(encoding="utf-8"))
+        return parse_toml(p.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise ConfigError(f"{p}: not valid TOML ({e})") from None
 
@@ -54,7 +68,7 @@ def _thesis_text() -> str:
 def defaults(scaled: bool = False) -> dict:
     """The thesis scenario's values (data/scenarios/thesis.toml), the base every scenario is
     read over; without what a scaled world derives when `scaled`."""
-    base = tomllib.loads(_thesis_text())
+    base = parse_toml(_thesis_text())
     if scaled:
         for section, key in SCALED_DERIVES:
             base[section].pop(key, None)

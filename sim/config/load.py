@@ -11,7 +11,7 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
-from swarmlog.sim.config.files import THESIS_SCENARIO, defaults, find_file, read_toml
+from swarmlog.sim.config.files import THESIS_SCENARIO, defaults, find_file, parse_toml, read_toml
 from swarmlog.sim.config.models import Config, ConfigError
 from swarmlog.sim.config.resolve import resolve
 
@@ -34,7 +34,7 @@ def _describe(err: ValidationError) -> str:
 def parse_value(text: str) -> Any:
     """A --set value as TOML would read it; bare words stay strings."""
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        return parse_toml(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
 
