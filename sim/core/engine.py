@@ -184,9 +184,10 @@ class Simulation(Observing, Applying):
         for i, o in self._observations(pos, inbox):
             mem, fx = self.controller.decide(self.mems[i], o, self.params)
             self._apply(i, mem, fx, pos, tk)
-        battery32, buffer16, state8 = ledger.tally(self.counters.state_ticks, self.robots.state,
-                                                     self.battery, self.robots.buffer_n)
-        self._check_end(tk)
+        r = self.robots
+        battery32, buffer16, state8, settled = ledger.tally(
+            self.counters.state_ticks, r.state, self.battery, r.buffer_n, r.parked, self.alive)
+        self._check_end(tk, settled)
         if not self.done:
             self._act(tk, pos, theta)
         self.tick += 1
@@ -216,12 +217,13 @@ class Simulation(Observing, Applying):
         self.physics.step()
 
     # ---------------------------------------------------------------- end
-    def _check_end(self, tk: Tick) -> None:
+    def _check_end(self, tk: Tick, settled: bool) -> None:
+        """The run's end, if this tick is it; `settled` (ledger.tally): no unit held, every
+        living robot parked."""
         outcome = ""
         if self.counters.dead == self.n:  # the one way to die: the battery ran out (_odometry)
             outcome = "all_dead"
-        elif (self.cells.all_visited() and self.robots.buffer_n.sum() == 0
-              and bool(np.all(self.robots.parked[self.alive]))):
+        elif self.cells.all_visited() and settled:
             outcome = "completed"
         elif tk.t + 1 >= self.max_ticks:
             outcome = "timeout"

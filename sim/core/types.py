@@ -4,7 +4,7 @@ core/controller.py.)"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -101,11 +101,14 @@ class TickOutput:
         return made(cls, fields)
 
 
-@dataclass
 class Tick:
-    """One tick's scratch: the records it emits, in order."""
+    """One tick's scratch: the records it emits, in order. A plain class with slots, made once
+    a tick (0.84 us as a dataclass with three list factories, 0.27 so)."""
 
-    t: int
-    transitions: list[Transition] = field(default_factory=list)
-    messages: list[MessageRecord] = field(default_factory=list)
-    events: list[Event] = field(default_factory=list)
+    __slots__ = ("t", "transitions", "messages", "events")
+
+    def __init__(self, t: int) -> None:
+        self.t = t
+        self.transitions: list[Transition] = []
+        self.messages: list[MessageRecord] = []
+        self.events: list[Event] = []

@@ -56,16 +56,23 @@ def odometry(p64, prev, th, prev_th, senses, state, battery, alive, drain, lam, 
 
 
 @njit(cache=True)
-def tally(state_ticks, state, battery, buffer_n):
-    """The end of a tick's decisions: a tick in its state counted for every robot, and the
-    logged arrays (battery float32, buffer uint16, state uint8), in one pass."""
+def tally(state_ticks, state, battery, buffer_n, parked, alive):
+    """The end of a tick's decisions: a tick in its state counted for every robot, the logged
+    arrays (battery float32, buffer uint16, state uint8), and whether the swarm has settled
+    (no unit held anywhere, every living robot parked: with every cell visited, the run is
+    complete), in one pass."""
     n = state.shape[0]
     battery32 = np.empty(n, np.float32)
     buffer16 = np.empty(n, np.uint16)
     state8 = np.empty(n, np.uint8)
+    held = 0
+    all_parked = True
     for i in range(n):
         state_ticks[i, state[i]] += 1
         battery32[i] = np.float32(battery[i])
         buffer16[i] = np.uint16(buffer_n[i])
         state8[i] = np.uint8(state[i])
-    return battery32, buffer16, state8
+        held += buffer_n[i]
+        if alive[i] and not parked[i]:
+            all_parked = False
+    return battery32, buffer16, state8, held == 0 and all_parked
