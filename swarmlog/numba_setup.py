@@ -9,6 +9,9 @@ is compiled through this module's `njit`, which calls `prepare()` first: numba's
 is then loaded with scipy.linalg hidden, numba notes "no BLAS" and the import is skipped. scipy is still there for whatever
 needs it later (metrics' rank tests import it as usual). A program that imports swarmlog as a
 library keeps numba as it is unless it sets the variable itself.
+
+`direct` hands out a kernel's compiled code for one set of argument types, for the calls a
+tick makes with the same types every time.
 """
 
 from __future__ import annotations
@@ -38,3 +41,16 @@ def njit(*args, **kwargs):
     from numba import njit as _njit
     return _njit(*args, **kwargs)
 
+
+
+def direct(kernel, args: tuple):
+    """The compiled code of `kernel` (a dispatcher made by `njit`) for the types of `args`
+    (loaded from numba's cache, or compiled), called as `kernel` is, without the dispatcher.
+    The dispatcher works out the types of every argument of every call to pick the compiled
+    version: ~22 ns an argument and ~110 a call, 6 us of a 65 us tick at N = 20 over a tick's
+    kernels (steering alone has 28 arguments). The code it returns reads its arguments as
+    those types, unchecked: call it only with arguments of the same types as `args` (the same
+    arrays, or arrays of the same dtype, dimensions and layout; scalars of the same kind).
+    The engine binds each kernel so at its first call in a run, from that call's arguments."""
+    from numba import typeof
+    return kernel.compile(tuple(typeof(a) for a in args))

@@ -247,3 +247,33 @@ def test_steering_shares_one_neighbour_search_to_the_bit(n, side, seed, field_ra
     field = (pos, goal, has_goal, 0.085, field_range, side, 1.5, 0.5)
     got, want = kernels.field_headings(*field, ci, cj), _field(*field)
     assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1]) and want[1].any()
+
+
+def test_a_kernels_direct_code_is_its_compiled_code_for_those_types():
+    """numba_setup.direct: the code the engine binds at a kernel's first call computes what
+    the kernel computes, for the types it was bound for, and other types get their own."""
+    from swarmlog.numba_setup import direct
+    from swarmlog.sim.kernels import ledger
+    rng = np.random.default_rng(3)
+    n = 9
+    state = rng.integers(0, 4, n)
+    args = (np.zeros((n, 4), np.int64), state, rng.random(n) * 50, rng.integers(0, 3, n),
+            rng.random(n) < 0.5, rng.random(n) < 0.8)
+    fast = direct(ledger.tally, args)
+    ref_ticks = args[0].copy()
+    got, want = fast(*args), ledger.tally(ref_ticks, *args[1:])
+    for g, w in zip(got[:3], want[:3], strict=True):
+        assert g.dtype == w.dtype and np.array_equal(g, w)
+    assert got[3] == want[3] and np.array_equal(args[0], ref_ticks) and args[0].sum() == n
+    settled = (np.zeros((n, 4), np.int64), state, args[2], np.zeros(n, np.int64),
+               np.ones(n, bool), args[5])
+    assert fast(*settled)[3] is True
+    assert fast(*args)[3] is bool(args[3].sum() == 0 and np.all(args[4][args[5]]))
+    # a kernel bound for float64 positions is not the one for float32 ones
+    p64 = rng.random((n, 2)) * 15
+    th = rng.random(n)
+    out = (np.empty((n, 2)), np.empty(n))
+    code64 = direct(ledger.poses, (p64, th, *out))
+    code32 = direct(ledger.poses, (p64.astype(np.float32), th, *out))
+    assert code64 is not code32
+    assert np.array_equal(code64(p64, th, *out), ledger.poses(p64, th, *out))

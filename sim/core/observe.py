@@ -26,8 +26,9 @@ class Observing:
         the log holds); robots whose battery ran out die."""
         first = self._pos32_prev is None
         c = self.counters
-        empty = ledger.odometry(p64, p64 if first else self._pos32_prev, th64,
-                                 th64 if first else self._theta32_prev, *self._odometry_args, first)
+        a = (p64, p64 if first else self._pos32_prev, th64,
+             th64 if first else self._theta32_prev, *self._odometry_args, first)
+        empty = (self._k_odometry or self._bind("_k_odometry", ledger.odometry, a))(*a)
         self._pos32_prev, self._theta32_prev = p64, th64
         if not empty:
             return
@@ -58,8 +59,8 @@ class Observing:
         t = self.tick
         self.robots.steer_followers(pos, self.cfg.robots.radius)
         before, after, woke = self._wake_args
-        woken = kernels.wake_scan(pos, *before, t, *after,
-                                  self.cells.free_count() > 0 and t % 10 == 0, *woke).tolist()
+        a = (pos, *before, t, *after, bool(self.cells.free_count() > 0 and t % 10 == 0), *woke)
+        woken = (self._k_wake or self._bind("_k_wake", kernels.wake_scan, a))(*a).tolist()
         if inbox or self.notes:
             woken = sorted(set(woken) | set(inbox) | set(self.notes))
         if not woken:  # most ticks of a small swarm: nothing to observe
