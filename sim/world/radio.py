@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarmlog.numba_setup import direct
 from swarmlog.sim.kernels import search
 from swarmlog.sim.world.messages import DELIVERED, DROPPED, SENT, Message, MessageRecord
 
@@ -189,6 +190,10 @@ class Radio(_OneAtATime):
         # (sender, type): the ids of its persistent messages in flight, for retire
         self._by_origin: dict[tuple[int, int], list[int]] = {}
         self._wanted = np.zeros(n, dtype=bool)
+        # _step_exact's kernels' compiled code, bound at their first call (numba_setup.direct):
+        # every call passes the tables' arrays (of one dtype and layout, grown or not), the
+        # poses of physics.read and scalars of one kind
+        self._k_senders = self._k_rows = self._k_spread = None
         self._best = np.full(n, -1, np.int64)  # persist_spread's scratch
         self._reached = np.empty(n, np.int64)
         self.rows = _Rows(n)
@@ -264,15 +269,23 @@ class Radio(_OneAtATime):
         for f in self._ordinary.values():  # an ordinary message in flight always has a frontier
             w[f.frontier] = True
         rows = self.rows
-        if search.persist_senders(rows.live, full, rows.hold, rows.hcount, rows.fresh, w):
+        a = (rows.live, full, rows.hold, rows.hcount, rows.fresh, w)
+        if self._k_senders is None:
+            self._k_senders = direct(search.persist_senders, a)
+        if self._k_senders(*a):
             anyone = True
         if not anyone:
             return  # nothing can move this tick: no neighbourhoods needed
-        indptr, indices = search.radio_rows(pos, self.range, self.side, w)
+        a = (pos, self.range, self.side, w)
+        if self._k_rows is None:
+            self._k_rows = direct(search.radio_rows, a)
+        indptr, indices = self._k_rows(*a)
         status = rows.status
-        search.persist_spread(indptr, indices, rows.live, rows.addressee, full, rows.seen,
-                              rows.hops, rows.hold, rows.hcount, rows.fresh, can_hear,
-                              self.hop_limit, self._best, self._reached, status)
+        a = (indptr, indices, rows.live, rows.addressee, full, rows.seen, rows.hops, rows.hold,
+             rows.hcount, rows.fresh, can_hear, self.hop_limit, self._best, self._reached, status)
+        if self._k_spread is None:
+            self._k_spread = direct(search.persist_spread, a)
+        self._k_spread(*a)
         moved = [rows.message[s] for s in np.flatnonzero(status).tolist()]
         if self._ordinary:
             moved = sorted([*moved, *self._ordinary.values()], key=_sent_order)
