@@ -10,8 +10,8 @@ is then loaded with scipy.linalg hidden, numba notes "no BLAS" and the import is
 needs it later (metrics' rank tests import it as usual). A program that imports swarmlog as a
 library keeps numba as it is unless it sets the variable itself.
 
-`direct` hands out a kernel's compiled code for one set of argument types, for the calls a
-tick makes with the same types every time.
+`direct` hands out a kernel's compiled code for one set of argument types, and `bind` keeps it
+on the object that calls it, for the calls a tick makes with the same types every time.
 """
 
 from __future__ import annotations
@@ -54,3 +54,13 @@ def direct(kernel, args: tuple):
     The engine binds each kernel so at its first call in a run, from that call's arguments."""
     from numba import typeof
     return kernel.compile(tuple(typeof(a) for a in args))
+
+
+def bind(owner, slot: str, kernel, args: tuple):
+    """`direct(kernel, args)`, kept as `owner.slot` for the calls after this first one. The
+    per-tick callers (the engine, its progress monitor, the radio) write
+    `(self._k or bind(self, "_k", kernel, a))(*a)`, their slots None until the first call,
+    and make every call with arguments of the first call's types (see `direct`)."""
+    fn = direct(kernel, args)
+    setattr(owner, slot, fn)
+    return fn

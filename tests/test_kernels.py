@@ -252,7 +252,7 @@ def test_steering_shares_one_neighbour_search_to_the_bit(n, side, seed, field_ra
 def test_a_kernels_direct_code_is_its_compiled_code_for_those_types():
     """numba_setup.direct: the code the engine binds at a kernel's first call computes what
     the kernel computes, for the types it was bound for, and other types get their own."""
-    from swarmlog.numba_setup import direct
+    from swarmlog.numba_setup import bind, direct
     from swarmlog.sim.kernels import ledger
     rng = np.random.default_rng(3)
     n = 9
@@ -277,3 +277,8 @@ def test_a_kernels_direct_code_is_its_compiled_code_for_those_types():
     code32 = direct(ledger.poses, (p64.astype(np.float32), th, *out))
     assert code64 is not code32
     assert np.array_equal(code64(p64, th, *out), ledger.poses(p64, th, *out))
+
+    class Caller:
+        _k = None
+    c = Caller()
+    assert bind(c, "_k", ledger.poses, (p64, th, *out)) is c._k is code64  # kept for later calls

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmlog.numba_setup import direct
+from swarmlog.numba_setup import bind
 from swarmlog.sim.config import Config
 from swarmlog.sim.core.apply import Applying, Deposit, Notes  # noqa: F401 - Deposit: the server's rows
 from swarmlog.sim.core.controller import Controller, load_controller
@@ -151,7 +151,9 @@ class Simulation(Observing, Applying):
             self._woke)
         # (what the observations read of each robot that decides, as memoryviews: observe.py)
         self._woke_mv = tuple(memoryview(a) for a in (*self._woke, self.battery, self.alive))
-        # each per-tick kernel's compiled code, bound at its first call (`_bind`)
+        # each per-tick kernel's compiled code, bound at its first call (numba_setup.bind: every
+        # call passes what the first did: the arrays bound here, the poses of physics.read, of
+        # one dtype and layout every tick, and scalars of one kind)
         self._k_poses = self._k_odometry = self._k_wake = self._k_tally = self._k_steer = None
         self._odometry_args = (self.senses, r.state, self.battery, self.alive, self.drain,
                                e.lambda_, e.per_radian, self.sense_cost, self.counters.distance,
@@ -166,15 +168,6 @@ class Simulation(Observing, Applying):
         self._prox = Proximity(*self._steered[:4])
         self._woke = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n))
 
-    def _bind(self, slot: str, kernel, args: tuple):
-        """`kernel`'s compiled code for the types of `args`, kept in `slot` for the run's later
-        calls (numba_setup.direct: the dispatcher's type matching costs 6 us a tick at N = 20).
-        Every call passes what the first did: the arrays bound in `_bind_kernels`, the poses
-        of `physics.read` (the same dtype and layout every tick), and scalars of one kind."""
-        fn = direct(kernel, args)
-        setattr(self, slot, fn)
-        return fn
-
     @property
     def state(self) -> np.ndarray:
         """Every robot's state code (int64; the controller's vocabulary names them)."""
@@ -188,7 +181,7 @@ class Simulation(Observing, Applying):
         pos, theta = self.physics.read()
         p64, th64 = self._poses64[self.tick % 2]
         a = (pos, theta, p64, th64)
-        logged = (self._k_poses or self._bind("_k_poses", ledger.poses, a))(*a)
+        logged = (self._k_poses or bind(self, "_k_poses", ledger.poses, a))(*a)
         self._apply_faults(tk)
         if self.lapsing:
             self._notice_losses(tk)
@@ -200,7 +193,7 @@ class Simulation(Observing, Applying):
         r = self.robots
         a = (self.counters.state_ticks, r.state, self.battery, r.buffer_n, r.parked, self.alive)
         battery32, buffer16, state8, settled = (self._k_tally
-                                                or self._bind("_k_tally", ledger.tally, a))(*a)
+                                                or bind(self, "_k_tally", ledger.tally, a))(*a)
         self._check_end(tk, settled)
         if not self.done:
             self._act(tk, pos, theta)
@@ -217,7 +210,7 @@ class Simulation(Observing, Applying):
     def _act(self, tk: Tick, pos: np.ndarray, theta: np.ndarray) -> None:
         before, after = self._steer_args
         a = (pos, theta, *before, tk.t, *after)
-        (self._k_steer or self._bind("_k_steer", kernels.steer, a))(*a)
+        (self._k_steer or bind(self, "_k_steer", kernels.steer, a))(*a)
         v = self.monitor.check(tk.t, pos)
         if v is not None:
             for i in v.arrived:

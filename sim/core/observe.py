@@ -8,6 +8,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from swarmlog.numba_setup import bind
 from swarmlog.sim.core.apply import Notes
 from swarmlog.sim.core.controller import Obs
 from swarmlog.sim.core.progress import ticks_of
@@ -28,7 +29,7 @@ class Observing:
         c = self.counters
         a = (p64, p64 if first else self._pos32_prev, th64,
              th64 if first else self._theta32_prev, *self._odometry_args, first)
-        empty = (self._k_odometry or self._bind("_k_odometry", ledger.odometry, a))(*a)
+        empty = (self._k_odometry or bind(self, "_k_odometry", ledger.odometry, a))(*a)
         self._pos32_prev, self._theta32_prev = p64, th64
         if not empty:
             return
@@ -60,7 +61,7 @@ class Observing:
         self.robots.steer_followers(pos, self.cfg.robots.radius)
         before, after, woke = self._wake_args
         a = (pos, *before, t, *after, bool(self.cells.free_count() > 0 and t % 10 == 0), *woke)
-        woken = (self._k_wake or self._bind("_k_wake", kernels.wake_scan, a))(*a).tolist()
+        woken = (self._k_wake or bind(self, "_k_wake", kernels.wake_scan, a))(*a).tolist()
         if inbox or self.notes:
             woken = sorted(set(woken) | set(inbox) | set(self.notes))
         if not woken:  # most ticks of a small swarm: nothing to observe

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmlog.numba_setup import direct
+from swarmlog.numba_setup import bind
 from swarmlog.sim.config import Config
 from swarmlog.sim.core.controller import Vocabulary
 from swarmlog.sim.core.robots import RobotArrays
@@ -78,7 +78,7 @@ class ProgressMonitor:
                                                 self.escape_until, self.blocked_turn))
         self._flags = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, bool))  # term, stuck, crowded
         self._r, self._dgoal, self._prox = r, dgoal, prox
-        self._k_progress = None
+        self._k_progress = None  # the kernel's compiled code, bound at its first call
         # the kernel's arguments but the tick, gathered once
         self._kernel_args = (
             (r.has_goal, alive, self.escape_until, r.state, self.going_home, dgoal, self.best_d,
@@ -110,9 +110,7 @@ class ProgressMonitor:
         term, stuck, crowded = self._flags
         before, after = self._kernel_args
         a = (*before, t, *after)
-        if self._k_progress is None:  # its compiled code, bound at the first call (engine._bind)
-            self._k_progress = direct(kernels.progress, a)
-        if not self._k_progress(*a):
+        if not (self._k_progress or bind(self, "_k_progress", kernels.progress, a))(*a):
             return None
         r, dgoal, prox = self._r, self._dgoal, self._prox
         out = Verdicts([], [], [], [])

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmlog.numba_setup import direct
+from swarmlog.numba_setup import bind
 from swarmlog.sim.kernels import search
 from swarmlog.sim.world.messages import DELIVERED, DROPPED, SENT, Message, MessageRecord
 
@@ -190,7 +190,7 @@ class Radio(_OneAtATime):
         # (sender, type): the ids of its persistent messages in flight, for retire
         self._by_origin: dict[tuple[int, int], list[int]] = {}
         self._wanted = np.zeros(n, dtype=bool)
-        # _step_exact's kernels' compiled code, bound at their first call (numba_setup.direct):
+        # _step_exact's kernels' compiled code, bound at their first call (numba_setup.bind):
         # every call passes the tables' arrays (of one dtype and layout, grown or not), the
         # poses of physics.read and scalars of one kind
         self._k_senders = self._k_rows = self._k_spread = None
@@ -270,22 +270,16 @@ class Radio(_OneAtATime):
             w[f.frontier] = True
         rows = self.rows
         a = (rows.live, full, rows.hold, rows.hcount, rows.fresh, w)
-        if self._k_senders is None:
-            self._k_senders = direct(search.persist_senders, a)
-        if self._k_senders(*a):
+        if (self._k_senders or bind(self, "_k_senders", search.persist_senders, a))(*a):
             anyone = True
         if not anyone:
             return  # nothing can move this tick: no neighbourhoods needed
         a = (pos, self.range, self.side, w)
-        if self._k_rows is None:
-            self._k_rows = direct(search.radio_rows, a)
-        indptr, indices = self._k_rows(*a)
+        indptr, indices = (self._k_rows or bind(self, "_k_rows", search.radio_rows, a))(*a)
         status = rows.status
         a = (indptr, indices, rows.live, rows.addressee, full, rows.seen, rows.hops, rows.hold,
              rows.hcount, rows.fresh, can_hear, self.hop_limit, self._best, self._reached, status)
-        if self._k_spread is None:
-            self._k_spread = direct(search.persist_spread, a)
-        self._k_spread(*a)
+        (self._k_spread or bind(self, "_k_spread", search.persist_spread, a))(*a)
         moved = [rows.message[s] for s in np.flatnonzero(status).tolist()]
         if self._ordinary:
             moved = sorted([*moved, *self._ordinary.values()], key=_sent_order)
