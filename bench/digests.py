@@ -1,6 +1,6 @@
 """The sha256 of the named recordings that a behaviour-keeping change must leave unchanged.
 
-Usage: python bench/digests.py [--set thesis|seam|speed|all] [--out digests.txt] [--check digests.txt]
+Usage: python bench/digests.py [--set thesis|seam|speed|all|features] [--out digests.txt] [--check digests.txt]
 
 Each named run is recorded (as `swarmlog record` writes it) into a temporary folder and its
 file hashed. The sets:
@@ -8,6 +8,12 @@ file hashed. The sets:
   seam    the thesis default, seeds 0-2, and the scaled world N=200 (whole runs)
   speed   thesis seeds 0-9, scaled N=200 and N=1,000 whole runs, and N=10,000 to 150 s
           (its first 1,500 ticks; the recording ends there as a timeout)
+  all     the same 13 (#23's list)
+  features  15 thesis-world runs through what the 13 do not reach: energy robots (fixed and
+          dynamic), dynamic exchange, answer=every, multi-collect, recovery with a drain fault,
+          no persistence, the threshold controller, N=200 with energy robots, nav alg2,
+          strategy 0, radio loss 0.1 / 0.3 / 0.5, a mute fault (whole runs, seed 0)
+bench/digests-main.txt holds the digests of both lists.
 `--check FILE` compares with a file this script wrote before and exits 1 on any difference.
 """
 
@@ -29,12 +35,32 @@ RUNS = {
     "scaled-n1000": ("scaled", ["robots.count=1000"], 0),
     "scaled-n10000-150s": ("scaled", ["robots.count=10000", "run.time_limit=150"], 0),
 }
+FEATURES = {
+    "energy-fixed": (None, ["chargers.count=2", 'chargers.mode="fixed"'], 0),
+    "energy-dynamic": (None, ["chargers.count=2", 'chargers.mode="dynamic"'], 0),
+    "exchange-dynamic": (None, ['task.exchange="dynamic"'], 0),
+    "answer-every": (None, ['task.answer="every"'], 0),
+    "multi-collect": (None, ["task.multi_collect=true"], 0),
+    "recovery": (None, ["recovery.enabled=true",
+                        'faults=[{robot=3, kind="drain", start=20.0, factor=40.0}]'], 0),
+    "no-persist": (None, ["comm.persist=false"], 0),
+    "threshold": ("threshold", [], 0),
+    "n200-energy": ("scaled", ["robots.count=200", "chargers.count=4"], 0),
+    "alg2": (None, ['nav.mode="alg2"'], 0),
+    "strategy0": (None, ["task.strategy=0"], 0),
+    "loss10": (None, ["comm.loss=0.1"], 0),
+    "loss30": (None, ["comm.loss=0.3"], 0),
+    "loss50": (None, ["comm.loss=0.5"], 0),
+    "mute": (None, ['faults=[{robot=2, kind="mute", start=30.0}]'], 0),
+}
 SETS = {
     "thesis": [f"thesis-s{s}" for s in range(10)],
     "seam": ["thesis-s0", "thesis-s1", "thesis-s2", "scaled-n200"],
     "speed": list(RUNS),
+    "all": list(RUNS),
+    "features": list(FEATURES),
 }
-SETS["all"] = list(RUNS)
+RUNS.update(FEATURES)
 
 
 def digest(name: str, folder: Path) -> tuple[str, str, float]:
