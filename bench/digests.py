@@ -60,11 +60,11 @@ SETS = {
     "all": list(RUNS),
     "features": list(FEATURES),
 }
-RUNS.update(FEATURES)
+NAMED = {**RUNS, **FEATURES}
 
 
 def digest(name: str, folder: Path) -> tuple[str, str, float]:
-    scenario, overrides, seed = RUNS[name]
+    scenario, overrides, seed = NAMED[name]
     cfg = load_config(scenario, overrides, seed)
     path = folder / f"{name}.mcap"
     t0 = time.perf_counter()

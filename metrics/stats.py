@@ -20,14 +20,11 @@ the first and last alone), the corrected p the test's over every metric compared
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
 ALPHA = 0.05
 
 
-@functools.cache
 def _scipy_stats():
     """scipy.stats, imported where a statistic is first computed, not with this module: the
     processes that only measure recordings (a report's workers) import it through

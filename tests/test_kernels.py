@@ -282,3 +282,21 @@ def test_a_kernels_direct_code_is_its_compiled_code_for_those_types():
         _k = None
     c = Caller()
     assert bind(c, "_k", ledger.poses, (p64, th, *out)) is c._k is code64  # kept for later calls
+
+
+@pytest.mark.parametrize("overrides", [
+    [],  # the thesis default: the radio's exact step, the settled flag at the end
+    ["chargers.count=2", 'faults=[{robot=2, kind="mute", start=5.0}]'],
+    ["comm.persist=false", 'nav.mode="alg2"'],
+])
+def test_the_engines_bound_kernels_compute_what_the_dispatcher_does(overrides, monkeypatch):
+    """The engine calls its per-tick kernels through the code bound at their first call
+    (numba_setup.bind), which reads later calls' arguments as the first call's types,
+    unchecked. Every tick's output must be what the same run gives through numba's
+    dispatcher, which checks them: a call site whose types drift fails here."""
+    from helpers import run_digests
+
+    from swarmlog import numba_setup
+    bound = run_digests(overrides, seed=1, max_ticks=1500)
+    monkeypatch.setattr(numba_setup, "direct", lambda kernel, args: kernel)  # the dispatcher
+    assert run_digests(overrides, seed=1, max_ticks=1500) == bound
