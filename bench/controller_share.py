@@ -11,6 +11,15 @@ seam's per-decision observation and effects alone. Printed per size: us per robo
 and with decide free, their difference (the controller's share), and decisions a tick. The
 windows are bench/sim_speed.py's (the thesis run: its first 3,000 ticks), stepped as it steps
 them (through sim/core/driver.py `drive`).
+
+`--floor` also prints what the free run spent inside the tick's compiled calls: pymunk's
+(physics read, velocities, step) and the engine's kernels (poses, odometry, the radio's, the
+wake scan, the tally, steering, the follow pass, progress), each call timed by a wrapper, and a
+bare pymunk step of the same bodies (bench/sim_speed.py's baseline). `compiled` is the tick
+with no Python at all, for this model (its sensing, field, radio and bookkeeping): the floor
+of any engine that keeps these passes. `glue` is the rest of the free run: the engine's
+Python around the calls and the seam's per-decision observation, effects and commit. The
+wrappers add some 0.1 us a call, counted in `compiled`; the timed run is not the plain one.
 """
 
 from __future__ import annotations
@@ -20,7 +29,12 @@ import gc
 import time
 
 import numpy as np
-from sim_speed import drive_window, warm, window_sim
+from sim_speed import baseline_us_per_rt, drive_window, warm, window_sim
+
+from swarmlog.numba_setup import direct
+from swarmlog.sim.core import engine, progress
+from swarmlog.sim.core import robots as robots_mod
+from swarmlog.sim.world import radio
 
 WINDOWS = {20: 3000, 200: 1000, 1000: 300, 2000: 200}
 
@@ -51,13 +65,62 @@ def _timed(n: int, ticks: int, results: list | None) -> tuple[float, tuple[np.nd
     return us, (sim.physics.read()[0], sim.robots.state)
 
 
+class _Clock:
+    """Seconds spent inside the calls it wraps."""
+
+    def __init__(self) -> None:
+        self.s = 0.0
+
+    def wrap(self, fn):
+        def timed(*a):
+            t0 = time.perf_counter()
+            try:
+                return fn(*a)
+            finally:
+                self.s += time.perf_counter() - t0
+        return timed
+
+
+def _floor(n: int, ticks: int, results: list) -> tuple[float, float]:
+    """The free run with every compiled call of the tick timed: (us per robot-tick inside
+    them, a bare pymunk step's us per robot-tick)."""
+    clock = _Clock()
+
+    def bind(owner, slot, kernel, args):  # numba_setup.bind, its code timed
+        fn = clock.wrap(direct(kernel, args))
+        setattr(owner, slot, fn)
+        return fn
+    sim = window_sim(n)
+    given = iter(results)
+    sim.controller.decide = lambda m, o, p: next(given)
+    ph = sim.physics
+    for name in ("read", "apply_velocities", "step"):
+        setattr(ph, name, clock.wrap(getattr(ph, name)))
+    saved = [(mod, mod.bind) for mod in (engine, progress, radio)]
+    follow = robots_mod.kernels.follow_targets
+    try:
+        for mod, _ in saved:
+            mod.bind = bind
+        robots_mod.kernels.follow_targets = clock.wrap(follow)
+        drive_window(sim, ticks)
+    finally:
+        for mod, b in saved:
+            mod.bind = b
+        robots_mod.kernels.follow_targets = follow
+    return clock.s / ticks / n * 1e6, baseline_us_per_rt(sim, max(20, min(ticks, 400)))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", default="20,200,1000")
     ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--floor", action="store_true", help="also time the tick's compiled calls")
     args = ap.parse_args()
     warm()
-    print(f"{'N':>6} {'ticks':>6} {'us/rt':>7} {'decide free':>12} {'controller':>11} {'decisions/tick':>15}")
+    head = f"{'N':>6} {'ticks':>6} {'us/rt':>7} {'decide free':>12} {'controller':>11} {'decisions/tick':>15}"
+    if args.floor:
+        head += f" {'compiled':>9} {'pymunk':>7} {'glue':>6} {'x pymunk: run':>14} {'free':>5} {'compiled':>8}"
+    print(head)
     for n in (int(s) for s in args.sizes.split(",")):
         ticks = WINDOWS.get(n, 300)
         results, end = _capture(n, ticks)
@@ -68,8 +131,13 @@ def main() -> None:
             free, b = _timed(n, ticks, results)
             if not all(np.array_equal(x, y) for x, y in zip(a + b, end + end, strict=True)):
                 raise SystemExit(f"N={n}: the free run is not the same run")
-            print(f"{n:>6} {ticks:>6} {plain:>7.2f} {free:>12.2f} {plain - free:>11.2f} "
-                  f"{len(results) / ticks:>15.1f}", flush=True)
+            row = (f"{n:>6} {ticks:>6} {plain:>7.2f} {free:>12.2f} {plain - free:>11.2f} "
+                   f"{len(results) / ticks:>15.1f}")
+            if args.floor:
+                inside, base = _floor(n, ticks, results)
+                row += (f" {inside:>9.2f} {base:>7.2f} {free - inside:>6.2f} {plain / base:>14.2f}"
+                        f" {free / base:>5.2f} {inside / base:>8.2f}")
+            print(row, flush=True)
         gc.unfreeze()
 
 
