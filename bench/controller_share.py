@@ -26,15 +26,14 @@ from __future__ import annotations
 
 import argparse
 import gc
+import sys
 import time
 
 import numpy as np
 from sim_speed import baseline_us_per_rt, drive_window, warm, window_sim
 
-from swarmlog.numba_setup import direct
-from swarmlog.sim.core import engine, progress
+from swarmlog import numba_setup
 from swarmlog.sim.core import robots as robots_mod
-from swarmlog.sim.world import radio
 
 WINDOWS = {20: 3000, 200: 1000, 1000: 300, 2000: 200}
 
@@ -87,7 +86,7 @@ def _floor(n: int, ticks: int, results: list) -> tuple[float, float]:
     clock = _Clock()
 
     def bind(owner, slot, kernel, args):  # numba_setup.bind, its code timed
-        fn = clock.wrap(direct(kernel, args))
+        fn = clock.wrap(numba_setup.direct(kernel, args))
         setattr(owner, slot, fn)
         return fn
     sim = window_sim(n)
@@ -96,7 +95,9 @@ def _floor(n: int, ticks: int, results: list) -> tuple[float, float]:
     ph = sim.physics
     for name in ("read", "apply_velocities", "step"):
         setattr(ph, name, clock.wrap(getattr(ph, name)))
-    saved = [(mod, mod.bind) for mod in (engine, progress, radio)]
+    # every module of the simulator that binds its per-tick kernels (numba_setup.bind)
+    saved = [(mod, mod.bind) for name, mod in list(sys.modules.items())
+             if name.startswith("swarmlog.sim") and getattr(mod, "bind", None) is numba_setup.bind]
     follow = robots_mod.kernels.follow_targets
     try:
         for mod, _ in saved:
