@@ -418,3 +418,27 @@ def test_an_idle_robot_applies_to_one_request_at_a_time(answer_one, first, after
 def _servable_requests(m, o, p):
     from swarmlog.sim.controllers.thesis.relay import _servable
     return _servable(m, o, p)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.data())
+def test_what_a_robot_heard_stays_sorted_and_its_standby_is_the_answered_open_ones(data):
+    """A robot's heard requests are kept sorted by id, each once, however they arrive (the
+    relay protocol looks its answers up in them by bisection), and its standby is every
+    answered request still open, in id order: the scan of all it heard, computed so."""
+    from swarmlog.sim.controllers.thesis.relay import _standby, on_message
+    ids = data.draw(st.lists(st.integers(0, 40), max_size=12))
+    m = mem(State.EXPLORE)  # (a robot at work: it only notes the requests)
+    first: dict[int, int] = {}
+    for k, rid in enumerate(ids):  # requests heard in any order, some twice
+        first.setdefault(rid, k)
+        req = msg(Msg.RELAY_REQUEST, 100 + rid, -1, request=rid, xp=0, closes=5 + rid,
+                  expires=10 + 3 * rid + k)
+        m = on_message(m, obs(tick=k), P, Fx(), req)
+    assert [r.id for r in m.heard] == sorted(set(ids))
+    assert all(r.expires == 10 + 3 * r.id + first[r.id] for r in m.heard)  # the first kept
+    answered = tuple(sorted(data.draw(st.sets(st.integers(-2, 45), max_size=8))))
+    m = replace(m, answered=answered)
+    tick = data.draw(st.integers(-1, 150))
+    want = [r for r in m.heard if r.id in set(answered) and r.expires > tick]
+    assert _standby(m, tick) == want

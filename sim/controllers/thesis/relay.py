@@ -19,6 +19,9 @@ dispatcher to choose the next task returns `redispatch(mem, cause)` (moves.py).
 
 from __future__ import annotations
 
+from bisect import bisect_left
+from operator import attrgetter
+
 from swarmlog.sim.controllers.thesis.memory import (
     Applicant,
     Effects,
@@ -116,9 +119,22 @@ MASK = (1 << 64) - 1
 
 
 def _standby(m: Mem, tick: int) -> list[Request]:
-    """Requests this robot applied to whose gatherer may still choose it."""
-    answered = set(m.answered)
-    return [r for r in m.heard if r.id in answered and r.expires > tick]
+    """Requests this robot applied to whose gatherer may still choose it, in id order. Each
+    id it answered is looked up by bisection (`heard` is kept sorted by id, `answered` sorted:
+    both are only ever built sorted or filtered): an available robot asks this three times a
+    decision, and building a set of its answers and scanning every request it heard each time
+    was ~3% of N = 10,000's tick once the relaying starts."""
+    heard, out = m.heard, []
+    for rid in m.answered:
+        k = bisect_left(heard, rid, key=_ID)
+        if k < len(heard):
+            r = heard[k]
+            if r.id == rid and r.expires > tick:
+                out.append(r)
+    return out
+
+
+_ID = attrgetter("id")
 
 
 # -- relayer side ------------------------------------------------------------------------------
@@ -345,7 +361,9 @@ def on_message(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
 
 def _on_request(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
     rid = int(msg.get("request"))
-    if msg.sender == m.id or any(r.id == rid for r in m.heard):
+    heard = m.heard
+    k = bisect_left(heard, rid, key=_ID)  # heard is sorted by id: where this one goes
+    if msg.sender == m.id or (k < len(heard) and heard[k].id == rid):
         return m
     f = dict(msg.payload)  # (one pass over the payload, not one per field)
     at = None
@@ -353,7 +371,7 @@ def _on_request(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
         at = (float(f["xp_x"]), float(f["xp_y"]))
     req = Request(rid, msg.sender, int(f.get("xp", -1)), int(f.get("closes", -1)),
                   int(f.get("expires", -1)), int(f.get("units", 0)), at)
-    m = replace(m, heard=tuple(sorted(m.heard + (req,), key=lambda r: r.id)))
+    m = replace(m, heard=heard[:k] + (req,) + heard[k:])
     if m.state == State.AVAILABLE:
         return _wait(_answer(m, o, p, fx), o, p)
     if m.state == State.TERMINATE and m.phase == "parked" and not m.buffer and volunteers(m, o, p):
