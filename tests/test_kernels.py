@@ -257,26 +257,33 @@ def test_a_kernels_direct_code_is_its_compiled_code_for_those_types():
     rng = np.random.default_rng(3)
     n = 9
     state = rng.integers(0, 4, n)
+    def logged():  # tally's outputs, made by its caller
+        return np.empty(n, np.float32), np.empty(n, np.uint16), np.empty(n, np.uint8)
     args = (np.zeros((n, 4), np.int64), state, rng.random(n) * 50, rng.integers(0, 3, n),
             rng.random(n) < 0.5, rng.random(n) < 0.8)
-    fast = direct(ledger.tally, args)
+    fast = direct(ledger.tally, (*args, *logged()))
     ref_ticks = args[0].copy()
-    got, want = fast(*args), ledger.tally(ref_ticks, *args[1:])
-    for g, w in zip(got[:3], want[:3], strict=True):
-        assert g.dtype == w.dtype and np.array_equal(g, w)
-    assert got[3] == want[3] and np.array_equal(args[0], ref_ticks) and args[0].sum() == n
+    got, want = logged(), logged()
+    got_settled, want_settled = fast(*args, *got), ledger.tally(ref_ticks, *args[1:], *want)
+    for g, w, v in zip(got, want, (args[2], args[3], state), strict=True):
+        assert np.array_equal(g, w) and np.array_equal(g, v.astype(g.dtype))
+    assert got_settled is want_settled and np.array_equal(args[0], ref_ticks)
+    assert args[0].sum() == n
     settled = (np.zeros((n, 4), np.int64), state, args[2], np.zeros(n, np.int64),
                np.ones(n, bool), args[5])
-    assert fast(*settled)[3] is True
-    assert fast(*args)[3] is bool(args[3].sum() == 0 and np.all(args[4][args[5]]))
+    assert fast(*settled, *logged()) is True
+    assert fast(*args, *logged()) is bool(args[3].sum() == 0 and np.all(args[4][args[5]]))
     # a kernel bound for float64 positions is not the one for float32 ones
     p64 = rng.random((n, 2)) * 15
     th = rng.random(n)
-    out = (np.empty((n, 2)), np.empty(n))
+    out = (np.empty((n, 2)), np.empty(n), np.empty((3, n), np.float32))
     code64 = direct(ledger.poses, (p64, th, *out))
     code32 = direct(ledger.poses, (p64.astype(np.float32), th, *out))
     assert code64 is not code32
-    assert np.array_equal(code64(p64, th, *out), ledger.poses(p64, th, *out))
+    code64(p64, th, *out)
+    got = out[2].copy()
+    ledger.poses(p64, th, *out)
+    assert np.array_equal(got, out[2]) and np.array_equal(got[0], p64[:, 0].astype(np.float32))
 
     class Caller:
         _k = None

@@ -29,6 +29,8 @@ from swarmlog.sim.world.physics import Physics
 from swarmlog.sim.world.radio import Radio
 from swarmlog.sim.world.sensing import Proximity, ProximitySensors
 
+_empty, _F32, _U16, _U8 = np.empty, np.float32, np.uint16, np.uint8  # (the tick's outputs)
+
 
 @dataclass
 class Counters:
@@ -148,7 +150,7 @@ class Simulation(Observing, Applying):
              r.wake_at),
             (e.lambda_, e.margin, e.reserve, self.decides, self.capacity, r.want_partner,
              r.partner, self.transfer_range, r.parked),
-            self._woke)
+            (*self._woke, self._woken_ids))
         # (what the observations read of each robot that decides, as memoryviews: observe.py)
         self._woke_mv = tuple(memoryview(a) for a in (*self._woke, self.battery, self.alive))
         # each per-tick kernel's compiled code, bound at its first call (numba_setup.bind: every
@@ -167,6 +169,7 @@ class Simulation(Observing, Applying):
         self._steered = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n), np.zeros(n), np.zeros(n))
         self._prox = Proximity(*self._steered[:4])
         self._woke = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n))
+        self._woken_ids = np.zeros(n, np.int64)  # the wake scan's woken ids, woken[:k]
 
     @property
     def state(self) -> np.ndarray:
@@ -180,8 +183,10 @@ class Simulation(Observing, Applying):
         tk = Tick(self.tick)
         pos, theta = self.physics.read()
         p64, th64 = self._poses64[self.tick % 2]
-        a = (pos, theta, p64, th64)
-        logged = (self._k_poses or bind(self, "_k_poses", ledger.poses, a))(*a)
+        n = self.n
+        logged = _empty((3, n), _F32)  # the tick's output keeps these: new arrays a tick
+        a = (pos, theta, p64, th64, logged)
+        (self._k_poses or bind(self, "_k_poses", ledger.poses, a))(*a)
         self._apply_faults(tk)
         if self.lapsing:
             self._notice_losses(tk)
@@ -191,9 +196,10 @@ class Simulation(Observing, Applying):
             mem, fx = self.controller.decide(self.mems[i], o, self.params)
             self._apply(i, mem, fx, pos, tk)
         r = self.robots
-        a = (self.counters.state_ticks, r.state, self.battery, r.buffer_n, r.parked, self.alive)
-        battery32, buffer16, state8, settled = (self._k_tally
-                                                or bind(self, "_k_tally", ledger.tally, a))(*a)
+        battery32, buffer16, state8 = _empty(n, _F32), _empty(n, _U16), _empty(n, _U8)
+        a = (self.counters.state_ticks, r.state, self.battery, r.buffer_n, r.parked, self.alive,
+             battery32, buffer16, state8)
+        settled = (self._k_tally or bind(self, "_k_tally", ledger.tally, a))(*a)
         self._check_end(tk, settled)
         if not self.done:
             self._act(tk, pos, theta)

@@ -61,7 +61,8 @@ class Observing:
         self.robots.steer_followers(pos, self.cfg.robots.radius)
         before, after, woke = self._wake_args
         a = (pos, *before, t, *after, self.cells.free_count() > 0 and t % 10 == 0, *woke)
-        woken = (self._k_wake or bind(self, "_k_wake", kernels.wake_scan, a))(*a).tolist()
+        k = (self._k_wake or bind(self, "_k_wake", kernels.wake_scan, a))(*a)
+        woken = self._woken_ids[:k].tolist()
         if inbox or self.notes:
             woken = sorted(set(woken) | set(inbox) | set(self.notes))
         if not woken:  # most ticks of a small swarm: nothing to observe

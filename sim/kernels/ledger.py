@@ -12,12 +12,13 @@ from swarmlog.numba_setup import njit
 
 
 @njit(cache=True)
-def poses(pos, theta, p64, th64):
-    """The poses as the log holds them, float32 rows x, y, theta of one new (3, N) array, and
-    as float64 of those same values into `p64` and `th64` (odometry measures what the log
-    holds): one pass for ten numpy calls."""
+def poses(pos, theta, p64, th64, logged):
+    """The poses as the log holds them, float32 rows x, y, theta into `logged` (3, N), and as
+    float64 of those same values into `p64` and `th64` (odometry measures what the log holds):
+    one pass for ten numpy calls. The caller makes `logged` (a new array a tick, as the
+    tick's output keeps it): an array a kernel hands back costs numba a call into Python to
+    box it, ~0.5 us, more than numpy takes to make it."""
     n = pos.shape[0]
-    logged = np.empty((3, n), np.float32)
     for i in range(n):
         logged[0, i] = np.float32(pos[i, 0])
         logged[1, i] = np.float32(pos[i, 1])
@@ -25,7 +26,6 @@ def poses(pos, theta, p64, th64):
         p64[i, 0] = np.float64(logged[0, i])
         p64[i, 1] = np.float64(logged[1, i])
         th64[i] = np.float64(logged[2, i])
-    return logged
 
 
 @njit(cache=True)
@@ -56,15 +56,12 @@ def odometry(p64, prev, th, prev_th, senses, state, battery, alive, drain, lam, 
 
 
 @njit(cache=True)
-def tally(state_ticks, state, battery, buffer_n, parked, alive):
+def tally(state_ticks, state, battery, buffer_n, parked, alive, battery32, buffer16, state8):
     """The end of a tick's decisions: a tick in its state counted for every robot, the logged
-    arrays (battery float32, buffer uint16, state uint8), and whether the swarm has settled
-    (no unit held anywhere, every living robot parked: with every cell visited, the run is
-    complete), in one pass."""
+    arrays (battery float32, buffer uint16, state uint8, into the caller's new arrays, as
+    `poses` writes its), and whether the swarm has settled (no unit held anywhere, every
+    living robot parked: with every cell visited, the run is complete), in one pass."""
     n = state.shape[0]
-    battery32 = np.empty(n, np.float32)
-    buffer16 = np.empty(n, np.uint16)
-    state8 = np.empty(n, np.uint8)
     held = 0
     all_parked = True
     for i in range(n):
@@ -75,4 +72,4 @@ def tally(state_ticks, state, battery, buffer_n, parked, alive):
         held += buffer_n[i]
         if alive[i] and not parked[i]:
             all_parked = False
-    return battery32, buffer16, state8, held == 0 and all_parked
+    return held == 0 and all_parked

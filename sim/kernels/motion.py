@@ -95,14 +95,15 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
 @njit(cache=True)
 def wake_scan(pos, goal, has_goal, alive, reach, tail, battery, checked, state, wake_at, t,
               lam, margin, reserve, decides, capacity, want_partner, partner, transfer_range,
-              parked, wake_parked, arrived, low, partner_d):
+              parked, wake_parked, arrived, low, partner_d, woken):
     """Who must decide this tick: arrival, battery check (Alg. 6), timers, a gatherer whose
     relayer has come within `transfer_range` (`want_partner`), and the parked robots when
     `wake_parked`. A full battery is never low: it cannot do better (the robot goes anyway).
     Fills `arrived`, `low` and `partner_d` (the partner's distance, inf where no partner is
-    awaited); returns the woken ids, ascending. The dead never wake."""
+    awaited), and the woken ids, ascending, into woken[:k]; returns k (an array handed back
+    would cost a call into Python to box it). The dead never wake."""
     n = pos.shape[0]
-    wake = np.zeros(n, np.bool_)
+    k = 0
     arrived[:] = False
     low[:] = False
     partner_d[:] = np.inf
@@ -122,8 +123,9 @@ def wake_scan(pos, goal, has_goal, alive, reach, tail, battery, checked, state, 
         if (decides[state[i]] or (wake_at[i] >= 0 and wake_at[i] <= t)
                 or arrived[i] or low[i] or partner_d[i] <= transfer_range
                 or (wake_parked and parked[i])):
-            wake[i] = True
-    return np.flatnonzero(wake)
+            woken[k] = i
+            k += 1
+    return k
 
 
 @njit(cache=True)
