@@ -164,7 +164,9 @@ class Simulation(Observing, Applying):
     def _outputs(self, n: int) -> None:
         """The compiled passes' outputs, kept (a new array handed back each tick costs more):
         float64 of the logged poses, two by turns (odometry keeps the last tick's); what
-        steering senses and the distance to goal; who arrived, runs low, sees its partner."""
+        steering senses and the distance to goal; who arrived, runs low, sees its partner, and
+        the ids the wake scan woke. (The logged arrays themselves are new each tick, made by
+        `step` with numpy and filled by the kernels: the tick's output keeps them.)"""
         self._poses64 = [(np.empty((n, 2)), np.empty(n)) for _ in range(2)]
         self._steered = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n), np.zeros(n), np.zeros(n))
         self._prox = Proximity(*self._steered[:4])

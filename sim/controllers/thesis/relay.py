@@ -119,11 +119,9 @@ MASK = (1 << 64) - 1
 
 
 def _standby(m: Mem, tick: int) -> list[Request]:
-    """Requests this robot applied to whose gatherer may still choose it, in id order. Each
-    id it answered is looked up by bisection (`heard` is kept sorted by id, `answered` sorted:
-    both are only ever built sorted or filtered): an available robot asks this three times a
-    decision, and building a set of its answers and scanning every request it heard each time
-    was ~3% of N = 10,000's tick once the relaying starts."""
+    """Requests this robot applied to whose gatherer may still choose it, in id order: each
+    answer found by bisection (`heard` is kept sorted by id, `answered` sorted; a set and a
+    scan of `heard`, three times a decision, were ~3% of N = 10,000's relaying tick)."""
     heard, out = m.heard, []
     for rid in m.answered:
         k = bisect_left(heard, rid, key=_ID)
