@@ -85,8 +85,8 @@ def _floor(n: int, ticks: int, results: list) -> tuple[float, float]:
     them, a bare pymunk step's us per robot-tick)."""
     clock = _Clock()
 
-    def bind(owner, slot, kernel, args):  # numba_setup.bind, its code timed
-        fn = clock.wrap(numba_setup.direct(kernel, args))
+    def bind(owner, slot, kernel, args):  # numba_setup.bind, the code it keeps timed
+        fn = clock.wrap(numba_setup.bind(owner, slot, kernel, args))
         setattr(owner, slot, fn)
         return fn
     sim = window_sim(n)

@@ -42,7 +42,6 @@ def njit(*args, **kwargs):
     return _njit(*args, **kwargs)
 
 
-
 def direct(kernel, args: tuple):
     """The compiled code of `kernel` (a dispatcher made by `njit`) for the types of `args`
     (loaded from numba's cache, or compiled), called as `kernel` is, without the dispatcher.

@@ -162,11 +162,11 @@ class Simulation(Observing, Applying):
                                self.counters.min_battery)
 
     def _outputs(self, n: int) -> None:
-        """The compiled passes' outputs, kept (a new array handed back each tick costs more):
-        float64 of the logged poses, two by turns (odometry keeps the last tick's); what
-        steering senses and the distance to goal; who arrived, runs low, sees its partner, and
-        the ids the wake scan woke. (The logged arrays themselves are new each tick, made by
-        `step` with numpy and filled by the kernels: the tick's output keeps them.)"""
+        """The compiled passes' outputs, kept and written in place (no kernel hands back an
+        array: ledger.poses says why): float64 of the logged poses, two by turns (odometry
+        keeps the last tick's); what steering senses and the distance to goal; who arrived,
+        runs low, sees its partner; the ids the wake scan woke. The logged arrays are the
+        exception, new each tick (`step` makes them): the tick's output keeps them."""
         self._poses64 = [(np.empty((n, 2)), np.empty(n)) for _ in range(2)]
         self._steered = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n), np.zeros(n), np.zeros(n))
         self._prox = Proximity(*self._steered[:4])
@@ -186,7 +186,7 @@ class Simulation(Observing, Applying):
         pos, theta = self.physics.read()
         p64, th64 = self._poses64[self.tick % 2]
         n = self.n
-        logged = _empty((3, n), _F32)  # the tick's output keeps these: new arrays a tick
+        logged = _empty((3, n), _F32)  # (new each tick: _outputs)
         a = (pos, theta, p64, th64, logged)
         (self._k_poses or bind(self, "_k_poses", ledger.poses, a))(*a)
         self._apply_faults(tk)

@@ -100,8 +100,8 @@ def wake_scan(pos, goal, has_goal, alive, reach, tail, battery, checked, state, 
     relayer has come within `transfer_range` (`want_partner`), and the parked robots when
     `wake_parked`. A full battery is never low: it cannot do better (the robot goes anyway).
     Fills `arrived`, `low` and `partner_d` (the partner's distance, inf where no partner is
-    awaited), and the woken ids, ascending, into woken[:k]; returns k (an array handed back
-    would cost a call into Python to box it). The dead never wake."""
+    awaited), and the woken ids, ascending, into woken[:k]; returns k (no array handed back:
+    ledger.poses says why). The dead never wake."""
     n = pos.shape[0]
     k = 0
     arrived[:] = False

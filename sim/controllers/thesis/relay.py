@@ -50,6 +50,7 @@ from swarmlog.sim.controllers.thesis.vocabulary import Msg, State
 from swarmlog.sim.core.types import Event, Message
 
 RECRUITING, CONFIRMING = "", "confirm"  # the gatherer's phases in `recruit`
+_ID = attrgetter("id")  # a request's id: what `heard` is kept sorted by
 
 
 # -- what a robot knows of the open requests ---------------------------------------------------
@@ -131,8 +132,6 @@ def _standby(m: Mem, tick: int) -> list[Request]:
                 out.append(r)
     return out
 
-
-_ID = attrgetter("id")
 
 
 # -- relayer side ------------------------------------------------------------------------------
@@ -360,7 +359,7 @@ def on_message(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
 def _on_request(m: Mem, o: Obs, p: FsmParams, fx: Effects, msg: Message) -> Mem:
     rid = int(msg.get("request"))
     heard = m.heard
-    k = bisect_left(heard, rid, key=_ID)  # heard is sorted by id: where this one goes
+    k = bisect_left(heard, rid, key=_ID)  # where this one goes
     if msg.sender == m.id or (k < len(heard) and heard[k].id == rid):
         return m
     f = dict(msg.payload)  # (one pass over the payload, not one per field)
