@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import json
 import os
@@ -44,6 +45,9 @@ def vocabulary_record(v: Vocabulary) -> dict:
             "message_types": list(v.messages),
             "message_status": list(STATUS_NAMES), "event_kinds": events}
 CHUNK_SIZE = 256 * 1024  # smaller chunks: a killed recording loses less
+# ticks a recording that nothing reads per tick holds before writing them in one burst: the tick
+# loop and the writer each run in stretches, not by turns (docs/decisions.md, "Speed")
+HOLD_TICKS = 32
 ZSTD_LEVEL = -1  # negative: no Huffman-coded literals, decodes 1.4x faster than level 3 for 8% more bytes
 
 
@@ -98,10 +102,14 @@ class RecordingWriter:
     The file appears under its name only once its config and world are on disk (written as
     `<name>.starting` and renamed): whatever stops the recording after that, the file is a
     readable recording; before it, there is no file by that name (an existing one is replaced
-    only then)."""
+    only then).
+
+    With `hold` > 1 the observer keeps up to that many ticks and writes them in one burst (on
+    finishing, and on leaving the context, it writes what it holds first): for a writer no one
+    reads per tick (a live view reads `last_encoded`). `write_tick` always writes at once."""
 
     def __init__(self, path: str | Path, cfg: Config, world: World, controller,
-                 chunk_size: int = CHUNK_SIZE):
+                 chunk_size: int = CHUNK_SIZE, hold: int = 1):
         self.path = Path(path)
         self.cfg = cfg
         self.dt_ns = int(round(cfg.run.dt * 1e9))
@@ -123,6 +131,8 @@ class RecordingWriter:
         self.last_tick = -1
         self.last_encoded: dict[str, bytes] = {}  # the last tick's fsm / messages / events payloads
         self.finished = False
+        self.hold = max(1, hold)
+        self._held: list[TickOutput] = []
 
     def _preamble(self, cfg: Config, world: World, controller, chunk_size: int) -> None:
         """Header, schemas, channels, the run's metadata, config and world, flushed."""
@@ -169,12 +179,26 @@ class RecordingWriter:
         self.last_encoded = enc
         return enc
 
-    __call__ = write_tick
+    def __call__(self, out: TickOutput) -> None:
+        """The observer: `out` written, or held until `hold` ticks are (then all in turn)."""
+        if self.hold == 1:
+            self.write_tick(out)
+            return
+        self._held.append(out)
+        if len(self._held) >= self.hold:
+            self._write_held()
+
+    def _write_held(self) -> None:
+        held, self._held = self._held, []
+        for out in held:
+            self.write_tick(out)
 
     def finish(self, outcome: str, end_tick: int) -> None:
-        """Close the file with its summary. `interrupted` runs also get their run_end event."""
+        """Close the file with its summary (the ticks held written first). `interrupted` runs
+        also get their run_end event."""
         if self.finished:
             return
+        self._write_held()  # (a write that fails here ends the file: _salvage)
         try:
             if outcome == "interrupted":
                 end = Event("run_end", -1, (("outcome", outcome), ("tick", end_tick),
@@ -221,6 +245,9 @@ class RecordingWriter:
         return self
 
     def __exit__(self, *exc) -> None:
+        if not self.finished:
+            with contextlib.suppress(WriteError):  # (the error that left the context comes first)
+                self._write_held()  # as if written at once: a chunk they fill reaches the file
         if not self.finished:
             _close_quietly(self._file)  # leave what was written: readable up to its last chunk
 

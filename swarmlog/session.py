@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from swarmlog import SwarmlogError, cannot_write
-from swarmlog.recorder.writer import RecordingWriter
+from swarmlog.recorder.writer import HOLD_TICKS, RecordingWriter
 from swarmlog.sim.config import Config
 from swarmlog.sim.core.driver import Observer, Pacer, Progress, drive, sigint_sets
 from swarmlog.sim.core.engine import Counters, Simulation
@@ -58,7 +58,9 @@ def record(cfg: Config, path: str | Path, force: bool = False,
     t0 = time.perf_counter()
     with sigint_sets(threading.Event()) as stop:
         sim = Simulation(cfg)
-        with RecordingWriter(path, cfg, sim.world, sim.controller) as writer:
+        # nothing but the writer sees the ticks as they come: it may hold them (HOLD_TICKS)
+        hold = 1 if observers or attach or realtime else HOLD_TICKS
+        with RecordingWriter(path, cfg, sim.world, sim.controller, hold=hold) as writer:
             chain: list[Observer] = [writer, *observers, *(make(writer) for make in attach)]
             if progress is not None:
                 chain.append(Progress(progress, sim.max_ticks))

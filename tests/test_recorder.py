@@ -1,5 +1,6 @@
 """The recording contract: determinism, round trip, conformance, crash safety, bad input."""
 
+import contextlib
 import hashlib
 import json
 import os
@@ -23,6 +24,7 @@ from mcap_protobuf.decoder import DecoderFactory
 from swarmlog.recorder import codec, container, walk, wire
 from swarmlog.recorder.reader import RecordingError, open_recording
 from swarmlog.recorder.schema import CHANNELS, RobotStates
+from swarmlog.recorder.writer import RecordingWriter
 from swarmlog.recorder.writer import config_record as _config_record
 from swarmlog.session import record
 from swarmlog.sim import Simulation, load_config
@@ -68,6 +70,42 @@ def test_same_config_and_seed_give_identical_bytes(tmp_path, small_run):
     assert sha(tmp_path / "proc.mcap") == sha(res.path)
     record(load_config(None, SMALL, seed=4), tmp_path / "other.mcap")
     assert sha(tmp_path / "other.mcap") != sha(res.path)
+
+
+def test_a_writer_that_holds_ticks_writes_the_per_tick_writers_bytes(tmp_path, small_run):
+    """Ticks held and written in bursts (the last on finishing) make the file the per-tick
+    writer makes, also where chunks end inside a burst; a run that fails inside the context
+    leaves the held ticks written too (40 held here, over the chunks they fill)."""
+    _, outs, sim = small_run
+    cfg = load_config(None, SMALL, seed=3)
+
+    def write(name: str, hold: int, ticks: int, fail: bool = False) -> bytes:
+        path = tmp_path / name
+        with pytest.raises(RuntimeError) if fail else contextlib.nullcontext():
+            with RecordingWriter(path, cfg, sim.world, sim.controller, chunk_size=4096,
+                                 hold=hold) as w:
+                for out in outs[:ticks]:
+                    w(out)
+                if fail:
+                    raise RuntimeError("the run failed")
+                w.close("completed", ticks - 1)
+        return path.read_bytes()
+
+    whole = write("each.mcap", 1, len(outs))
+    for hold in (7, 32, len(outs) + 5):
+        assert write(f"held{hold}.mcap", hold, len(outs)) == whole
+    cut = write("each-cut.mcap", 1, 100, fail=True)
+    assert write("held-cut.mcap", 60, 100, fail=True) == cut
+    assert open_recording(tmp_path / "held-cut.mcap").ticks >= 75  # (chunks of ~25 ticks)
+
+
+def test_what_reads_the_writer_per_tick_finds_each_tick_written(tmp_path):
+    """A recording holds its ticks only when nothing else watches it: an attached observer
+    (a live view reads the writer's last encoded messages) sees each tick written."""
+    seen = []
+    record(load_config(None, SMALL, seed=3), tmp_path / "a.mcap",
+           attach=[lambda w: lambda out: seen.append(w.last_tick == out.tick)])
+    assert len(seen) > 100 and all(seen)
 
 
 def test_robot_state_kernel_matches_protobuf_library():
