@@ -180,10 +180,8 @@ class RecordingWriter:
         return enc
 
     def __call__(self, out: TickOutput) -> None:
-        """The observer: `out` written, or held until `hold` ticks are (then all in turn)."""
-        if self.hold == 1:
-            self.write_tick(out)
-            return
+        """The observer: `out` held, and the held ticks written in turn once there are `hold`
+        of them (each at once with `hold` 1)."""
         self._held.append(out)
         if len(self._held) >= self.hold:
             self._write_held()
@@ -245,10 +243,11 @@ class RecordingWriter:
         return self
 
     def __exit__(self, *exc) -> None:
-        if not self.finished:
-            with contextlib.suppress(WriteError):  # (the error that left the context comes first)
-                self._write_held()  # as if written at once: a chunk they fill reaches the file
-        if not self.finished:
+        if self.finished:
+            return
+        with contextlib.suppress(WriteError):  # (the error that left the context comes first)
+            self._write_held()  # as if written at once: a chunk they fill reaches the file
+        if not self.finished:  # (a failed write ended it: _salvage)
             _close_quietly(self._file)  # leave what was written: readable up to its last chunk
 
 

@@ -257,6 +257,7 @@ def test_a_kernels_direct_code_is_its_compiled_code_for_those_types():
     rng = np.random.default_rng(3)
     n = 9
     state = rng.integers(0, 4, n)
+
     def logged():  # tally's outputs, made by its caller
         return np.empty(n, np.float32), np.empty(n, np.uint16), np.empty(n, np.uint8)
     args = (np.zeros((n, 4), np.int64), state, rng.random(n) * 50, rng.integers(0, 3, n),

@@ -133,7 +133,6 @@ def _standby(m: Mem, tick: int) -> list[Request]:
     return out
 
 
-
 # -- relayer side ------------------------------------------------------------------------------
 def _answer(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     """Apply to the open requests this robot can serve: to every one (task.answer = every),
