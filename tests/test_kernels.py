@@ -11,7 +11,7 @@ from numba import njit
 from swarmlog.sim.kernels import motion as kernels
 from swarmlog.sim.kernels import search
 from swarmlog.sim.kernels.exact import hypot
-from swarmlog.sim.kernels.grid import cell_list, close_pairs
+from swarmlog.sim.kernels.grid import cell_list, close_pairs, pair_cells, pairs_in
 
 
 def ref_proximity(pos, theta, r, rng, side, n_s, front_half):
@@ -47,6 +47,37 @@ def test_proximity_matches_the_reference(n, side, seed):
     want = ref_proximity(pos.tolist(), theta.tolist(), 0.085, 0.10, side, 24, math.pi / 3)
     assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
     np.testing.assert_allclose(got[2], want[2], atol=1e-12)
+
+
+@pytest.mark.parametrize("n, side, cut", [(1, 15.0, 0.6), (20, 15.0, 0.6), (400, 105.0, 0.6),
+                                          (300, 2.0, 0.6), (50, 1.0, 3.0)])
+def test_close_pairs_are_every_pair_within_the_cut_by_first_id(n, side, cut):
+    # half the swarm crowds a corner (a dock's queue); (300, 2.0): more pairs than the first
+    # buffer holds; (50, 1.0, 3.0): one cell for the whole arena
+    rng = np.random.default_rng(n)
+    pos = rng.uniform(0, side, (n, 2))
+    pos[: n // 2] = rng.uniform(0, min(side, 1.5), (n // 2, 2))
+    pos[n // 2 :: 7, 0] = 0.0  # robots on a cell boundary and the arena's edge
+    first, second = close_pairs(pos, side, cut)
+    want = sorted((i, j) for i in range(n) for j in range(i + 1, n)
+                  if (pos[j, 0] - pos[i, 0]) ** 2 + (pos[j, 1] - pos[i, 1]) ** 2 <= cut * cut)
+    got = list(zip(first.tolist(), second.tolist(), strict=True))
+    assert sorted(got) == want and first.tolist() == sorted(first.tolist())
+    assert n < 300 or len(got) > 8 * n + 16
+
+
+def test_the_pair_grid_is_left_clear_and_never_finer_than_the_cut():
+    rng = np.random.default_rng(5)
+    pos = rng.uniform(0, 15.0, (200, 2))
+    nc = pair_cells(200, 15.0, 0.6)
+    assert 15.0 / nc >= 0.6 and nc > 9  # finer than the old cells of one robot each (9 a side)
+    head = np.full((nc, nc), -1, np.int32)
+    for _ in range(2):  # a second search over the same grid finds the same pairs
+        a, b = pairs_in(pos, 15.0, 0.6, head)
+        assert (head == -1).all()
+    assert np.array_equal(np.stack(close_pairs(pos, 15.0, 0.6)), np.stack((a, b)))
+    with pytest.raises(ValueError, match="smaller than the cut"):
+        pairs_in(pos, 15.0, 0.6, np.full((nc + 2, nc + 2), -1, np.int32))
 
 
 @pytest.mark.parametrize("n, side, r", [(1, 15.0, 3.0), (30, 15.0, 3.0), (500, 60.0, 3.0), (40, 10.0, 30.0),

@@ -139,9 +139,12 @@ class Simulation(Observing, Applying):
         `sim.battery = ...`)."""
         cfg, r, m, s = self.cfg, self.robots, self.monitor, self.sensors
         nav, e = cfg.nav, cfg.energy
+        field_on = nav.mode == "field"
         self._steer_args = (
-            (s.radius, s.range, s.side, s.n_sensors, s.front_half_angle, nav.mode == "field",
-             nav.field_range, nav.field_repulsion, nav.field_tangent, r.goal, r.has_goal,
+            (s.radius, s.range, s.side, s.n_sensors, s.front_half_angle, field_on,
+             nav.field_range, nav.field_repulsion, nav.field_tangent,
+             *kernels.steer_grid(self.n, s.side, s.radius, s.range, field_on, nav.field_range),
+             r.goal, r.has_goal,
              self.alive, m.escape_until, m.escape_heading, self.senses, r.state, m.blocked_turn),
             (self.dt, self.vmax, self.w_turn, cfg.robots.wheel_base, nav.turn_threshold,
              nav.k_heading, self.physics.velocities, self._steered))

@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from swarmlog.numba_setup import njit
-from swarmlog.sim.kernels.grid import close_pairs, grid_side
+from swarmlog.sim.kernels.grid import grid_side, pair_cells, pairs_in
 
 WALL_RADIUS = 0.01  # m: the walls' half thickness (physics' segments, the field's repulsion)
 FULL = 1e-9  # energy units: a battery this close to its capacity is full (never low)
@@ -312,20 +312,29 @@ def control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sen
     return dgoal
 
 
+def steer_grid(n, side, radius, sensor_range, field_on, field_range):
+    """What `steer` searches pairs with, chosen once for a run (plain Python, the kernels'
+    own arithmetic): the cut, the wider of the sensors' reach (2 radius + range) and, with
+    the field on, its range x FIELD_CUT; and the grid of chain heads grid.pairs_in keeps."""
+    cut = 2 * radius + sensor_range
+    if field_on:
+        cut = max(field_range * FIELD_CUT, cut)
+    nc = pair_cells.py_func(n, side, cut)
+    return cut, np.full((nc, nc), -1, np.int32)
+
+
 @njit(cache=True)
 def steer(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle, field_on,
-          field_range, k_rep, k_tan, goal, has_goal, alive, escape_until, escape_heading, senses,
-          state, blocked_turn, t, dt, vmax, w_turn, wheel_base, turn_threshold, k_heading, vel,
-          out):
+          field_range, k_rep, k_tan, cut, head, goal, has_goal, alive, escape_until,
+          escape_heading, senses, state, blocked_turn, t, dt, vmax, w_turn, wheel_base,
+          turn_threshold, k_heading, vel, out):
     """A tick's sensing and wheel commands in one call: `proximity`, the field's headings
     (nav mode `field`: `field_on`) and `control`, with the sensing robots read from their
-    states (`senses[state]`). Writes proximity's four arrays and control's distance to goal
-    into `out` (in_collision, front, angle_sum, away, dgoal: arrays the caller keeps, as a
-    new array handed back to Python costs more than the pass that fills it at N = 20)."""
-    cut = 2 * radius + sensor_range
-    if field_on:  # one neighbour search for both: the wider of the two cuts
-        cut = max(field_range * FIELD_CUT, cut)
-    cand_i, cand_j = close_pairs(pos, side, cut)
+    states (`senses[state]`), over one neighbour search at `cut` in `head` (steer_grid).
+    Writes proximity's four arrays and control's distance to goal into `out` (in_collision,
+    front, angle_sum, away, dgoal: arrays the caller keeps, as a new array handed back to
+    Python costs more than the pass that fills it at N = 20)."""
+    cand_i, cand_j = pairs_in(pos, side, cut, head)
     hits = proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle, cand_i,
                      cand_j)
     field = np.zeros(0)
