@@ -1,4 +1,5 @@
-"""The uniform cell list every neighbourhood kernel walks (numba)."""
+"""The grids the neighbourhood kernels walk (numba): a cell list (the radio's and the field's
+order) and the chained cells of steering's pair search."""
 
 from __future__ import annotations
 
@@ -135,12 +136,12 @@ def _chains_within(pos, r2, nc, cx, cy, head, nxt, first, second):
 
 
 @njit(cache=True, inline="always")
-def near_of(i, pos, r2, ncell, cx, cy, start, order, above, out, m):
-    """The robots within reach of robot i (squared distance of the difference <= r2), in the
-    walk's order over its 3x3 block of the cell list (the block's cells that lie in the grid,
-    row by row; by id inside each), into out[m:]: only those with ids above i when `above`
-    (each pair once), else every other one. Every neighbour within the cell size is in the
-    block. Returns the new count, or -1 when out is full. The radio's walk (search.py)."""
+def near_of(i, pos, r2, ncell, cx, cy, start, order, out, m):
+    """Every other robot within reach of robot i (squared distance of the difference <= r2),
+    in the walk's order over its 3x3 block of the cell list (the block's cells that lie in the
+    grid, row by row; by id inside each), into out[m:]. Every neighbour within the cell size
+    is in the block. Returns the new count, or -1 when out is full. The radio's walk
+    (search.radio_rows, which sorts each row by id)."""
     cap = out.shape[0]
     x, y = pos[i, 0], pos[i, 1]
     a0, b0 = cx[i], cy[i]
@@ -149,7 +150,7 @@ def near_of(i, pos, r2, ncell, cx, cy, start, order, above, out, m):
             c = b * ncell + a
             for k in range(start[c], start[c + 1]):
                 j = order[k]
-                if j == i or (above and j < i):
+                if j == i:
                     continue
                 dx = pos[j, 0] - x
                 dy = pos[j, 1] - y

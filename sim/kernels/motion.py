@@ -1,6 +1,6 @@
 """Compiled per-tick kernels (numba): the loops over robots that run every tick.
 
-Proximity sensing and the potential field through a uniform cell list (O(N)), wheel control
+Proximity sensing and the potential field through a grid of cells (O(N)), wheel control
 (the three in one call: `steer`), the wake scan (arrival, battery check, timers, partners),
 the followers' targets and the stuck detector. What a tick records (poses, odometry and
 battery drain, the state tally) is kernels/ledger.py; the searches (radio neighbourhoods,

@@ -1,7 +1,6 @@
 """Compiled searches (numba): the radio's neighbourhoods and the spread of the persistent
 messages through them, the nearest free cell through the cell table's blocks, and the stations
-nearest a point. The radio's neighbourhoods walk grid.py's fine cell list, as proximity's and the
-field's pairs do."""
+nearest a point. The radio's neighbourhoods walk grid.py's fine cell list (grid.near_of)."""
 
 from __future__ import annotations
 
@@ -17,7 +16,7 @@ def radio_rows(pos, comm_range, side, wanted):
     """CSR adjacency (indptr, indices) of robots within radio range, but only the rows of the
     robots in `wanted` (those that transmit this tick; the others' rows are empty), each row's
     neighbours sorted by id. A robot's neighbours are those whose squared distance of the
-    difference is <= range**2, through the fine cell list proximity's pairs use (grid.py)."""
+    difference is <= range**2, through grid.py's fine cell list."""
     n = pos.shape[0]
     ncell, cx, cy, start, order = cell_list(pos, side, comm_range, FINE)
     indptr = np.zeros(n + 1, np.int64)
@@ -37,7 +36,7 @@ def _rows_within(pos, r2, ncell, cx, cy, start, order, wanted, indptr, indices):
     m = 0
     for i in range(pos.shape[0]):
         if wanted[i]:
-            end = near_of(i, pos, r2, ncell, cx, cy, start, order, False, indices, m)
+            end = near_of(i, pos, r2, ncell, cx, cy, start, order, indices, m)
             if end < 0:
                 return -1
             _insertion_sort(indices, m, end)
