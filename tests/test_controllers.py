@@ -158,7 +158,7 @@ def test_the_engines_observations_carry_every_field_in_its_place():
 def test_the_engines_transitions_and_events_are_the_records_their_fields_make():
     # the engine builds a tick's output with TickOutput.of (no __init__: it must carry every
     # field; its arrays do not compare as one value) and its transitions and events, named
-    # tuples, with Transition.of / Event.of (tuple.__new__): each must be of its class and
+    # tuples, with types.record (tuple.__new__): each must be of its class and
     # equal, and hash as, the one the constructor makes from its fields
     import dataclasses
 
@@ -174,6 +174,38 @@ def test_the_engines_transitions_and_events_are_the_records_their_fields_make():
             made = cls(**x._asdict())
             assert type(x) is cls and len(x) == len(cls._fields)
             assert x == made and hash(x) == hash(made)
+
+
+def test_the_thesis_views_are_the_records_their_fields_make():
+    # ThesisController.view makes a View with types.record (no length check): after a run
+    # that moved the robots through their tasks, each is a whole View, equal to the
+    # constructor's, and the engine's arrays hold what it says
+    from swarmlog.sim.core.controller import View
+    sim = Simulation(load_config(None, ["robots.count=20"], seed=0))
+    seen = set()
+    while sim.tick < 600:
+        sim.step()
+        seen |= {v.state for v in sim.views}
+    assert len(seen) >= 5
+    for i, v in enumerate(sim.views):
+        assert type(v) is View and len(v) == len(View._fields) and v == View(**v._asdict())
+        assert type(v.state) is int and sim.robots.state[i] == v.state
+        assert sim.robots.buffer_n[i] == len(v.units) and sim.robots.parked[i] == v.parked
+
+
+def test_no_effects_is_effects_with_its_own_lists():
+    # controller.no_effects (made from a copy of the defaults, no __init__) is Effects(): the
+    # same fields and values, and lists of its own that no other decision's effects share
+    import dataclasses
+
+    from swarmlog.sim.core.controller import Effects, no_effects
+    a, b = no_effects(), no_effects()
+    assert type(a) is Effects and a == Effects() and set(vars(a)) == {f.name for f in dataclasses.fields(Effects)}
+    a.send.append((0, -1, ()))
+    a.events.append("e")
+    a.transitions.append((0, 1, "x"))
+    a.claim = 3
+    assert b == Effects() and no_effects() == Effects()
 
 
 def test_the_fsms_memories_are_the_records_their_fields_make():

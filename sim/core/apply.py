@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from swarmlog.sim.core.controller import Effects
-from swarmlog.sim.core.types import Event, Transition
+from swarmlog.sim.core.types import Event, Transition, record
 
 
 class Deposit(NamedTuple):
@@ -58,7 +58,7 @@ class Applying:
         """Carry out robot i's effects on the world, in order, then commit its memory."""
         t = tk.t
         for src, dst, cause in fx.transitions:
-            tk.transitions.append(Transition.of(i, src, dst, cause))
+            tk.transitions.append(record(Transition, (i, src, dst, cause)))
         self._cell_effects(i, fx, tk)
         tk.events.extend(fx.events)
         if fx.deposit:
@@ -105,13 +105,13 @@ class Applying:
         cells = self.cells
         if fx.release >= 0:
             cells.release(fx.release)
-            tk.events.append(Event.of("cell_released", i, (("cell", fx.release),)))
+            tk.events.append(record(Event, ("cell_released", i, (("cell", fx.release),))))
         if fx.claim >= 0:
             cells.claim(fx.claim)
-            tk.events.append(Event.of("cell_claimed", i, (("cell", fx.claim),)))
+            tk.events.append(record(Event, ("cell_claimed", i, (("cell", fx.claim),))))
         if fx.visit >= 0:
             cells.visit(fx.visit)
-            tk.events.append(Event.of("cell_visited", i, (("cell", fx.visit),)))
+            tk.events.append(record(Event, ("cell_visited", i, (("cell", fx.visit),))))
         if fx.take_blob >= 0:
             cells.take_blob(fx.take_blob)
             self.counters.units_sensed += 1

@@ -42,16 +42,12 @@ class Transition(NamedTuple):
     dst: int
     cause: str
 
-    @classmethod
-    def of(cls, robot: int, src: int, dst: int, cause: str) -> Transition:
-        """Transition(robot, src, dst, cause), made by `record` (the engine's own)."""
-        return record(cls, (robot, src, dst, cause))
-
 
 class Event(NamedTuple):
     """Something that happened, of a kind, to a robot (-1: none), with its data as (key,
     value) pairs. A named tuple (see Transition): a controller makes them with Event(kind,
-    robot, data), the engine with Event.of."""
+    robot, data), the engine with `record(Event, (kind, robot, data))`, as its transitions (a
+    classmethod that wrapped it cost twice the record itself)."""
 
     kind: str
     robot: int  # -1 when no robot
@@ -59,11 +55,6 @@ class Event(NamedTuple):
 
     def get(self, key: str, default=None):
         return lookup(self.data, key, default)
-
-    @classmethod
-    def of(cls, kind: str, robot: int, data: tuple = ()) -> Event:
-        """Event(kind, robot, data), made by `record` (the engine's own)."""
-        return record(cls, (kind, robot, data))
 
 
 def made(cls, fields: dict):

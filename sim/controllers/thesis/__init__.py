@@ -12,7 +12,7 @@ from swarmlog.sim.controllers.thesis.memory import FsmParams, Mem, replace
 from swarmlog.sim.controllers.thesis.params import fsm_params
 from swarmlog.sim.controllers.thesis.vocabulary import VOCABULARY, Msg, State
 from swarmlog.sim.core.controller import View
-from swarmlog.sim.core.types import lookup
+from swarmlog.sim.core.types import lookup, record
 
 # addressed relay-protocol and energy messages carried until their addressee has them
 _PERSIST_ADDRESSED = frozenset({Msg.AVAILABLE_RESPONSE, Msg.RELAY_ACCEPT, Msg.RELAY_CONFIRM,
@@ -57,14 +57,14 @@ class ThesisController:
         return taker.state == State.TO_EXCHANGE and taker.partner == giver
 
     def view(self, m: Mem) -> View:
-        """What the engine's arrays hold of m (once per decision: made from a plain tuple, as
-        the NamedTuple's keyword __new__ cost twice as much)."""
+        """What the engine's arrays hold of m (once per decision: made by types.record from a
+        plain tuple; View._make cost twice as much, the keyword __new__ more)."""
         state, phase = m.state, m.phase
         parked = state == _TERMINATE and phase == "parked"
-        return View._make((int(state), m.goal, m.reach, m.tail, m.wake, m.partner, m.follow,
-                           state == _EXCHANGE and phase == "" and m.partner >= 0,
-                           parked, parked or (state == _AVAILABLE and m.goal is None),
-                           m.buffer, m.section))
+        return record(View, (int(state), m.goal, m.reach, m.tail, m.wake, m.partner, m.follow,
+                             state == _EXCHANGE and phase == "" and m.partner >= 0,
+                             parked, parked or (state == _AVAILABLE and m.goal is None),
+                             m.buffer, m.section))
 
     def persist_until(self, type_: int, payload: tuple, tick: int, p: FsmParams) -> int:
         """With comm.persist, relay-protocol messages stay in the swarm (virtual stigmergy): an

@@ -37,6 +37,7 @@ from swarmlog.sim.controllers.thesis.moves import (
     step_aside,
 )
 from swarmlog.sim.controllers.thesis.vocabulary import MOVING_CHECKED, Msg, State
+from swarmlog.sim.core.controller import no_effects
 from swarmlog.sim.core.types import Event
 
 IDLE_TOP_UP = 0.5  # a robot with nothing to do recharges first when below this share of E
@@ -110,7 +111,7 @@ def _handoff_point(m: Mem, o: Obs, p: FsmParams, sink: Point) -> Point | None:
 
 def kill(m: Mem, tick: int) -> tuple[Mem, Effects]:
     """The battery is empty: the robot stops for good; what it held is lost."""
-    fx = Effects()
+    fx = no_effects()
     if m.cell >= 0 and m.state == State.EXPLORE:
         fx.release = m.cell
     m = energy.kill_section(m, fx)
@@ -136,7 +137,7 @@ def _resolve(m: Mem | Redispatch, o: Obs, p: FsmParams, fx: Effects) -> Mem:
 
 
 def decide(m: Mem, o: Obs, p: FsmParams) -> tuple[Mem, Effects]:
-    fx = Effects()
+    fx = no_effects()
     if m.state == _DEAD:
         return m, fx
     if m.state == _DISPATCH:
