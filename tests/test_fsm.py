@@ -143,6 +143,34 @@ def test_sense_without_blob_takes_no_time():
     assert out.buffer == ()
 
 
+@pytest.mark.parametrize("m, o", [
+    (dict(), dict()),  # on to the nearest free cell
+    (dict(buffer=FULL), dict(x=7.0, y=11.0)),  # full (a unit from before), far: recruit
+    (dict(buffer=FULL), dict(cells=Cells(free=()))),  # holding data, no cells left: deposit
+    (dict(heard=(Request(7, 1, 1, 400, 500),)), dict()),  # an open request: available
+    (dict(), dict(battery=5.0)),  # too little for the next cell: recharge
+    (dict(), dict(cells=Cells(free=(), all_visited=False))),  # idle
+    (dict(), dict(cells=Cells(free=()))),  # nothing left: terminate
+    # (holding a home slot, never so while exploring: the long way, which gives it back on
+    # entering sense, before a task that would keep it)
+    (dict(home=4, heard=(Request(7, 1, 1, 400, 500),)), dict()),
+])
+def test_an_empty_cell_is_left_as_the_way_through_sensing_leaves_it(m, o):
+    # an exploring robot that arrives at a cell with no blob goes through sensing to the
+    # dispatcher in one decision, its sensing memory not made (dispatch._explore): the same
+    # memory and effects as entering sense (0 s) and leaving it by _sense, whatever comes next
+    from swarmlog.sim.controllers.thesis.dispatch import _sense
+    from swarmlog.sim.controllers.thesis.moves import enter
+    m = mem(State.EXPLORE, goal=(7.5, 7.5), cell=112, **m)
+    o = obs(arrived=True, tick=50, **o)
+    out, fx = decide(m, o, P)
+    want_fx = Fx(visit=112)
+    want = _sense(enter(m, want_fx, State.SENSE, "arrived", phase="-1", wake=50), o, P, want_fx)
+    assert out == want and fx == want_fx
+    assert fx.transitions[0] == (State.EXPLORE, State.SENSE, "arrived")
+    assert fx.transitions[1] == (State.SENSE, State.DISPATCH, "no_blob")
+
+
 APPS = (Applicant(5, 80.0, 4.0), Applicant(9, 60.0, 1.0), Applicant(2, 70.0, 2.0))
 
 

@@ -43,8 +43,7 @@ class ThesisController:
             m = replace(m, section=i - first, store=p.store_capacity)
         return m
 
-    def decide(self, m: Mem, o, p: FsmParams):
-        return dispatch.decide(m, o, p)
+    decide = staticmethod(dispatch.decide)  # (the FSM's own function: no frame of ours around it)
 
     def kill(self, m: Mem, tick: int):
         return dispatch.kill(m, tick)

@@ -45,15 +45,17 @@ IDLE_TOP_UP = 0.5  # a robot with nothing to do recharges first when below this 
 _DEAD, _DISPATCH, _EXPLORE, _SENSE = State.DEAD, State.DISPATCH, State.EXPLORE, State.SENSE
 
 
-def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str, **changes) -> Mem:
+def dispatch(m: Mem, o: Obs, p: FsmParams, fx: Effects, cause: str, via: State | None = None,
+             **changes) -> Mem:
     """Choose the next task, in the dispatcher's priority order (docs/decisions.md, "The
     relay protocol"): battery, full buffer, an open request, a free cell, terminate. `changes`:
-    what the handler that asks for it changes in the memory first (made in the same copy)."""
+    what the handler that asks for it changes in the memory first (made in the same copy);
+    `via`: the state m passed through on its way here, unmade (moves.enter)."""
     # the requests still open are kept, the others forgotten (an energy robot keeps its own)
     if m.section < 0:
         changes["heard"], changes["answered"] = relay.still_open(m, o.tick), ()
     if m.state != _DISPATCH:
-        m = enter(m, fx, _DISPATCH, cause, **changes)
+        m = enter(m, fx, _DISPATCH, cause, via, **changes)
     else:
         m = replace(m, **changes)
     if m.section >= 0:  # an energy robot (Task C) does its own task
@@ -188,7 +190,13 @@ def _explore(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
         return m
     fx.visit = m.cell
     colour = o.cells.blob_at(m.cell)
-    busy = p.sense_ticks if colour >= 0 else 0  # no blob: nothing to look at, 0 s
+    if colour < 0 and m.home < 0:
+        # no blob: nothing to look at, 0 s in sensing and on to the dispatcher at once, as
+        # _sense would send it, the sensing memory not made (it would hold no home slot to
+        # give back: an exploring robot has given its own back, moves.enter)
+        fx.transitions.append((m.state, _SENSE, "arrived"))
+        return dispatch(m, o, p, fx, "no_blob", _SENSE, cell=-1)
+    busy = p.sense_ticks if colour >= 0 else 0
     m = enter(m, fx, _SENSE, "arrived", phase=str(colour), wake=o.tick + busy)
     if busy == 0:
         return _sense(m, o, p, fx)

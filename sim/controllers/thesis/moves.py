@@ -54,10 +54,12 @@ def dock_tail(p: FsmParams, q: Point) -> float:
     return tail
 
 
-def enter(m: Mem, fx: Effects, state: State, cause: str, **kw) -> Mem:
+def enter(m: Mem, fx: Effects, state: State, cause: str, via: State | None = None, **kw) -> Mem:
     """Move to `state` (logged with its cause); goal, follow, timer and phase reset unless given.
-    A robot leaving its parking place gives its home slot back."""
-    fx.transitions.append((m.state, state, cause))
+    A robot leaving its parking place gives its home slot back. `via`: the state the robot
+    passed through on its way here in this decision, with no memory made for it (dispatch.py
+    _explore), the move logged from it."""
+    fx.transitions.append((m.state if via is None else via, state, cause))
     give_back = m.home >= 0 and state not in _KEEPS_HOME
     if give_back:
         fx.home_release = m.home
