@@ -1,0 +1,121 @@
+"""Two code trees' simulation windows in alternating pairs, each tree in a warm process of its
+own, taking turns one window at a time: on a machine whose speed swings within minutes, the two
+halves of a pair run in the same phase, where back-to-back runs of bench/sim_speed.py did not.
+
+Usage: python bench/sim_pairs.py --a OTHER_PYTHON [--b PYTHON] [--sizes 20,200,1000,2000]
+       [--rounds 10]
+
+OTHER_PYTHON is the interpreter of a venv with the other tree installed (e.g. a git worktree at
+an older commit, `pip install -e` into its own venv); --b defaults to this interpreter. Each
+process runs this file with --worker and steps the windows of bench/sim_speed.py (the thesis
+world's whole run at N = 20; the scaled world's first 1,000 / 300 / 200 ticks at N = 200 /
+1,000 / 2,000) with whatever swarmlog its interpreter imports: through the run loop every
+command uses (sim/core/driver.py `drive`), or, in a tree older than that loop's stop (the
+code #23 was filed on), its own `step` in a plain loop, as its commands ran it then. Before the
+pairs, each process runs the thesis world whole and a tiled world's first ticks, so every
+compiled kernel is loaded. The order within a pair alternates. Printed per size: each tree's
+median microseconds per robot-tick, and the median over pairs of b / a per robot-tick with
+its range (below 1: b is faster). Per robot-tick, because a whole run's ticks differ between
+trees whose rules differ.
+"""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+import statistics
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+WINDOWS = {20: 10**9, 200: 1000, 1000: 300, 2000: 200}  # ticks (the thesis run: whole)
+
+
+def _worker() -> None:
+    from swarmlog.sim import Simulation, load_config
+    from swarmlog.sim.config import DATA_DIR
+    try:
+        from swarmlog.sim.core.driver import drive
+    except ImportError:  # a tree from before sim/core/
+        drive = None
+    if drive is not None and "stop" not in inspect.signature(drive).parameters:
+        drive = None  # a drive without a stop: the tree's own step, in a plain loop
+
+    def sim_of(n: int):
+        path = None if n == 20 else DATA_DIR / "scenarios" / "scaled.toml"
+        return Simulation(load_config(path, [f"robots.count={n}"], seed=0))
+
+    def window(sim, ticks: int) -> int:
+        stop = threading.Event()
+
+        def last(out) -> None:
+            if out.tick + 1 >= ticks:
+                stop.set()
+        if drive is not None:
+            return drive(sim, [last], stop).ticks
+        done = 0
+        while not sim.done and done < ticks:
+            sim.step()
+            done += 1
+        return done
+
+    for n, ticks in ((20, 10**9), (200, 50)):
+        window(sim_of(n), ticks)
+    print("ready", flush=True)
+    for line in sys.stdin:
+        n, ticks = map(int, line.split())
+        sim = sim_of(n)
+        t0 = time.perf_counter()
+        done = window(sim, ticks)
+        print(f"{(time.perf_counter() - t0) / done / n * 1e6} {done}", flush=True)
+
+
+class _Tree:
+    def __init__(self, python: str):
+        self.p = subprocess.Popen([python, str(Path(__file__).resolve()), "--worker"],
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        if self.p.stdout.readline().strip() != "ready":
+            raise SystemExit(f"{python}: the worker did not start (is swarmlog installed there?)")
+
+    def window(self, n: int, ticks: int) -> float:
+        self.p.stdin.write(f"{n} {ticks}\n")
+        self.p.stdin.flush()
+        return float(self.p.stdout.readline().split()[0])
+
+    def close(self) -> None:
+        self.p.stdin.close()
+        self.p.wait()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--a", help="the other tree's interpreter (required)")
+    ap.add_argument("--b", default=sys.executable, help="this tree's (default: this interpreter)")
+    ap.add_argument("--sizes", default="20,200,1000,2000")
+    ap.add_argument("--rounds", type=int, default=10)
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.worker:
+        return _worker()
+    if not args.a:
+        ap.error("--a (the other tree's interpreter) is required")
+    a, b = _Tree(args.a), _Tree(args.b)
+    print(f"{'N':>6} {'a us/rt':>8} {'b us/rt':>8} {'b/a':>6}  range over {args.rounds} pairs")
+    for n in (int(s) for s in args.sizes.split(",")):
+        ticks = WINDOWS.get(n, 300)
+        a.window(n, ticks), b.window(n, ticks)  # one window each before the pairs
+        ra, rb = [], []
+        for r in range(args.rounds):
+            for tree, out in ((a, ra), (b, rb)) if r % 2 == 0 else ((b, rb), (a, ra)):
+                out.append(tree.window(n, ticks))
+        pairs = [y / x for x, y in zip(ra, rb, strict=True)]
+        print(f"{n:>6} {statistics.median(ra):>8.2f} {statistics.median(rb):>8.2f} "
+              f"{statistics.median(pairs):>6.3f}  {min(pairs):.3f}-{max(pairs):.3f}", flush=True)
+    a.close()
+    b.close()
+
+
+if __name__ == "__main__":
+    main()
