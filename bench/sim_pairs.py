@@ -14,9 +14,10 @@ command uses (sim/core/driver.py `drive`), or, in a tree older than that loop's 
 code #23 was filed on), its own `step` in a plain loop, as its commands ran it then. Before the
 pairs, each process runs the thesis world whole and a tiled world's first ticks, so every
 compiled kernel is loaded. The order within a pair alternates. Printed per size: each tree's
-median microseconds per robot-tick, and the median over pairs of b / a per robot-tick with
-its range (below 1: b is faster). Per robot-tick, because a whole run's ticks differ between
-trees whose rules differ.
+median microseconds per robot-tick, the median over pairs of b / a per robot-tick with its
+range (below 1: b is faster), and how each tree's last run ended (the thesis run must have
+`completed` for its figure to count; a window says `(window)`). Per robot-tick, because a
+whole run's ticks differ between trees whose rules differ.
 """
 
 from __future__ import annotations
@@ -69,20 +70,27 @@ def _worker() -> None:
         sim = sim_of(n)
         t0 = time.perf_counter()
         done = window(sim, ticks)
-        print(f"{(time.perf_counter() - t0) / done / n * 1e6} {done}", flush=True)
+        outcome = sim.outcome or "(window)"
+        print(f"{(time.perf_counter() - t0) / done / n * 1e6} {done} {outcome}", flush=True)
 
 
 class _Tree:
     def __init__(self, python: str):
+        self.python, self.outcome = python, ""
         self.p = subprocess.Popen([python, str(Path(__file__).resolve()), "--worker"],
                                   stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         if self.p.stdout.readline().strip() != "ready":
             raise SystemExit(f"{python}: the worker did not start (is swarmlog installed there?)")
 
     def window(self, n: int, ticks: int) -> float:
+        """Microseconds per robot-tick of one window (its outcome kept as `outcome`)."""
         self.p.stdin.write(f"{n} {ticks}\n")
         self.p.stdin.flush()
-        return float(self.p.stdout.readline().split()[0])
+        line = self.p.stdout.readline().split()
+        if not line:
+            raise SystemExit(f"{self.python}: the worker stopped (its error is above)")
+        self.outcome = line[2]
+        return float(line[0])
 
     def close(self) -> None:
         self.p.stdin.close()
@@ -102,7 +110,8 @@ def main() -> None:
     if not args.a:
         ap.error("--a (the other tree's interpreter) is required")
     a, b = _Tree(args.a), _Tree(args.b)
-    print(f"{'N':>6} {'a us/rt':>8} {'b us/rt':>8} {'b/a':>6}  range over {args.rounds} pairs")
+    print(f"{'N':>6} {'a us/rt':>8} {'b us/rt':>8} {'b/a':>6}  {'range':>11}  outcome a / b "
+          f"({args.rounds} pairs)")
     for n in (int(s) for s in args.sizes.split(",")):
         ticks = WINDOWS.get(n, 300)
         a.window(n, ticks), b.window(n, ticks)  # one window each before the pairs
@@ -112,7 +121,8 @@ def main() -> None:
                 out.append(tree.window(n, ticks))
         pairs = [y / x for x, y in zip(ra, rb, strict=True)]
         print(f"{n:>6} {statistics.median(ra):>8.2f} {statistics.median(rb):>8.2f} "
-              f"{statistics.median(pairs):>6.3f}  {min(pairs):.3f}-{max(pairs):.3f}", flush=True)
+              f"{statistics.median(pairs):>6.3f}  {min(pairs):.3f}-{max(pairs):.3f}  "
+              f"{a.outcome} / {b.outcome}", flush=True)
     a.close()
     b.close()
 
