@@ -193,21 +193,6 @@ def test_the_thesis_views_are_the_records_their_fields_make():
         assert sim.robots.buffer_n[i] == len(v.units) and sim.robots.parked[i] == v.parked
 
 
-def test_no_effects_is_effects_with_its_own_lists():
-    # controller.no_effects (made from a copy of the defaults, no __init__) is Effects(): the
-    # same fields and values, and lists of its own that no other decision's effects share
-    import dataclasses
-
-    from swarmlog.sim.core.controller import Effects, no_effects
-    a, b = no_effects(), no_effects()
-    assert type(a) is Effects and a == Effects() and set(vars(a)) == {f.name for f in dataclasses.fields(Effects)}
-    a.send.append((0, -1, ()))
-    a.events.append("e")
-    a.transitions.append((0, 1, "x"))
-    a.claim = 3
-    assert b == Effects() and no_effects() == Effects()
-
-
 def test_the_fsms_memories_are_the_records_their_fields_make():
     # the thesis FSM makes each new memory (a named tuple) as a copy of the old one's fields
     # with its changes (memory.replace: its fields as a list, the changes written in): after

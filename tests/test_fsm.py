@@ -155,20 +155,29 @@ def test_sense_without_blob_takes_no_time():
     # entering sense, before a task that would keep it)
     (dict(home=4, heard=(Request(7, 1, 1, 400, 500),)), dict()),
 ])
-def test_an_empty_cell_is_left_as_the_way_through_sensing_leaves_it(m, o):
-    # an exploring robot that arrives at a cell with no blob goes through sensing to the
-    # dispatcher in one decision, its sensing memory not made (dispatch._explore): the same
-    # memory and effects as entering sense (0 s) and leaving it by _sense, whatever comes next
+@pytest.mark.parametrize("blob", [None, 2])  # a blob sensed in 0 s (sense_ticks 0)
+def test_a_cell_with_nothing_to_wait_for_is_left_as_the_way_through_sensing_leaves_it(m, o, blob):
+    # an exploring robot that arrives at a cell with no blob (or one sensed in no time) goes
+    # through sensing to the dispatcher in one decision, its sensing memory not made
+    # (dispatch._explore): the same memory and effects as entering sense and leaving it by
+    # _sense, whatever comes next
     from swarmlog.sim.controllers.thesis.dispatch import _sense
     from swarmlog.sim.controllers.thesis.moves import enter
+    p = P if blob is None else replace(P, sense_ticks=0)
+    o = dict(o)  # (the case's own dict is shared by both blobs)
+    cells = o.pop("cells", Cells())
+    cells.blobs = {} if blob is None else {112: blob}
     m = mem(State.EXPLORE, goal=(7.5, 7.5), cell=112, **m)
-    o = obs(arrived=True, tick=50, **o)
-    out, fx = decide(m, o, P)
+    o = obs(arrived=True, tick=50, cells=cells, **o)
+    out, fx = decide(m, o, p)
     want_fx = Fx(visit=112)
-    want = _sense(enter(m, want_fx, State.SENSE, "arrived", phase="-1", wake=50), o, P, want_fx)
+    colour = -1 if blob is None else blob
+    want = _sense(enter(m, want_fx, State.SENSE, "arrived", phase=str(colour), wake=50), o, p,
+                  want_fx)
     assert out == want and fx == want_fx
     assert fx.transitions[0] == (State.EXPLORE, State.SENSE, "arrived")
-    assert fx.transitions[1] == (State.SENSE, State.DISPATCH, "no_blob")
+    assert fx.transitions[1] == (State.SENSE, State.DISPATCH, "no_blob" if blob is None else "sensed")
+    assert fx.take_blob == (-1 if blob is None else 112)
 
 
 APPS = (Applicant(5, 80.0, 4.0), Applicant(9, 60.0, 1.0), Applicant(2, 70.0, 2.0))

@@ -11,7 +11,12 @@ from numba import njit
 from swarmlog.sim.kernels import motion as kernels
 from swarmlog.sim.kernels import search
 from swarmlog.sim.kernels.exact import hypot
-from swarmlog.sim.kernels.grid import cell_list, close_pairs, pair_cells, pairs_in
+from swarmlog.sim.kernels.grid import cell_list, pair_grid, pairs_in
+
+
+def close_pairs(pos, side, cut):
+    """The pairs within `cut`, over a grid of their own (steering keeps one for the run)."""
+    return pairs_in(pos, side, cut, pair_grid(len(pos), side, cut))
 
 
 def ref_proximity(pos, theta, r, rng, side, n_s, front_half):
@@ -69,9 +74,10 @@ def test_close_pairs_are_every_pair_within_the_cut_by_first_id(n, side, cut):
 def test_the_pair_grid_is_left_clear_and_never_finer_than_the_cut():
     rng = np.random.default_rng(5)
     pos = rng.uniform(0, 15.0, (200, 2))
-    nc = pair_cells(200, 15.0, 0.6)
+    head = pair_grid(200, 15.0, 0.6)
+    nc = head.shape[0]
     assert 15.0 / nc >= 0.6 and nc > 9  # finer than the old cells of one robot each (9 a side)
-    head = np.full((nc, nc), -1, np.int32)
+    assert (head == -1).all() and head.shape == (nc, nc)
     for _ in range(2):  # a second search over the same grid finds the same pairs
         a, b = pairs_in(pos, 15.0, 0.6, head)
         assert (head == -1).all()

@@ -27,14 +27,14 @@ import importlib
 import math
 import os
 import sys
-from dataclasses import MISSING, dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import NamedTuple, Protocol
 
 import numpy as np
 
 from swarmlog import SwarmlogError
 from swarmlog.sim.config.models import Point
-from swarmlog.sim.core.types import Event, Message, made
+from swarmlog.sim.core.types import Event, Message
 
 
 @dataclass(frozen=True)
@@ -154,18 +154,6 @@ class Effects:
     section_release: int = -1
     events: list[Event] = field(default_factory=list)
     transitions: list[tuple[int, int, str]] = field(default_factory=list)  # src, dst, cause
-
-
-_NO_EFFECTS = {f.name: f.default for f in fields(Effects) if f.default is not MISSING}
-
-
-def no_effects() -> Effects:
-    """Effects(), made as `made` makes it (the defaults' dict copied, the three lists new): a
-    decision's first act, 1.1 us through the dataclass's __init__ and a third of that so
-    (tests/test_controllers.py holds it to Effects())."""
-    d = _NO_EFFECTS.copy()
-    d["send"], d["events"], d["transitions"] = [], [], []
-    return made(Effects, d)
 
 
 class Controller(Protocol):

@@ -54,29 +54,23 @@ CELL_SLACK = 1e-6  # a pair cell is this share wider than the cut, so rounding i
 # never puts two robots within the cut two cells apart
 
 
-@njit(cache=True)
-def pair_cells(n, side, cut):
-    """Cells along a side of the pair search (close_pairs): cells of about the cut's size, as
-    fine as PAIR_CELLS allows, never smaller than the cut."""
-    return max(1, min(int(side / (cut * (1.0 + CELL_SLACK))), int(PAIR_CELLS * math.sqrt(n)) + 1))
-
-
-@njit(cache=True)
-def close_pairs(pos, side, cut):
-    """Every pair of robots i < j within `cut` of each other (squared distance of the
-    difference <= cut**2), as two arrays (first, second), by i ascending (by j's cell, then
-    id, after that). The one neighbour search of proximity and the field, whose results do
-    not depend on the order within an i (proximity's hits are a set; the field puts each i's
-    pairs in its own order). `pairs_in` with a grid of its own."""
-    nc = pair_cells(pos.shape[0], side, cut)
-    return pairs_in(pos, side, cut, np.full((nc, nc), -1, np.int32))
+def pair_grid(n: int, side: float, cut: float) -> np.ndarray:
+    """The grid of chain heads `pairs_in` searches (all -1): cells along a side of about the
+    cut's size, as fine as PAIR_CELLS allows, never smaller than the cut. Made once for a run
+    (motion.steer_grid)."""
+    nc = max(1, min(int(side / (cut * (1.0 + CELL_SLACK))), int(PAIR_CELLS * math.sqrt(n)) + 1))
+    return np.full((nc, nc), -1, np.int32)
 
 
 @njit(cache=True)
 def pairs_in(pos, side, cut, head):
-    """close_pairs over `head`, an (nc, nc) grid of chain heads that is all -1 on entry and
-    is so again on return (steering keeps one for the run: clearing a grid of the cut's size
-    each tick cost more than the search). Each cell chains its robots by id (head, then
+    """Every pair of robots i < j within `cut` of each other (squared distance of the
+    difference <= cut**2), as two arrays (first, second), by i ascending (by j's cell, then
+    id, after that): the one neighbour search of proximity and the field, whose results do
+    not depend on the order within an i (proximity's hits are a set; the field puts each i's
+    pairs in its own order). Over `head`, a pair_grid that is all -1 on entry and is so
+    again on return (steering keeps one for the run: clearing a grid of the cut's size each
+    tick cost more than the search). Each cell chains its robots by id (head, then
     nxt); a robot's neighbours are in the chains of its 3x3 block, the cells being no
     smaller than the cut. Cells of the cut's size keep a crowd's far robots out of the
     block: over cells of one robot each (cell_list's), a clustered swarm at N = 1,000 looked

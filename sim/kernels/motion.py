@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from swarmlog.numba_setup import njit
-from swarmlog.sim.kernels.grid import grid_side, pair_cells, pairs_in
+from swarmlog.sim.kernels.grid import grid_side, pair_grid, pairs_in
 
 WALL_RADIUS = 0.01  # m: the walls' half thickness (physics' segments, the field's repulsion)
 FULL = 1e-9  # energy units: a battery this close to its capacity is full (never low)
@@ -41,7 +41,7 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
 
     A sensor reads > 0 when another robot's body or a wall is within `sensor_range` of the
     body's edge in its sector. The robot pairs are candidates i < j (first, second) from
-    grid.close_pairs at a cut no smaller than the reach (2 radius + range); those within reach
+    grid.pairs_in at a cut no smaller than the reach (2 radius + range); those within reach
     (its own squared-distance test) are seen, and a hit is a hit in whatever order they come.
     """
     n = pos.shape[0]
@@ -160,7 +160,7 @@ def _field_pairs(pos, side, field_range, cand_i, cand_j):
     (0 < d), as CSR (first, pairs), in the order of the block walk over a cell list of one
     cell per robot (by the neighbour's cell in the 3x3 block row by row, then by id). The
     field's sums are floating point, so this order is part of what a run computes; the pairs
-    themselves come from grid.close_pairs (its fine cells: in a crowd a cell per robot holds
+    themselves come from grid.pairs_in (its fine cells: in a crowd a cell per robot holds
     many robots beyond the range) and are then put in that order."""
     n = pos.shape[0]
     coarse = grid_side(n, side, field_range, 1.0)
@@ -206,7 +206,7 @@ def field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan,
     unit strength; every robot within `field_range` (centre to centre) repels, from 0 at the
     edge of the range to `k_rep` at contact, with a tangential share `k_tan` that turns it to
     pass on the right (both robots of a head-on pair veer to their right); walls repel within
-    the same range. The robot pairs are candidates i < j (cand_i, cand_j) from grid.close_pairs
+    the same range. The robot pairs are candidates i < j (cand_i, cand_j) from grid.pairs_in
     at a cut no smaller than field_range x FIELD_CUT (_field_pairs keeps those in range, in
     the walk's order). Returns (headings, strength of the repulsion), both (N,)."""
     n = pos.shape[0]
@@ -315,12 +315,12 @@ def control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sen
 def steer_grid(n, side, radius, sensor_range, field_on, field_range):
     """What `steer` searches pairs with, chosen once for a run (plain Python, the kernels'
     own arithmetic): the cut, the wider of the sensors' reach (2 radius + range) and, with
-    the field on, its range x FIELD_CUT; and the grid of chain heads grid.pairs_in keeps."""
+    the field on, its range x FIELD_CUT; and the grid of chain heads grid.pairs_in keeps
+    (grid.pair_grid)."""
     cut = 2 * radius + sensor_range
     if field_on:
         cut = max(field_range * FIELD_CUT, cut)
-    nc = pair_cells.py_func(n, side, cut)
-    return cut, np.full((nc, nc), -1, np.int32)
+    return cut, pair_grid(n, side, cut)
 
 
 @njit(cache=True)

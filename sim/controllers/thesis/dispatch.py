@@ -37,7 +37,6 @@ from swarmlog.sim.controllers.thesis.moves import (
     step_aside,
 )
 from swarmlog.sim.controllers.thesis.vocabulary import MOVING_CHECKED, Msg, State
-from swarmlog.sim.core.controller import no_effects
 from swarmlog.sim.core.types import Event
 
 IDLE_TOP_UP = 0.5  # a robot with nothing to do recharges first when below this share of E
@@ -113,7 +112,7 @@ def _handoff_point(m: Mem, o: Obs, p: FsmParams, sink: Point) -> Point | None:
 
 def kill(m: Mem, tick: int) -> tuple[Mem, Effects]:
     """The battery is empty: the robot stops for good; what it held is lost."""
-    fx = no_effects()
+    fx = Effects()
     if m.cell >= 0 and m.state == State.EXPLORE:
         fx.release = m.cell
     m = energy.kill_section(m, fx)
@@ -139,7 +138,7 @@ def _resolve(m: Mem | Redispatch, o: Obs, p: FsmParams, fx: Effects) -> Mem:
 
 
 def decide(m: Mem, o: Obs, p: FsmParams) -> tuple[Mem, Effects]:
-    fx = no_effects()
+    fx = Effects()
     if m.state == _DEAD:
         return m, fx
     if m.state == _DISPATCH:
@@ -190,29 +189,32 @@ def _explore(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
         return m
     fx.visit = m.cell
     colour = o.cells.blob_at(m.cell)
-    if colour < 0 and m.home < 0:
-        # no blob: nothing to look at, 0 s in sensing and on to the dispatcher at once, as
-        # _sense would send it, the sensing memory not made (it would hold no home slot to
-        # give back: an exploring robot has given its own back, moves.enter)
+    busy = p.sense_ticks if colour >= 0 else 0  # no blob: nothing to look at, 0 s
+    if busy == 0 and m.home < 0:
+        # nothing to wait for: through sensing and on at once, its memory not made (it would
+        # hold no home slot to give back: an exploring robot has given its own, moves.enter)
         fx.transitions.append((m.state, _SENSE, "arrived"))
-        return dispatch(m, o, p, fx, "no_blob", _SENSE, cell=-1)
-    busy = p.sense_ticks if colour >= 0 else 0
+        return _sensed(m, o, p, fx, colour, _SENSE)
     m = enter(m, fx, _SENSE, "arrived", phase=str(colour), wake=o.tick + busy)
-    if busy == 0:
-        return _sense(m, o, p, fx)
-    return m
+    return _sensed(m, o, p, fx, colour) if busy == 0 else m
 
 
 def _sense(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
     if o.tick < m.wake:
         return m
-    colour = int(m.phase)
+    return _sensed(m, o, p, fx, int(m.phase))
+
+
+def _sensed(m: Mem, o: Obs, p: FsmParams, fx: Effects, colour: int,
+            via: State | None = None) -> Mem:
+    """Sensing done: the unit stored (colour >= 0) and the dispatcher's next task; `via`, as
+    dispatch's, when m passed through sensing without a memory of it."""
     cell = m.cell
     if colour >= 0:
         fx.take_blob = cell
         fx.events.append(Event("blob_sensed", m.id, (("cell", cell), ("colour", colour))))
-        return dispatch(m, o, p, fx, "sensed", cell=-1, buffer=m.buffer + ((colour, cell),))
-    return dispatch(m, o, p, fx, "no_blob", cell=-1)
+        return dispatch(m, o, p, fx, "sensed", via, cell=-1, buffer=m.buffer + ((colour, cell),))
+    return dispatch(m, o, p, fx, "no_blob", via, cell=-1)
 
 
 def _at_sink(m: Mem, o: Obs, p: FsmParams, fx: Effects) -> Mem:
