@@ -7,69 +7,41 @@ Usage: python bench/sim_pairs.py --a OTHER_PYTHON [--b PYTHON] [--sizes 20,200,1
 
 OTHER_PYTHON is the interpreter of a venv with the other tree installed (e.g. a git worktree at
 an older commit, `pip install -e` into its own venv); --b defaults to this interpreter. Each
-process runs this file with --worker and steps the windows of bench/sim_speed.py (the thesis
-world's whole run at N = 20; the scaled world's first 1,000 / 300 / 200 ticks at N = 200 /
-1,000 / 2,000) with whatever swarmlog its interpreter imports: through the run loop every
-command uses (sim/core/driver.py `drive`), or, in a tree older than that loop's stop (the
-code #23 was filed on), its own `step` in a plain loop, as its commands ran it then. Before the
-pairs, each process runs the thesis world whole and a tiled world's first ticks, so every
-compiled kernel is loaded. The order within a pair alternates. Printed per size: each tree's
-median microseconds per robot-tick, the median over pairs of b / a per robot-tick with its
-range (below 1: b is faster), and how each tree's last run ended (the thesis run must have
-`completed` for its figure to count; a window says `(window)`). Per robot-tick, because a
-whole run's ticks differ between trees whose rules differ.
+process runs this file with --worker and steps bench/sim_speed.py's windows (the thesis world's
+whole run at N = 20; the scaled world's first 1,000 / 300 / 200 ticks at N = 200 / 1,000 /
+2,000) with this tree's sim_speed.py and whatever swarmlog its interpreter imports, after
+sim_speed's warm-up (every compiled kernel loaded). A tree older than the run loop's stop
+(the code #23 was filed on) is stepped by its own `step` (sim_speed.drive_window). The order
+within a pair alternates. Printed per size: each tree's median microseconds per robot-tick,
+the median over pairs of b / a per robot-tick with its range (below 1: b is faster), and how
+each tree's last run ended (the thesis run must have `completed` for its figure to count; a
+window says `(window)`). Per robot-tick, because a whole run's ticks differ between trees
+whose rules differ.
 """
 
 from __future__ import annotations
 
 import argparse
-import inspect
 import statistics
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
-WINDOWS = {20: 10**9, 200: 1000, 1000: 300, 2000: 200}  # ticks (the thesis run: whole)
-
 
 def _worker() -> None:
-    from swarmlog.sim import Simulation, load_config
-    from swarmlog.sim.config import DATA_DIR
-    try:
-        from swarmlog.sim.core.driver import drive
-    except ImportError:  # a tree from before sim/core/
-        drive = None
-    if drive is not None and "stop" not in inspect.signature(drive).parameters:
-        drive = None  # a drive without a stop: the tree's own step, in a plain loop
+    """One tree's side: sim_speed's windows, one a request ('n ticks' in, 'us/rt ticks
+    outcome' out), after sim_speed's warm-up."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import sim_speed
 
-    def sim_of(n: int):
-        path = None if n == 20 else DATA_DIR / "scenarios" / "scaled.toml"
-        return Simulation(load_config(path, [f"robots.count={n}"], seed=0))
-
-    def window(sim, ticks: int) -> int:
-        stop = threading.Event()
-
-        def last(out) -> None:
-            if out.tick + 1 >= ticks:
-                stop.set()
-        if drive is not None:
-            return drive(sim, [last], stop).ticks
-        done = 0
-        while not sim.done and done < ticks:
-            sim.step()
-            done += 1
-        return done
-
-    for n, ticks in ((20, 10**9), (200, 50)):
-        window(sim_of(n), ticks)
+    sim_speed.warm()
     print("ready", flush=True)
     for line in sys.stdin:
         n, ticks = map(int, line.split())
-        sim = sim_of(n)
+        sim = sim_speed.window_sim(n)
         t0 = time.perf_counter()
-        done = window(sim, ticks)
+        done = sim_speed.drive_window(sim, ticks)
         outcome = sim.outcome or "(window)"
         print(f"{(time.perf_counter() - t0) / done / n * 1e6} {done} {outcome}", flush=True)
 
@@ -112,8 +84,10 @@ def main() -> None:
     a, b = _Tree(args.a), _Tree(args.b)
     print(f"{'N':>6} {'a us/rt':>8} {'b us/rt':>8} {'b/a':>6}  {'range':>11}  outcome a / b "
           f"({args.rounds} pairs)")
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from sim_speed import WINDOWS
     for n in (int(s) for s in args.sizes.split(",")):
-        ticks = WINDOWS.get(n, 300)
+        ticks = WINDOWS.get(n) or 10**9
         a.window(n, ticks), b.window(n, ticks)  # one window each before the pairs
         ra, rb = [], []
         for r in range(args.rounds):

@@ -26,8 +26,14 @@ import numpy as np
 
 from swarmlog.sim import Simulation, load_config
 from swarmlog.sim.config import DATA_DIR
-from swarmlog.sim.core.driver import drive
-from swarmlog.sim.world.physics import Physics
+
+try:
+    from swarmlog.sim.core.driver import drive
+    from swarmlog.sim.world.physics import Physics
+except ImportError:  # a tree from before sim/core/ and sim/world/ (the code #23 was filed on),
+    # timed from this file by bench/sim_pairs.py: its own step in a plain loop (drive_window)
+    drive = None
+    from swarmlog.sim.physics import Physics
 
 
 def baseline_us_per_rt(sim: Simulation, ticks: int) -> float:
@@ -73,7 +79,14 @@ def warm() -> None:
 
 def drive_window(sim: Simulation, ticks: int) -> int:
     """Step `sim` through `drive` (the loop every command steps a run with) for its first
-    `ticks` ticks, or to its end; returns the ticks stepped."""
+    `ticks` ticks, or to its end; returns the ticks stepped. In a tree without that loop, its
+    own `step` in a plain loop, as its commands stepped it."""
+    if drive is None:
+        done = 0
+        while not sim.done and done < ticks:
+            sim.step()
+            done += 1
+        return done
     stop = threading.Event()
 
     def window(out) -> None:  # the window's last tick: drive stops before the next
