@@ -14,6 +14,8 @@ file hashed. The sets:
           no persistence, the threshold controller, N=200 with energy robots, nav alg2,
           strategy 0, radio loss 0.1 / 0.3 / 0.5, a mute fault (whole runs, seed 0)
 bench/digests-main.txt holds the digests of both lists.
+The kernels run as the CLI runs them: compiled ahead of time (swarmlog/aot.py, built first if
+need be), or through numba's JIT with SWARMLOG_AOT=off; the bytes must be the same both ways.
 `--check FILE` compares with a file this script wrote before and exits 1 on any difference.
 """
 
@@ -26,8 +28,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from swarmlog.session import record
-from swarmlog.sim.config import load_config
+from swarmlog import aot
 
 RUNS = {
     **{f"thesis-s{s}": (None, [], s) for s in range(10)},
@@ -64,6 +65,8 @@ NAMED = {**RUNS, **FEATURES}
 
 
 def digest(name: str, folder: Path) -> tuple[str, str, float]:
+    from swarmlog.session import record  # (after main's aot.ensure: the kernels' kind is
+    from swarmlog.sim.config import load_config  # set when they are first imported)
     scenario, overrides, seed = NAMED[name]
     cfg = load_config(scenario, overrides, seed)
     path = folder / f"{name}.mcap"
@@ -81,6 +84,7 @@ def main() -> int:
     ap.add_argument("--out", type=Path)
     ap.add_argument("--check", type=Path)
     args = ap.parse_args()
+    aot.ensure(say=print)  # the kernels as `swarmlog record` runs them (SWARMLOG_AOT=off: numba's)
     want = {}
     if args.check:
         for line in args.check.read_text().splitlines():

@@ -15,10 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from swarmlog.metrics.api import measure
-from swarmlog.metrics.report import invariants, report
-from swarmlog.sim.config import DATA_DIR
-from swarmlog.sweep import load_experiment, sweep
+from swarmlog import aot
 
 
 def main() -> None:
@@ -27,6 +24,11 @@ def main() -> None:
     ap.add_argument("-o", "--output", default="runs/thesis")
     ap.add_argument("-j", "--jobs", type=int, default=2)
     args = ap.parse_args()
+    aot.ensure(say=print)  # the kernels as the CLI runs them (before anything imports them)
+    from swarmlog.metrics.api import measure
+    from swarmlog.metrics.report import invariants, report
+    from swarmlog.sim.config import DATA_DIR
+    from swarmlog.sweep import load_experiment, sweep
     out = Path(args.output)
     exp = load_experiment(DATA_DIR / "experiments" / "thesis.toml")
     t0 = time.perf_counter()

@@ -39,7 +39,7 @@ from mcap.records import (
     SummaryOffset,
 )
 
-from swarmlog.numba_setup import njit
+from swarmlog.numba_setup import bind, njit
 from swarmlog.recorder.layout import (
     INDEX_ENTRY,
     MAGIC,
@@ -76,7 +76,7 @@ def _message_header(buf, pos, idx, n, channel, log_time, length):
     _u64(buf, pos + 23, log_time)
 
 
-@njit(cache=True)
+@njit(cache=True, aot="(u1[::1], i8, i8[:, ::1], i8, i8, i8, bytes) -> (i8, i8)")
 def _put_extra(buf, pos, idx, n, channel, log_time, data):
     """A message record holding `data` (bytes) unless it is empty; returns (pos, n)."""
     if len(data) == 0:
@@ -88,7 +88,9 @@ def _put_extra(buf, pos, idx, n, channel, log_time, data):
     return p + len(data), n + 1
 
 
-@njit(cache=True)
+@njit(cache=True, aot=(
+    "(u1[::1], i8, i8[:, ::1], i8, i8[::1], i8, i8, f4[::1], f4[::1], f4[::1], f4[::1], "
+    "u2[::1], u1[::1], bytes, bytes, bytes) -> (i8, i8)"))
 def _put_tick(buf, pos, idx, n, channels, log_time, tick, x, y, theta, battery, buffer,
               state, fsm, messages, events):
     """One tick's message records in channel order: robot states, then the fsm, messages
@@ -122,6 +124,7 @@ class McapWriter:
         self._buf = np.empty(chunk_size + (1 << 16), np.uint8)
         self._idx = np.empty((chunk_size // MESSAGE_HEADER + 2, 3), np.int64)
         self._pos = self._n = 0
+        self._k_tick = self._k_extra = None  # (numba_setup.bind: the buffers keep their types)
         self._out.write(MAGIC)
         self._record(Header(profile, library))
         self.safe_end = 0  # file offset after the last chunk (and its indexes) fully written
@@ -166,8 +169,8 @@ class McapWriter:
     def add_message(self, channel: int, log_time: int, data: bytes) -> None:
         """One message record (the rare channels; an empty payload is not written)."""
         self._room(1, MESSAGE_HEADER + len(data))
-        self._pos, self._n = _put_extra(self._buf, self._pos, self._idx, self._n, channel,
-                                        log_time, data)
+        a = (self._buf, self._pos, self._idx, self._n, channel, log_time, data)
+        self._pos, self._n = (self._k_extra or bind(self, "_k_extra", _put_extra, a))(*a)
         if self._pos > self._chunk_size:
             self._finish_chunk()
 
@@ -179,9 +182,9 @@ class McapWriter:
         payloads on channels[1:] (empty ones skipped). A chunk ends between ticks."""
         self._room(TICK_MESSAGES, TICK_MESSAGES * MESSAGE_HEADER + max_payload(len(state))
                    + len(fsm) + len(messages) + len(events))
-        self._pos, self._n = _put_tick(self._buf, self._pos, self._idx, self._n, channels,
-                                       log_time, tick, x, y, theta, battery, buffer, state,
-                                       fsm, messages, events)
+        a = (self._buf, self._pos, self._idx, self._n, channels, log_time, tick, x, y, theta,
+             battery, buffer, state, fsm, messages, events)
+        self._pos, self._n = (self._k_tick or bind(self, "_k_tick", _put_tick, a))(*a)
         if self._pos > self._chunk_size:
             self._finish_chunk()
 

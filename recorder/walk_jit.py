@@ -25,7 +25,7 @@ def _u64_at(buf, pos):
     return v
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot="(u1[::1], i8[:, ::1]) -> i8")
 def split_chunk(buf, out):
     """Walk the records of an uncompressed chunk. Rows of `out`: opcode, start of the
     record's content, its length; for messages also channel and log time, and the content
@@ -56,7 +56,7 @@ def split_chunk(buf, out):
     return k
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot="(i8[:, ::1]) -> (i8[:, ::1], i8[::1], i8[::1], i8)")
 def group_messages(rows):
     """The message rows of a split chunk grouped by channel, file order kept within each:
     (rows of content start, length, log time; channel ids ascending; group bounds)."""
@@ -87,7 +87,7 @@ def group_messages(rows):
     return out, chans, bounds, len(rows) - k
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot="(u1[::1], i8[:, ::1]) -> (u1[::1], i8[:, ::1])")
 def gather(buf, rows):
     """Copy the payloads (rows of start, length) out of a chunk into one compact buffer;
     returns it and the rows in it."""

@@ -120,7 +120,8 @@ def _read_buffer(buf, i, size, n, out, r):
     return j == stop
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot=(
+    "(u1[::1], i8[:, ::1], i8, f4[:, :, ::1], u2[:, ::1], u1[:, ::1], i8[::1], i8) -> i8"))
 def _decode_rows(buf, rows, n, floats, buffer, state, ticks, row0):
     """Decode RobotStates messages (rows of content start, length) straight into rows
     row0.. of the output arrays; `floats` is (4, T, N) float32 (x, y, theta, battery).

@@ -101,6 +101,13 @@ def _writable_file(path: Path, what: str, suffixes: tuple[str, ...] | None = Non
         raise SwarmlogError(f"{what} {path}: cannot write it ({why})")
 
 
+def _kernels() -> None:
+    """The compiled kernels, built ahead of time once per version (aot.py), before a command
+    that runs them imports them."""
+    from swarmlog import aot
+    aot.ensure(say=lambda line: typer.echo(line, err=True))
+
+
 @app.command()
 def record(
     scenario: Annotated[Path | None, typer.Argument(
@@ -124,6 +131,7 @@ def record(
 
     Ctrl-C ends the file cleanly (outcome `interrupted`, readable) and exits 130."""
     with _errors("interrupted before the recording started: nothing written"):
+        _kernels()
         from swarmlog.session import record as do_record
         from swarmlog.sim.config import config_hash, load_config
         check()
@@ -262,6 +270,7 @@ def metrics(
 
     The terminal shows the columns that fit its width; --output writes them all."""
     with _errors():
+        _kernels()
         from swarmlog.metrics import compare, measure
         from swarmlog.metrics.report_table import print_compare, print_table
         check()
@@ -315,6 +324,7 @@ def replay(
 ) -> None:
     """Replay a recording into the Rerun viewer (spawned, served or connected) or an .rrd file."""
     with _errors():
+        _kernels()
         _quiet_rerun()
         from swarmlog.replay import replay as do_replay
         from swarmlog.replay.entities import Playback, ReplayOptions
@@ -360,6 +370,7 @@ def sweep(
     Ctrl-C stops it (exit 130): finished runs are kept, the rest run on the next call."""
     t0 = time.perf_counter()
     with _errors():
+        _kernels()
         from swarmlog.sweep import load_experiment
         from swarmlog.sweep import sweep as do_sweep
         check()
@@ -386,6 +397,7 @@ def report(
 
     report.html is one self-contained page (figures inline as SVG); report.md shows PNGs."""
     with _errors():
+        _kernels()
         from swarmlog.metrics.report import report as do_report
         check()
         with _progress("measuring") as progress:

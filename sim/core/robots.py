@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarmlog.numba_setup import bind
 from swarmlog.sim.core.controller import View
 from swarmlog.sim.kernels import motion as kernels
 
@@ -58,6 +59,7 @@ class RobotArrays:
             self.state, self.buffer_n, self.wake_at, self.partner, self.follow, self.want_partner,
             self.parked, self.waiting, self.has_goal, self.mem_has_goal, self.goal, self.mem_goal,
             self.reach, self.mem_reach, self.tail))
+        self._k_follow = None  # (numba_setup.bind)
 
     def derive(self, i: int, m: View) -> None:
         """Robot i's arrays from its view: the only writer of these arrays but the follow pass."""
@@ -83,6 +85,6 @@ class RobotArrays:
         """A relayer near its gatherer closes in on it rather than on the exchange point (also
         when it got there first and waits)."""
         if self.followers:
-            kernels.follow_targets(pos, self.follow, self.has_goal, self.mem_goal,
-                                   self.mem_has_goal, self.mem_reach, self.goal, self.reach,
-                                   FOLLOW_RADIUS, 2 * radius + FOLLOW_GAP)
+            a = (pos, self.follow, self.has_goal, self.mem_goal, self.mem_has_goal,
+                 self.mem_reach, self.goal, self.reach, FOLLOW_RADIUS, 2 * radius + FOLLOW_GAP)
+            (self._k_follow or bind(self, "_k_follow", kernels.follow_targets, a))(*a)

@@ -11,7 +11,7 @@ import numpy as np
 from swarmlog.numba_setup import njit
 
 
-@njit(cache=True)
+@njit(cache=True, aot="(f8[:, :], f8[:], f8[:, ::1], f8[::1], f4[:, ::1]) -> none")
 def poses(pos, theta, p64, th64, logged):
     """The poses as the log holds them, float32 rows x, y, theta into `logged` (3, N), and as
     float64 of those same values into `p64` and `th64` (odometry measures what the log holds):
@@ -28,7 +28,9 @@ def poses(pos, theta, p64, th64, logged):
         th64[i] = np.float64(logged[2, i])
 
 
-@njit(cache=True)
+@njit(cache=True, aot=(
+    "(f8[:, ::1], f8[:, ::1], f8[::1], f8[::1], b1[::1], i8[::1], f8[::1], b1[::1], "
+    "f8[::1], f8, f8, f8, f8[::1], f8[::1], b1) -> i8"))
 def odometry(p64, prev, th, prev_th, senses, state, battery, alive, drain, lam, per_radian,
              sense_cost, distance, min_battery, first):
     """Distance moved and angle turned since the last tick (from the logged float32 poses) and
@@ -55,7 +57,9 @@ def odometry(p64, prev, th, prev_th, senses, state, battery, alive, drain, lam, 
     return empty
 
 
-@njit(cache=True)
+@njit(cache=True, aot=(
+    "(i8[:, ::1], i8[::1], f8[::1], i8[::1], b1[::1], b1[::1], f4[::1], u2[::1], u1[::1]) "
+    "-> b1"))
 def tally(state_ticks, state, battery, buffer_n, parked, alive, battery32, buffer16, state8):
     """The end of a tick's decisions: a tick in its state counted for every robot, the logged
     arrays (battery float32, buffer uint16, state uint8, into the caller's new arrays, as

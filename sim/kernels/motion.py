@@ -92,7 +92,10 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
     return in_collision, front, angle_sum, away
 
 
-@njit(cache=True)
+@njit(cache=True, aot=(
+    "(f8[:, :], f8[:, ::1], b1[::1], b1[::1], f8[::1], f8[::1], f8[::1], b1[::1], i8[::1], "
+    "i8[::1], i8, f8, f8, f8, b1[::1], f8, b1[::1], i8[::1], f8, b1[::1], b1, b1[::1], "
+    "b1[::1], f8[::1], i8[::1]) -> i8"))
 def wake_scan(pos, goal, has_goal, alive, reach, tail, battery, checked, state, wake_at, t,
               lam, margin, reserve, decides, capacity, want_partner, partner, transfer_range,
               parked, wake_parked, arrived, low, partner_d, woken):
@@ -128,7 +131,9 @@ def wake_scan(pos, goal, has_goal, alive, reach, tail, battery, checked, state, 
     return k
 
 
-@njit(cache=True)
+@njit(cache=True, aot=(
+    "(f8[:, :], i8[::1], b1[::1], f8[:, ::1], b1[::1], f8[::1], f8[:, ::1], f8[::1], f8, "
+    "f8) -> none"))
 def follow_targets(pos, follow, has_goal, mem_goal, mem_has_goal, mem_reach, goal, reach,
                    follow_radius, follow_reach):
     """A follower within `follow_radius` of its partner steers at it (reach `follow_reach`);
@@ -323,7 +328,10 @@ def steer_grid(n, side, radius, sensor_range, field_on, field_range):
     return cut, pair_grid(n, side, cut)
 
 
-@njit(cache=True)
+@njit(cache=True, aot=(
+    "(f8[:, :], f8[:], f8, f8, f8, i8, f8, b1, f8, f8, f8, f8, i4[:, ::1], f8[:, ::1], "
+    "b1[::1], b1[::1], i8[::1], f8[::1], b1[::1], i8[::1], f8[::1], i8, f8, f8, f8, f8, f8,"
+    " f8, f8[:, ::1], (b1[::1], b1[::1], f8[::1], f8[::1], f8[::1])) -> none"))
 def steer(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle, field_on,
           field_range, k_rep, k_tan, cut, head, goal, has_goal, alive, escape_until,
           escape_heading, senses, state, blocked_turn, t, dt, vmax, w_turn, wheel_base,
@@ -369,7 +377,10 @@ def _wheels(v, w, theta, wheel_base, vmax, vel):
         vel[i, 2] = w[i]
 
 
-@njit(cache=True)
+@njit(cache=True, aot=(
+    "(b1[::1], b1[::1], i8[::1], i8[::1], b1[::1], f8[::1], f8[::1], i8[::1], f8[::1], "
+    "i8[::1], i8, f8, i8, i8, i8, f8, b1[::1], b1[::1], f8[::1], f8, b1[::1], b1[::1], "
+    "b1[::1]) -> b1"))
 def progress(has_goal, alive, escape_until, state, going_home, dgoal, best_d, best_tick,
              home_best, term_since, t, prog, window, fallback_ticks, park_ticks, fallback_radius,
              at_station, front, reach, area, term, stuck, crowded):

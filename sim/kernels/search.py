@@ -11,7 +11,7 @@ from swarmlog.sim.kernels.exact import hypot
 from swarmlog.sim.kernels.grid import FINE, cell_list, near_of
 
 
-@njit(cache=True)
+@njit(cache=True, aot="(f8[:, :], f8, f8, b1[::1]) -> (i8[::1], i8[::1])")
 def radio_rows(pos, comm_range, side, wanted):
     """CSR adjacency (indptr, indices) of robots within radio range, but only the rows of the
     robots in `wanted` (those that transmit this tick; the others' rows are empty), each row's
@@ -58,7 +58,7 @@ def _insertion_sort(a, lo, hi):
         a[m + 1] = v
 
 
-@njit(cache=True)
+@njit(cache=True, aot="(b1[::1], b1, i4[:, ::1], i8[::1], i8[::1], b1[::1]) -> b1")
 def persist_senders(live, full, hold, hcount, fresh, wanted):
     """Mark in `wanted` the robots that transmit a persistent message this tick (the messages
     in the rows s with live[s]): every holder when `full`, else the holders that got it last
@@ -74,7 +74,9 @@ def persist_senders(live, full, hold, hcount, fresh, wanted):
     return anyone
 
 
-@njit(cache=True)
+@njit(cache=True, aot=(
+    "(i8[::1], i8[::1], b1[::1], i8[::1], b1, b1[:, ::1], i2[:, ::1], i4[:, ::1], i8[::1], "
+    "i8[::1], b1[::1], i8, i8[::1], i8[::1], i8[::1]) -> none"))
 def persist_spread(indptr, indices, live, addressee, full, seen, hops, hold, hcount, fresh,
                    can_hear, hop_limit, best, reached, status):
     """One tick of every persistent message without loss, each in its row s of the radio's
@@ -127,7 +129,9 @@ def persist_spread(indptr, indices, live, addressee, full, seen, hops, hold, hco
 NEAR_RINGS = 2  # rings of blocks nearest_free_block searches around the point's own block
 
 
-@njit(cache=True)
+@njit(cache=True, aot=(
+    "(f8, f8, i8, b1[::1], f8[::1], f8[::1], i8[::1], i8[::1], i8[::1], f8[::1], f8[::1], "
+    "f8[::1], f8[::1], i8, f8) -> i8"))
 def nearest_free_block(x, y, exclude, free, cx, cy, by_block, block_start, block_free, bxmin,
                        bxmax, bymin, bymax, side_blocks, width):
     """The free cell nearest (x, y) other than `exclude` (ties: lowest id), or -1, through
@@ -255,7 +259,7 @@ def _open(x, y, exclude, free, cx, cy, by_block, block_start, bxmin, bxmax, bymi
     return best_d, best_id
 
 
-@njit(cache=True)
+@njit(cache=True, aot="(f8[:, ::1], f8, f8) -> (i8, f8)")
 def nearest_point(xy, x, y):
     """(index, distance) of the point of xy (k, 2) nearest (x, y), the lowest index on a tie,
     (0, inf) when there is none: memory.py `nearest`'s scan, compiled, its distances
@@ -283,7 +287,8 @@ def nearest_point(xy, x, y):
     return best, bd
 
 
-@njit(cache=True)
+@njit(cache=True, aot=(
+    "(b1[::1], i8[::1], i8[::1], i8[::1], f8[:, ::1], f8[:, ::1], f8, f8, f8) -> i8"))
 def home_slot(taken, free_in_tile, by_tile, tile_start, xy, centres, x, y, spacing):
     """The home slot a robot at (x, y) takes (sim/cells.py HomeSlots.choose), or -1 if none is
     free: in the home block (tile) nearest (x, y) that has a free slot (ties: lowest tile), the

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from swarmlog.numba_setup import bind
 from swarmlog.sim.kernels import search
 from swarmlog.sim.world.arena import STATION_CLEARANCE, World
 
@@ -27,6 +28,7 @@ class CellTable:
         self.blob[world.blob_cells] = world.blob_colour
         self.nfree = n
         self.nvisited = 0
+        self._k_nearest = None  # (numba_setup.bind)
         ids = np.arange(n)
         self.cell = world.cell
         self.stations = world.stations
@@ -79,10 +81,10 @@ class CellTable:
         """The free cell nearest (x, y) other than `exclude`, or -1. Read-only."""
         if self.nfree == 0 or (self.nfree == 1 and exclude >= 0 and self._free[exclude]):
             return -1
-        return search.nearest_free_block(float(x), float(y), int(exclude), self.free, self.cx,
-                                          self.cy, self.by_block, self.block_start,
-                                          self.block_free, self.bxmin, self.bxmax, self.bymin,
-                                          self.bymax, self.side_blocks, self.block_width)
+        a = (float(x), float(y), int(exclude), self.free, self.cx, self.cy, self.by_block,
+             self.block_start, self.block_free, self.bxmin, self.bxmax, self.bymin, self.bymax,
+             self.side_blocks, self.block_width)
+        return (self._k_nearest or bind(self, "_k_nearest", search.nearest_free_block, a))(*a)
 
     # -- updates (applied by the engine in robot-id order) --
     def _set_free(self, cell: int, value: bool) -> None:
@@ -179,6 +181,7 @@ class HomeSlots:
         self.by_tile = np.argsort(self.tile_of, kind="stable")  # slots tile by tile, ascending
         self.tile_start = np.concatenate([[0], np.cumsum(np.bincount(self.tile_of, minlength=t))])
         self.free_in_tile = np.diff(self.tile_start)  # each tile's free slots (all, at first)
+        self._k_choose = None  # (numba_setup.bind)
 
     def position(self, slot: int) -> tuple[float, float]:
         return (float(self.xy[slot, 0]), float(self.xy[slot, 1]))
@@ -186,8 +189,9 @@ class HomeSlots:
     def choose(self, x: float = 0.0, y: float = 0.0) -> int:
         """The slot a robot at (x, y) that terminates now should take (-1: none left): in the
         nearest home block that has one free (one compiled call: search.home_slot)."""
-        return search.home_slot(self.taken, self.free_in_tile, self.by_tile, self.tile_start,
-                                self.xy, self.centres, float(x), float(y), float(self.spacing))
+        a = (self.taken, self.free_in_tile, self.by_tile, self.tile_start, self.xy, self.centres,
+             float(x), float(y), float(self.spacing))
+        return (self._k_choose or bind(self, "_k_choose", search.home_slot, a))(*a)
 
     def claim(self, slot: int) -> None:
         self._set_taken(slot, True)

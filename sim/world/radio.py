@@ -53,7 +53,8 @@ class _OneAtATime:
                 w[f.frontier] = True
         if not w.any():
             return  # nothing can move this tick: no neighbourhoods needed
-        indptr, indices = search.radio_rows(pos, self.range, self.side, w)
+        a = (pos, self.range, self.side, w)
+        indptr, indices = (self._k_rows or bind(self, "_k_rows", search.radio_rows, a))(*a)
         for f in flight:
             if f.until >= 0:
                 if (full or len(f.frontier)) and not self._persist(f, indptr, indices, can_hear,

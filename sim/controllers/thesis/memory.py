@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import functools
 import math
+import types
 from dataclasses import dataclass, fields
 from dataclasses import replace as _dc_replace
 from typing import NamedTuple
 
 import numpy as np
 
+from swarmlog.numba_setup import bind
 from swarmlog.sim.config.models import Point
 from swarmlog.sim.controllers.thesis.vocabulary import State
 from swarmlog.sim.core.controller import CellQuery, Effects, HomeQuery, Obs  # noqa: F401 - the FSM's vocabulary
@@ -225,13 +227,17 @@ class Points(tuple):
         return np.asarray(self, dtype=np.float64).reshape(-1, 2)
 
 
+_bound = types.SimpleNamespace(nearest=None)  # nearest_point's code, bound at its first call
+
+
 def nearest(points: tuple[Point, ...], p: Point) -> tuple[int, float]:
     """Index of the nearest point (ties: lowest index) and its distance. Over a tiled world's
     many stations one compiled scan (search.nearest_point) finds it, with the same distances
     to the bit (CPython's hypot, compiled: kernels/exact.py)."""
     if len(points) > _MANY:
         xy = points.xy if isinstance(points, Points) else np.asarray(points, dtype=np.float64)
-        return search.nearest_point(xy, float(p[0]), float(p[1]))
+        a = (xy, float(p[0]), float(p[1]))
+        return (_bound.nearest or bind(_bound, "nearest", search.nearest_point, a))(*a)
     best, bd = 0, math.inf
     for i in range(len(points)):
         d = dist(p, points[i])

@@ -1,0 +1,233 @@
+"""The kernels compiled ahead of time (swarmlog/aot.py): their declared types, the build, the
+same bytes as numba's JIT, no numba in the process, and what happens when a build cannot be
+made or a module is damaged. The suite itself runs with SWARMLOG_AOT=off (conftest.py); the
+module is built here, once, into a cache of this test's own."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from helpers import run_digests
+
+from swarmlog import aot, numba_setup
+from swarmlog.session import record
+from swarmlog.sim.config import load_config
+
+# ---------------------------------------------------------------- declared types
+
+
+def test_signatures_read_as_declared():
+    args, ret = aot.parse("(f8[:, ::1], i8[:], b1, bytes, (u1[::1], f4[:, :, ::1])) -> (i8, f8)")
+    assert args == (("array", "f8", 2, True), ("array", "i8", 1, False), ("scalar", "b1"),
+                    ("bytes",), ("tuple", (("array", "u1", 1, True), ("array", "f4", 3, True))))
+    assert ret == ("tuple", (("scalar", "i8"), ("scalar", "f8")))
+    assert aot.parse("() -> none") == ((), ("none",))
+    for bad in ("(f8)", "f8 -> none", "(q8) -> none", "(f8[::1, :]) -> none", "(u1) -> none",
+                "((f8) -> none"):
+        with pytest.raises(ValueError):
+            aot.parse(bad)
+
+
+def test_a_call_fits_a_version_only_with_its_exact_types():
+    check = aot.checker(aot.parse("(f8[:, ::1], i8[:], f8, i8, b1, bytes, (b1[::1],)) -> none")[0])
+    good = [np.zeros((3, 2)), np.zeros(4, np.int64)[::2], 1.5, 3, True, b"x",
+            (np.zeros(2, bool),)]
+    assert check(good)
+    assert check([*good[:2], np.float64(1.5), np.int64(3), np.bool_(True), *good[5:]])
+    wrong = {0: np.zeros((3, 2), np.float32), 1: np.zeros((4, 1), np.int64), 2: 1, 3: 1.0,
+             4: 1, 5: bytearray(b"x"), 6: (np.zeros(2, np.int64),)}
+    for i, value in wrong.items():
+        assert not check([*good[:i], value, *good[i + 1:]]), i
+    assert not check([np.zeros((2, 3)).T, *good[1:]])  # not C-contiguous where declared
+    assert not check(good[:-1])
+
+
+def test_every_declared_kernel_is_typed_for_the_build():
+    import importlib
+    for m in aot.KERNEL_MODULES:
+        importlib.import_module(m)
+    declared = [k for k in numba_setup.REGISTRY if k.aot]
+    names = {k.name for k in declared}
+    # the kernels the engine, the radio, the cells, the recorder and the reader call
+    assert {"steer", "wake_scan", "progress", "poses", "odometry", "tally", "follow_targets",
+            "radio_rows", "persist_senders", "persist_spread", "nearest_free_block",
+            "home_slot", "nearest_point", "_put_tick", "_put_extra", "_decode_rows",
+            "split_chunk", "group_messages", "gather"} <= names
+    for k in declared:
+        for sig in k.aot:
+            args, ret = aot.parse(sig)
+            assert aot.numba_type(ret) is not None
+            assert len(args) == k.fn.__code__.co_argcount, k.name
+
+
+# ---------------------------------------------------------------- built, and used
+
+PROBE = r"""
+import hashlib, json, sys
+from swarmlog import aot
+built = aot.ensure(say=lambda line: print(line, file=sys.stderr))
+from swarmlog.session import record
+from swarmlog.sim.config import load_config
+from swarmlog.metrics import measure
+sys.path.insert(0, "tests")
+from helpers import run_digests
+res = record(load_config(None, [], 0), sys.argv[1], force=True)
+runs = measure([sys.argv[1]]).runs
+out = {"built": built, "outcome": res.outcome,
+       "sha": hashlib.sha256(open(sys.argv[1], "rb").read()).hexdigest(),
+       "measured": runs.height,
+       "scaled": hashlib.sha256("".join(run_digests(SCALED, 0, path="scaled", max_ticks=150)).encode()).hexdigest(),
+       "energy": hashlib.sha256("".join(run_digests(ENERGY, 0, max_ticks=600)).encode()).hexdigest(),
+       "numba": "numba" in sys.modules}
+print("RESULT " + json.dumps(out))
+"""
+SCALED = ["robots.count=200"]
+ENERGY = ["chargers.count=2", 'chargers.mode="dynamic"', "task.multi_collect=true"]
+
+
+def _probe(tmp: Path, cache: Path, name: str) -> tuple[dict, str]:
+    code = PROBE.replace("SCALED", repr(SCALED)).replace("ENERGY", repr(ENERGY))
+    env = {**os.environ, aot.CACHE_ENV: str(cache), aot.ENV: "on"}
+    r = subprocess.run([sys.executable, "-c", code, str(tmp / f"{name}.mcap")], env=env,
+                       capture_output=True, text=True, timeout=900, cwd=Path(__file__).parent.parent)
+    assert r.returncode == 0, r.stderr[-3000:]
+    line = next(x for x in r.stdout.splitlines() if x.startswith("RESULT "))
+    return json.loads(line[len("RESULT "):]), r.stderr
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """Two processes ask for the module at once, in an empty cache: one builds it, the other
+    waits for that build; each then records and measures through it."""
+    tmp = tmp_path_factory.mktemp("aot")
+    cache = tmp / "cache"
+    code = PROBE.replace("SCALED", repr(SCALED)).replace("ENERGY", repr(ENERGY))
+    env = {**os.environ, aot.CACHE_ENV: str(cache), aot.ENV: "on"}
+    procs = [subprocess.Popen([sys.executable, "-c", code, str(tmp / f"p{i}.mcap")], env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              cwd=Path(__file__).parent.parent) for i in range(2)]
+    outs = [p.communicate(timeout=900) for p in procs]
+    for p, (_, err) in zip(procs, outs, strict=True):
+        assert p.returncode == 0, err[-3000:]
+    results = [json.loads(next(x for x in o.splitlines() if x.startswith("RESULT "))[7:])
+               for o, _ in outs]
+    return tmp, cache, results, [e for _, e in outs]
+
+
+def test_one_build_serves_processes_that_ask_at_once(built):
+    _, cache, results, errs = built
+    assert [r["built"] for r in results] == [True, True]
+    assert sum("compiling swarmlog's kernels" in e for e in errs) == 1  # the other one waited
+    homes = [p.name for p in cache.iterdir() if p.name.startswith("kernels-")]
+    assert homes == [f"kernels-{aot.key()}"]  # no build folder left behind, nothing failed
+
+
+def test_compiled_kernels_record_the_same_bytes_as_numba_and_numba_is_never_imported(built, tmp_path):
+    _, _, results, _ = built
+    res = record(load_config(None, [], 0), tmp_path / "jit.mcap", force=True)  # numba's JIT here
+    jit_sha = hashlib.sha256((tmp_path / "jit.mcap").read_bytes()).hexdigest()
+    scaled = hashlib.sha256("".join(run_digests(SCALED, 0, path="scaled", max_ticks=150)).encode()).hexdigest()
+    energy = hashlib.sha256("".join(run_digests(ENERGY, 0, max_ticks=600)).encode()).hexdigest()
+    for r in results:
+        assert r["outcome"] == res.outcome == "completed"
+        assert (r["sha"], r["scaled"], r["energy"]) == (jit_sha, scaled, energy)
+        assert r["measured"] == 1
+        assert r["numba"] is False  # recording, a tiled world, energy robots and the metrics
+
+
+def test_a_damaged_module_is_built_again(built, tmp_path):
+    _, cache, _, _ = built
+    import shutil
+    mine = tmp_path / "cache"
+    shutil.copytree(cache, mine)
+    lib = next((mine / f"kernels-{aot.key()}").glob(aot.MODULE + ".*"))
+    lib.write_bytes(lib.read_bytes()[:4096])  # cut short, as by a full disk
+    result, err = _probe(tmp_path, mine, "again")
+    assert result["built"] and not result["numba"] and "compiling" in err
+    assert result["sha"] == built[2][0]["sha"]
+
+
+def test_a_call_of_other_types_goes_to_numba_with_the_same_answer(built):
+    _, cache, _, _ = built
+    code = (
+        "import numpy as np, sys\n"
+        "from swarmlog.sim.kernels import ledger, grid\n"
+        "from swarmlog import numba_setup\n"
+        "assert isinstance(ledger.poses, numba_setup.Compiled), type(ledger.poses)\n"
+        "pos = np.arange(6, dtype=np.float64).reshape(3, 2); th = np.array([0.5, 1.5, -2.0])\n"
+        "outs = []\n"
+        "for p in (pos, pos.astype(np.float32)):\n"
+        "    p64, t64, lg = np.empty((3, 2)), np.empty(3), np.empty((3, 3), np.float32)\n"
+        "    ledger.poses(p, th, p64, t64, lg); outs.append(lg.tolist())\n"
+        "    print('NUMBA', 'numba' in sys.modules)\n"
+        "print('SAME', outs[0] == outs[1])\n"
+        "print('SIDE', grid.grid_side(100, 15.0, 2.0, 2.0))\n")  # a kernel only other kernels call
+    env = {**os.environ, aot.CACHE_ENV: str(cache), aot.ENV: "on"}
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.stdout.splitlines()[:3] == ["NUMBA False", "NUMBA True", "SAME True"], r.stdout
+    assert "SIDE 7" in r.stdout
+
+
+# ---------------------------------------------------------------- builds that fail
+
+
+def _fake_python(tmp_path: Path, body: str) -> str:
+    exe = tmp_path / "python"
+    exe.write_text(f"#!/bin/sh\n{body}\n")
+    exe.chmod(0o755)
+    return str(exe)
+
+
+def _fresh(monkeypatch, cache: Path) -> None:
+    monkeypatch.setenv(aot.CACHE_ENV, str(cache))
+    monkeypatch.setenv(aot.ENV, "on")
+    monkeypatch.setattr(aot, "_loaded", {})
+
+
+def test_a_build_that_fails_says_so_once_and_is_not_tried_again(tmp_path, monkeypatch):
+    _fresh(monkeypatch, tmp_path / "cache")
+    monkeypatch.setattr(aot.sys, "executable",
+                        _fake_python(tmp_path, "echo 'error: no C compiler' >&2; exit 1"))
+    said: list[str] = []
+    assert aot.ensure(say=said.append) is False
+    assert said[-1].startswith("note: could not compile the kernels ahead of time (error: no C compiler)")
+    said.clear()
+    assert aot.ensure(say=said.append) is False and said == []  # noted: not built again
+    assert (tmp_path / "cache" / f"kernels-{aot.key()}.failed").read_text().startswith("error")
+    assert sorted(p.name for p in (tmp_path / "cache").iterdir()) == [
+        ".lock", f"kernels-{aot.key()}.failed"]  # the build's own folder is gone
+
+
+def test_an_interrupted_build_is_tried_again_next_time(tmp_path, monkeypatch):
+    _fresh(monkeypatch, tmp_path / "cache")
+    monkeypatch.setattr(aot.sys, "executable", _fake_python(tmp_path, "kill -TERM $$"))
+    said: list[str] = []
+    assert aot.ensure(say=said.append) is False
+    assert not (tmp_path / "cache" / f"kernels-{aot.key()}.failed").exists()
+    assert aot.ensure(say=said.append) is False
+    assert sum("compiling" in s for s in said) == 2  # tried again
+
+
+def test_an_unusable_cache_is_one_note_and_numba_compiles(tmp_path, monkeypatch):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    _fresh(monkeypatch, blocker / "cache")
+    said: list[str] = []
+    assert aot.ensure(say=said.append) is False
+    assert len(said) == 1 and said[0].startswith("note: cannot use the kernel cache")
+
+
+def test_off_means_nothing_is_built_or_loaded(tmp_path, monkeypatch):
+    _fresh(monkeypatch, tmp_path / "cache")
+    monkeypatch.setenv(aot.ENV, "off")
+    assert aot.ensure() is False and aot.loaded() is None
+    assert not (tmp_path / "cache").exists()
