@@ -38,14 +38,18 @@ MAX_CHUNK_RECORDS = 200_000  # a swarmlog chunk (256 KiB) holds at most ~8,500 r
 
 # -- kernels: a chunk's records ---------------------------------------------------------------
 # In plain Python and numpy here; the compiled twins (recorder/walk_jit.py) take over for files
-# whose chunks hold more than JIT_BYTES, or in a process that has numba loaded already. Both
-# give the same rows (tests/test_hardening.py reads the corpus of bad files through both).
+# whose chunks hold more than JIT_BYTES, or in a process that has them at hand: numba loaded
+# already, or the kernels compiled ahead of time (swarmlog/aot.py, which load without numba).
+# Both give the same rows (tests/test_hardening.py reads the corpus of bad files through both).
 JIT_BYTES = 32 << 20
-COMPILED: bool | None = None  # None: by size and by numba's presence; True / False: always (tests)
+COMPILED: bool | None = None  # None: by size and by what is loaded; True / False: always (tests)
 
 
 def use_compiled(big: bool) -> bool:
-    return COMPILED if COMPILED is not None else big or "numba" in sys.modules
+    if COMPILED is not None:
+        return COMPILED
+    from swarmlog import aot
+    return big or "numba" in sys.modules or aot.loaded() is not None
 
 
 _RECORD = struct.Struct("<BQ")  # opcode, content length

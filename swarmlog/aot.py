@@ -225,8 +225,9 @@ def _build_locked(home: Path, failed: Path, say) -> bool:
             except OSError:
                 pass
         if say:
+            again = f" (remove {failed} to try again)" if lasting else ""
             say(f"note: could not compile the kernels ahead of time ({why}); numba compiles "
-                "them as they are used instead")
+                f"them as they are used instead{again}")
         return False
 
 

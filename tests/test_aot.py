@@ -200,6 +200,7 @@ def test_a_build_that_fails_says_so_once_and_is_not_tried_again(tmp_path, monkey
     said: list[str] = []
     assert aot.ensure(say=said.append) is False
     assert said[-1].startswith("note: could not compile the kernels ahead of time (error: no C compiler)")
+    assert said[-1].endswith(f"kernels-{aot.key()}.failed to try again)")
     said.clear()
     assert aot.ensure(say=said.append) is False and said == []  # noted: not built again
     assert (tmp_path / "cache" / f"kernels-{aot.key()}.failed").read_text().startswith("error")
@@ -213,6 +214,7 @@ def test_an_interrupted_build_is_tried_again_next_time(tmp_path, monkeypatch):
     said: list[str] = []
     assert aot.ensure(say=said.append) is False
     assert not (tmp_path / "cache" / f"kernels-{aot.key()}.failed").exists()
+    assert "to try again" not in said[-1]
     assert aot.ensure(say=said.append) is False
     assert sum("compiling" in s for s in said) == 2  # tried again
 
