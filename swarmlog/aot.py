@@ -14,7 +14,8 @@ The module is built by `ensure()`, which the CLI's commands call before anything
 per version of the kernels' source (the key hashes the files, numba's and numpy's versions and
 the interpreter and the processor, for which it is compiled): some 20 s, in a child process, under a lock (parallel sweeps and test
 workers wait for one build). A build is written beside its place, sealed (size and sha256) and moved in whole; a module whose
-seal does not hold is built again. It lives in $SWARMLOG_CACHE (default $XDG_CACHE_HOME/swarmlog,
+seal does not hold is built again, and a build removes other versions' modules untouched for
+30 days. It lives in $SWARMLOG_CACHE (default $XDG_CACHE_HOME/swarmlog,
 else ~/.cache/swarmlog). A build that fails (no C compiler, a full disk) leaves a note, says so
 in one line and the kernels run through numba's just-in-time compiler as before.
 SWARMLOG_AOT=off turns all of this off (the test suite runs so, and tests this path apart).
@@ -218,6 +219,7 @@ def _build_locked(home: Path, failed: Path, say) -> bool:
             say("compiling swarmlog's kernels ahead of time, once for this version (~20 s)...")
         why, lasting = _build(home)
         if why is None:
+            _prune(home)
             return _usable(home)
         if lasting:  # a compiler's error, not an interruption or a timeout
             try:
@@ -229,6 +231,22 @@ def _build_locked(home: Path, failed: Path, say) -> bool:
             say(f"note: could not compile the kernels ahead of time ({why}); numba compiles "
                 f"them as they are used instead{again}")
         return False
+
+
+STALE_S = 30 * 86400  # other versions' modules (and notes) untouched this long are removed
+
+
+def _prune(home: Path) -> None:
+    """Remove the modules and notes of other versions that no build has touched for STALE_S
+    (a cache that would otherwise grow by ~1 MB a version; one still in use is built again)."""
+    import shutil
+    import time
+    for p in home.parent.glob("kernels-*"):
+        try:
+            if p.name != home.name and time.time() - p.stat().st_mtime > STALE_S:
+                shutil.rmtree(p) if p.is_dir() else p.unlink()
+        except OSError:
+            pass
 
 
 def _build(home: Path) -> tuple[str | None, bool]:

@@ -142,16 +142,23 @@ def test_compiled_kernels_record_the_same_bytes_as_numba_and_numba_is_never_impo
         assert r["numba"] is False  # recording, a tiled world, energy robots and the metrics
 
 
-def test_a_damaged_module_is_built_again(built, tmp_path):
+def test_a_damaged_module_is_built_again_and_stale_versions_go(built, tmp_path):
     _, cache, _, _ = built
     import shutil
     mine = tmp_path / "cache"
     shutil.copytree(cache, mine)
+    old, recent = mine / "kernels-0123456789abcdef0123", mine / "kernels-fedcba98765432109876"
+    for p in (old, recent):
+        p.mkdir()
+        (p / "seal.json").write_text("{}")
+    month = 31 * 86400
+    os.utime(old, (old.stat().st_atime - month, old.stat().st_mtime - month))
     lib = next((mine / f"kernels-{aot.key()}").glob(aot.MODULE + ".*"))
     lib.write_bytes(lib.read_bytes()[:4096])  # cut short, as by a full disk
     result, err = _probe(tmp_path, mine, "again")
     assert result["built"] and not result["numba"] and "compiling" in err
     assert result["sha"] == built[2][0]["sha"]
+    assert not old.exists() and recent.exists()  # another version's module, untouched 31 days
 
 
 def test_a_call_of_other_types_goes_to_numba_with_the_same_answer(built):
