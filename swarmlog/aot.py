@@ -90,7 +90,8 @@ def key() -> str:
     if numba_spec is not None and numba_spec.origin:
         version = Path(numba_spec.origin).with_name("_version.py")
         h.update(version.read_bytes() if version.exists() else b"?")
-    h.update(f"{np.__version__} {sys.version} {sys.platform} {os.uname().machine}".encode())
+    import platform
+    h.update(f"{np.__version__} {sys.version} {sys.platform} {platform.machine()}".encode())
     h.update(_cpu())
     return h.hexdigest()[:20]
 
@@ -210,13 +211,16 @@ def _usable(home: Path) -> bool:
 
 
 def _build_locked(home: Path, failed: Path, say) -> bool:
-    import fcntl
     with open(home.parent / ".lock", "a") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)  # another process's build: wait for it
+        try:
+            import fcntl
+            fcntl.flock(lock, fcntl.LOCK_EX)  # another process's build: wait for it
+        except ImportError:  # no flock (Windows): parallel builds each move theirs in whole
+            pass
         if _usable(home):
             return True
         if say:
-            say("compiling swarmlog's kernels ahead of time, once for this version (~20 s)...")
+            say("compiling swarmlog's kernels ahead of time, once for this version (20-30 s)...")
         why, lasting = _build(home)
         if why is None:
             _prune(home)
@@ -261,12 +265,15 @@ def _build(home: Path) -> tuple[str | None, bool]:
                               capture_output=True, text=True, timeout=BUILD_TIMEOUT_S)
         if done.returncode != 0 or not _seal(tmp):
             lines = (done.stderr or done.stdout or "").strip().splitlines()
-            return (lines[-1] if lines else f"exit status {done.returncode}"), done.returncode > 0
+            # (a signal's end, a negative status, is no reason not to try again)
+            return (lines[-1] if lines else f"exit status {done.returncode}"), done.returncode >= 0
         os.replace(tmp, home)
         return None, False
     except subprocess.TimeoutExpired:
         return f"not done in {BUILD_TIMEOUT_S} s", False
     except (OSError, subprocess.SubprocessError) as e:
+        if _library(home) is not None:  # another build moved its module in first
+            return None, False
         return str(e), False
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

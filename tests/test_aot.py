@@ -215,6 +215,15 @@ def test_a_build_that_fails_says_so_once_and_is_not_tried_again(tmp_path, monkey
         ".lock", f"kernels-{aot.key()}.failed"]  # the build's own folder is gone
 
 
+def test_a_build_that_leaves_no_module_is_noted_too(tmp_path, monkeypatch):
+    _fresh(monkeypatch, tmp_path / "cache")
+    monkeypatch.setattr(aot.sys, "executable", _fake_python(tmp_path, "exit 0"))
+    said: list[str] = []
+    assert aot.ensure(say=said.append) is False
+    assert "(exit status 0)" in said[-1]
+    assert (tmp_path / "cache" / f"kernels-{aot.key()}.failed").exists()  # not built every time
+
+
 def test_an_interrupted_build_is_tried_again_next_time(tmp_path, monkeypatch):
     _fresh(monkeypatch, tmp_path / "cache")
     monkeypatch.setattr(aot.sys, "executable", _fake_python(tmp_path, "kill -TERM $$"))
