@@ -55,6 +55,7 @@ _SOURCES = ("sim/kernels/exact.py", "sim/kernels/grid.py", "sim/kernels/ledger.p
             "recorder/container.py", "recorder/walk_jit.py", "recorder/layout.py",
             "swarmlog/numba_setup.py", "swarmlog/aot.py", "swarmlog/aot_build.py")
 BUILD_TIMEOUT_S = 600
+TRANSIENT = 75  # the build's exit status when a full disk or the like stopped it (EX_TEMPFAIL)
 
 
 def enabled() -> bool:
@@ -265,8 +266,9 @@ def _build(home: Path) -> tuple[str | None, bool]:
                               capture_output=True, text=True, timeout=BUILD_TIMEOUT_S)
         if done.returncode != 0 or not _seal(tmp):
             lines = (done.stderr or done.stdout or "").strip().splitlines()
-            # (a signal's end, a negative status, is no reason not to try again)
-            return (lines[-1] if lines else f"exit status {done.returncode}"), done.returncode >= 0
+            # a signal's end (a negative status) or a full disk (TRANSIENT) is worth trying again
+            lasting = done.returncode >= 0 and done.returncode != TRANSIENT
+            return (lines[-1] if lines else f"exit status {done.returncode}"), lasting
         os.replace(tmp, home)
         return None, False
     except subprocess.TimeoutExpired:

@@ -3,6 +3,7 @@ in a child process, with SWARMLOG_AOT=off): `python -m swarmlog.aot_build DIR`."
 
 from __future__ import annotations
 
+import errno
 import importlib
 import sys
 import warnings
@@ -32,5 +33,19 @@ def build(out: str) -> None:
     cc.compile()
 
 
+_TRANSIENT_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
+
+
+def main(out: str) -> int:
+    """Build, and say how it ended: 0, aot.TRANSIENT (a full disk: try again later), or 1."""
+    try:
+        build(out)
+    except Exception as e:  # noqa: BLE001 - one line for the parent, whatever failed
+        full = getattr(e, "errno", None) in _TRANSIENT_ERRNOS or "No space left" in str(e)
+        print(f"{type(e).__name__}: {e}".splitlines()[0], file=sys.stderr)
+        return aot.TRANSIENT if full else 1
+    return 0
+
+
 if __name__ == "__main__":
-    build(sys.argv[1])
+    sys.exit(main(sys.argv[1]))

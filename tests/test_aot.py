@@ -224,9 +224,11 @@ def test_a_build_that_leaves_no_module_is_noted_too(tmp_path, monkeypatch):
     assert (tmp_path / "cache" / f"kernels-{aot.key()}.failed").exists()  # not built every time
 
 
-def test_an_interrupted_build_is_tried_again_next_time(tmp_path, monkeypatch):
+@pytest.mark.parametrize("end", ["kill -TERM $$",  # interrupted
+                                 "echo 'OSError: [Errno 28] No space left on device' >&2; exit 75"])
+def test_an_interrupted_or_disk_full_build_is_tried_again_next_time(tmp_path, monkeypatch, end):
     _fresh(monkeypatch, tmp_path / "cache")
-    monkeypatch.setattr(aot.sys, "executable", _fake_python(tmp_path, "kill -TERM $$"))
+    monkeypatch.setattr(aot.sys, "executable", _fake_python(tmp_path, end))
     said: list[str] = []
     assert aot.ensure(say=said.append) is False
     assert not (tmp_path / "cache" / f"kernels-{aot.key()}.failed").exists()
@@ -249,3 +251,21 @@ def test_off_means_nothing_is_built_or_loaded(tmp_path, monkeypatch):
     monkeypatch.setenv(aot.ENV, "off")
     assert aot.ensure() is False and aot.loaded() is None
     assert not (tmp_path / "cache").exists()
+
+
+def test_the_build_tells_a_full_disk_from_a_failure(monkeypatch, capsys):
+    import errno
+
+    from swarmlog import aot_build
+
+    def full(out):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    def broken(out):
+        raise RuntimeError("linker failed")
+    monkeypatch.setattr(aot_build, "build", full)
+    assert aot_build.main("x") == aot.TRANSIENT
+    monkeypatch.setattr(aot_build, "build", broken)
+    assert aot_build.main("x") == 1
+    assert capsys.readouterr().err.splitlines() == [
+        "OSError: [Errno 28] No space left on device", "RuntimeError: linker failed"]
