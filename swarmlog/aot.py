@@ -7,17 +7,19 @@ kernels a command calls from Python are declared with their argument types
 (`njit(aot="(f8[::1], i8) -> none")`, numba_setup.py), compiled once by numba's ahead-of-time
 compiler (numba.pycc) into one extension module, and loaded from it: a process that finds the
 module never imports numba unless it calls a kernel the module lacks (numba_setup.py says
-what happens then). The compiled code is numba's own, so a run's bytes do not change (a test
-checks the pinned recordings both ways).
+what happens then). The compiled code is numba's own, so a run's bytes do not change
+(tests/test_aot.py compares them with the JIT's; bench/digests.py with the pinned ones).
 
-The module is built by `ensure()`, which the CLI's commands call before anything else, once
-per version of the kernels' source (the key hashes the files, numba's and numpy's versions and
-the interpreter and the processor, for which it is compiled): some 20 s, in a child process, under a lock (parallel sweeps and test
-workers wait for one build). A build is written beside its place, sealed (size and sha256) and moved in whole; a module whose
+The module is built by `ensure()`, which the CLI's commands that run kernels call before
+anything else, once per version: the key hashes the kernels' source, numba's and numpy's
+versions, the interpreter and the processor (it is compiled for this one). A build takes some
+25 s, in a child process, under a lock (parallel sweeps and test workers wait for one build).
+It is written beside its place, sealed (size and sha256) and moved in whole; a module whose
 seal does not hold is built again, and a build removes other versions' modules untouched for
-30 days. It lives in $SWARMLOG_CACHE (default $XDG_CACHE_HOME/swarmlog,
-else ~/.cache/swarmlog). A build that fails (no C compiler, a full disk) leaves a note, says so
-in one line and the kernels run through numba's just-in-time compiler as before.
+30 days. The cache is $SWARMLOG_CACHE (default $XDG_CACHE_HOME/swarmlog, else
+~/.cache/swarmlog). A build that fails (no C compiler) leaves a note, so it is not tried on
+every command, and says so in one line; one stopped by a signal, a timeout or a full disk is
+tried again next time. Either way the kernels run through numba's JIT as before.
 SWARMLOG_AOT=off turns all of this off (the test suite runs so, and tests this path apart).
 
 Signatures, one string a version: `(arg, ...) -> ret`, where an arg is a scalar `i8`, `f8` or
