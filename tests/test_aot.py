@@ -269,3 +269,20 @@ def test_the_build_tells_a_full_disk_from_a_failure(monkeypatch, capsys):
     assert aot_build.main("x") == 1
     assert capsys.readouterr().err.splitlines() == [
         "OSError: [Errno 28] No space left on device", "RuntimeError: linker failed"]
+
+
+def test_ctrl_c_during_the_build_stops_the_command_and_leaves_nothing(tmp_path):
+    import signal
+    cache = tmp_path / "cache"
+    env = {**os.environ, aot.CACHE_ENV: str(cache), aot.ENV: "on"}
+    p = subprocess.Popen([sys.executable, "-c", "import swarmlog; swarmlog.main()", "record",
+                          "-o", str(tmp_path / "t.mcap")], env=env, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    assert "compiling swarmlog's kernels" in p.stderr.readline()
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert err.strip().splitlines() == ["interrupted before the recording started: nothing written"]
+    assert sorted(x.name for x in cache.iterdir()) == [".lock"]  # no module, no note, no build
+    assert not (tmp_path / "t.mcap").exists()
