@@ -29,6 +29,10 @@ _CAUSES = {
 }
 
 
+# the errors no retry of the same write can get past until someone frees or remounts the disk
+DISK_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
+
+
 def os_cause(e: OSError) -> str:
     """The cause of an operating-system error in words (`disk full (no space left on device)`)."""
     return _CAUSES.get(e.errno, e.strerror or str(e))

@@ -43,6 +43,8 @@ from pathlib import Path
 
 import numpy as np
 
+from swarmlog import os_cause
+
 ENV = "SWARMLOG_AOT"  # "off": numba's JIT only, nothing built or loaded
 CACHE_ENV = "SWARMLOG_CACHE"
 MODULE = "swarmlog_kernels"
@@ -51,11 +53,10 @@ KERNEL_MODULES = ("swarmlog.sim.kernels.exact", "swarmlog.sim.kernels.grid",
                   "swarmlog.sim.kernels.ledger", "swarmlog.sim.kernels.search",
                   "swarmlog.sim.kernels.motion", "swarmlog.recorder.wire",
                   "swarmlog.recorder.container", "swarmlog.recorder.walk_jit")
-# their source, and the source of what they compile in (constants, the declarations' reader)
-_SOURCES = ("sim/kernels/exact.py", "sim/kernels/grid.py", "sim/kernels/ledger.py",
-            "sim/kernels/search.py", "sim/kernels/motion.py", "recorder/wire.py",
-            "recorder/container.py", "recorder/walk_jit.py", "recorder/layout.py",
-            "swarmlog/numba_setup.py", "swarmlog/aot.py", "swarmlog/aot_build.py")
+# and what the compiled module depends on besides their own source: the constants they compile
+# in, the declarations' reader and the build
+_ALSO_HASHED = ("swarmlog.recorder.layout", "swarmlog.numba_setup", "swarmlog.aot",
+                "swarmlog.aot_build")
 BUILD_TIMEOUT_S = 600
 TRANSIENT = 75  # the build's exit status when a full disk or the like stopped it (EX_TEMPFAIL)
 
@@ -72,14 +73,20 @@ def cache_dir() -> Path:
 
 
 def _source_files() -> list[Path]:
-    """The files of _SOURCES as installed (sim/ and recorder/ are mapped into the package
-    from elsewhere: pyproject's package-dir)."""
+    """The files of KERNEL_MODULES and _ALSO_HASHED as installed, found without importing them
+    (importing swarmlog.sim would define the kernels, which asks for this key): each package's
+    folder (sim/ and recorder/ are mapped in from elsewhere, pyproject's package-dir) and the
+    rest of the name."""
     import swarmlog
     roots = {"swarmlog": Path(swarmlog.__file__).parent}
     for sub in ("sim", "recorder"):
-        spec = importlib.util.find_spec(f"swarmlog.{sub}")
-        roots[sub] = Path(spec.origin).parent
-    return [roots[rel.split("/", 1)[0]] / rel.split("/", 1)[1] for rel in _SOURCES]
+        roots[f"swarmlog.{sub}"] = Path(importlib.util.find_spec(f"swarmlog.{sub}").origin).parent
+    files = []
+    for name in (*KERNEL_MODULES, *_ALSO_HASHED):
+        package = next(r for r in ("swarmlog.sim", "swarmlog.recorder", "swarmlog")
+                       if name.startswith(r + "."))
+        files.append(roots[package].joinpath(*name[len(package) + 1:].split(".")).with_suffix(".py"))
+    return files
 
 
 @functools.cache
@@ -157,16 +164,13 @@ def loaded():
     return _loaded["module"]
 
 
-def _load():
+def _load(home: Path | None = None):
+    """The module of `home` (this version's by default), or None: not built, its seal broken,
+    or it does not load."""
     try:
-        lib = _library(_home())
-    except OSError:
-        return None
-    return None if lib is None else _load_from(lib)
-
-
-def _load_from(lib: Path):
-    try:
+        lib = _library(home or _home())
+        if lib is None:
+            return None
         loader = importlib.machinery.ExtensionFileLoader(MODULE, str(lib))
         spec = importlib.util.spec_from_file_location(MODULE, lib, loader=loader)
         module = importlib.util.module_from_spec(spec)
@@ -194,7 +198,7 @@ def ensure(say=None) -> bool:
         return _build_locked(home, failed, say)
     except OSError as e:
         if say:
-            say(f"note: cannot use the kernel cache {cache_dir()} ({e.strerror or e}); "
+            say(f"note: cannot use the kernel cache {cache_dir()} ({os_cause(e)}); "
                 "numba compiles the kernels instead")
         return False
 
@@ -202,8 +206,7 @@ def ensure(say=None) -> bool:
 def _usable(home: Path) -> bool:
     """The module of `home` loads (and is kept for this process). One that does not (cut
     short, damaged) is removed, to be built again."""
-    lib = _library(home)
-    module = None if lib is None else _load_from(lib)
+    module = _load(home)
     if module is None:
         if home.exists():
             import shutil

@@ -3,13 +3,12 @@ in a child process, with SWARMLOG_AOT=off): `python -m swarmlog.aot_build DIR`."
 
 from __future__ import annotations
 
-import errno
 import importlib
 import sys
 import warnings
 from pathlib import Path
 
-from swarmlog import aot, numba_setup
+from swarmlog import DISK_ERRNOS, aot, numba_setup
 
 
 def build(out: str) -> None:
@@ -33,15 +32,12 @@ def build(out: str) -> None:
     cc.compile()
 
 
-_TRANSIENT_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
-
-
 def main(out: str) -> int:
     """Build, and say how it ended: 0, aot.TRANSIENT (a full disk: try again later), or 1."""
     try:
         build(out)
     except Exception as e:  # noqa: BLE001 - one line for the parent, whatever failed
-        full = getattr(e, "errno", None) in _TRANSIENT_ERRNOS or "No space left" in str(e)
+        full = getattr(e, "errno", None) in DISK_ERRNOS or "No space left" in str(e)
         print(f"{type(e).__name__}: {e}".splitlines()[0], file=sys.stderr)
         return aot.TRANSIENT if full else 1
     return 0

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import polars as pl
 
-from swarmlog import SwarmlogError, cannot_write, describe_os_error, os_cause
+from swarmlog import DISK_ERRNOS, SwarmlogError, cannot_write, describe_os_error, os_cause
 from swarmlog.interrupts import INTERRUPTED
 from swarmlog.sim.config import ConfigError, config_hash, find_file, load_config
 from swarmlog.sim.config.files import parse_toml
@@ -164,7 +164,7 @@ def run_job(job: Job, out_dir: str) -> dict:
         row.update(outcome="error", error=f"{type(e).__name__}: {e}",
                    traceback=traceback.format_exc(limit=5))
         cause = e.__cause__ if isinstance(e.__cause__, OSError) else e
-        if isinstance(cause, OSError) and cause.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS):
+        if isinstance(cause, OSError) and cause.errno in DISK_ERRNOS:
             row["fatal"] = describe_os_error(cause, final)
     row["wall_s"] = time.perf_counter() - t0
     return row

@@ -32,6 +32,11 @@ def run_digests(overrides: list[str], seed: int, path=None, max_ticks: int | Non
     return out
 
 
+def run_sha(overrides: list[str], seed: int, path=None, max_ticks: int | None = None) -> str:
+    """One sha256 over run_digests' per-tick digests (a run's ticks in one figure)."""
+    return hashlib.sha256("".join(run_digests(overrides, seed, path, max_ticks)).encode()).hexdigest()
+
+
 def run_all(overrides: list[str], seed: int = 0, path=None):
     cfg = load_config(path, overrides, seed=seed)
     sim = Simulation(cfg)

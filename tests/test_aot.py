@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import run_digests
+from helpers import run_sha
 
 from swarmlog import aot, numba_setup
 from swarmlog.session import record
@@ -51,8 +51,15 @@ def test_a_call_fits_a_version_only_with_its_exact_types():
 
 def test_every_declared_kernel_is_typed_for_the_build():
     import importlib
-    for m in aot.KERNEL_MODULES:
-        importlib.import_module(m)
+    import pkgutil
+
+    import swarmlog.recorder
+    import swarmlog.sim
+    for pkg in (swarmlog.sim, swarmlog.recorder):  # every module of the two (mapped in apart)
+        for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
+            importlib.import_module(m.name)
+    # every module that defines kernels is one the build imports and the key hashes
+    assert {k.module for k in numba_setup.REGISTRY} <= set(aot.KERNEL_MODULES)
     declared = [k for k in numba_setup.REGISTRY if k.aot]
     names = {k.name for k in declared}
     # the kernels the engine, the radio, the cells, the recorder and the reader call
@@ -69,7 +76,9 @@ def test_every_declared_kernel_is_typed_for_the_build():
 
 # ---------------------------------------------------------------- built, and used
 
-PROBE = r"""
+SCALED = ["robots.count=200"]
+ENERGY = ["chargers.count=2", 'chargers.mode="dynamic"', "task.multi_collect=true"]
+PROBE = rf"""
 import hashlib, json, sys
 from swarmlog import aot
 built = aot.ensure(say=lambda line: print(line, file=sys.stderr))
@@ -77,29 +86,31 @@ from swarmlog.session import record
 from swarmlog.sim.config import load_config
 from swarmlog.metrics import measure
 sys.path.insert(0, "tests")
-from helpers import run_digests
+from helpers import run_sha
 res = record(load_config(None, [], 0), sys.argv[1], force=True)
-runs = measure([sys.argv[1]]).runs
-out = {"built": built, "outcome": res.outcome,
+out = {{"built": built, "outcome": res.outcome,
        "sha": hashlib.sha256(open(sys.argv[1], "rb").read()).hexdigest(),
-       "measured": runs.height,
-       "scaled": hashlib.sha256("".join(run_digests(SCALED, 0, path="scaled", max_ticks=150)).encode()).hexdigest(),
-       "energy": hashlib.sha256("".join(run_digests(ENERGY, 0, max_ticks=600)).encode()).hexdigest(),
-       "numba": "numba" in sys.modules}
+       "measured": measure([sys.argv[1]]).runs.height,
+       "scaled": run_sha({SCALED!r}, 0, path="scaled", max_ticks=150),
+       "energy": run_sha({ENERGY!r}, 0, max_ticks=600),
+       "numba": "numba" in sys.modules}}
 print("RESULT " + json.dumps(out))
 """
-SCALED = ["robots.count=200"]
-ENERGY = ["chargers.count=2", 'chargers.mode="dynamic"', "task.multi_collect=true"]
 
 
-def _probe(tmp: Path, cache: Path, name: str) -> tuple[dict, str]:
-    code = PROBE.replace("SCALED", repr(SCALED)).replace("ENERGY", repr(ENERGY))
+def _start(tmp: Path, cache: Path, name: str) -> subprocess.Popen:
+    """PROBE in a process of its own, through the module in `cache` (built if need be)."""
     env = {**os.environ, aot.CACHE_ENV: str(cache), aot.ENV: "on"}
-    r = subprocess.run([sys.executable, "-c", code, str(tmp / f"{name}.mcap")], env=env,
-                       capture_output=True, text=True, timeout=900, cwd=Path(__file__).parent.parent)
-    assert r.returncode == 0, r.stderr[-3000:]
-    line = next(x for x in r.stdout.splitlines() if x.startswith("RESULT "))
-    return json.loads(line[len("RESULT "):]), r.stderr
+    return subprocess.Popen([sys.executable, "-c", PROBE, str(tmp / f"{name}.mcap")], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=Path(__file__).parent.parent)
+
+
+def _result(p: subprocess.Popen) -> tuple[dict, str]:
+    out, err = p.communicate(timeout=900)
+    assert p.returncode == 0, err[-3000:]
+    line = next(x for x in out.splitlines() if x.startswith("RESULT "))
+    return json.loads(line[len("RESULT "):]), err
 
 
 @pytest.fixture(scope="module")
@@ -108,17 +119,8 @@ def built(tmp_path_factory):
     waits for that build; each then records and measures through it."""
     tmp = tmp_path_factory.mktemp("aot")
     cache = tmp / "cache"
-    code = PROBE.replace("SCALED", repr(SCALED)).replace("ENERGY", repr(ENERGY))
-    env = {**os.environ, aot.CACHE_ENV: str(cache), aot.ENV: "on"}
-    procs = [subprocess.Popen([sys.executable, "-c", code, str(tmp / f"p{i}.mcap")], env=env,
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                              cwd=Path(__file__).parent.parent) for i in range(2)]
-    outs = [p.communicate(timeout=900) for p in procs]
-    for p, (_, err) in zip(procs, outs, strict=True):
-        assert p.returncode == 0, err[-3000:]
-    results = [json.loads(next(x for x in o.splitlines() if x.startswith("RESULT "))[7:])
-               for o, _ in outs]
-    return tmp, cache, results, [e for _, e in outs]
+    done = [_result(p) for p in [_start(tmp, cache, f"p{i}") for i in range(2)]]
+    return tmp, cache, [r for r, _ in done], [e for _, e in done]
 
 
 def test_one_build_serves_processes_that_ask_at_once(built):
@@ -133,8 +135,8 @@ def test_compiled_kernels_record_the_same_bytes_as_numba_and_numba_is_never_impo
     _, _, results, _ = built
     res = record(load_config(None, [], 0), tmp_path / "jit.mcap", force=True)  # numba's JIT here
     jit_sha = hashlib.sha256((tmp_path / "jit.mcap").read_bytes()).hexdigest()
-    scaled = hashlib.sha256("".join(run_digests(SCALED, 0, path="scaled", max_ticks=150)).encode()).hexdigest()
-    energy = hashlib.sha256("".join(run_digests(ENERGY, 0, max_ticks=600)).encode()).hexdigest()
+    scaled = run_sha(SCALED, 0, path="scaled", max_ticks=150)
+    energy = run_sha(ENERGY, 0, max_ticks=600)
     for r in results:
         assert r["outcome"] == res.outcome == "completed"
         assert (r["sha"], r["scaled"], r["energy"]) == (jit_sha, scaled, energy)
@@ -155,7 +157,7 @@ def test_a_damaged_module_is_built_again_and_stale_versions_go(built, tmp_path):
     os.utime(old, (old.stat().st_atime - month, old.stat().st_mtime - month))
     lib = next((mine / f"kernels-{aot.key()}").glob(aot.MODULE + ".*"))
     lib.write_bytes(lib.read_bytes()[:4096])  # cut short, as by a full disk
-    result, err = _probe(tmp_path, mine, "again")
+    result, err = _result(_start(tmp_path, mine, "again"))
     assert result["built"] and not result["numba"] and "compiling" in err
     assert result["sha"] == built[2][0]["sha"]
     assert not old.exists() and recent.exists()  # another version's module, untouched 31 days
