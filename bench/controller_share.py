@@ -33,7 +33,6 @@ import numpy as np
 from sim_speed import baseline_us_per_rt, drive_window, warm, window_sim
 
 from swarmlog import numba_setup
-from swarmlog.sim.core import robots as robots_mod
 
 WINDOWS = {20: 3000, 200: 1000, 1000: 300, 2000: 200}
 
@@ -98,16 +97,13 @@ def _floor(n: int, ticks: int, results: list) -> tuple[float, float]:
     # every module of the simulator that binds its per-tick kernels (numba_setup.bind)
     saved = [(mod, mod.bind) for name, mod in list(sys.modules.items())
              if name.startswith("swarmlog.sim") and getattr(mod, "bind", None) is numba_setup.bind]
-    follow = robots_mod.kernels.follow_targets
     try:
         for mod, _ in saved:
             mod.bind = bind
-        robots_mod.kernels.follow_targets = clock.wrap(follow)
         drive_window(sim, ticks)
     finally:
         for mod, b in saved:
             mod.bind = b
-        robots_mod.kernels.follow_targets = follow
     return clock.s / ticks / n * 1e6, baseline_us_per_rt(sim, max(20, min(ticks, 400)))
 
 
