@@ -64,7 +64,7 @@ def test_every_declared_kernel_is_typed_for_the_build():
     names = {k.name for k in declared}
     # the kernels the engine, the radio, the cells, the recorder and the reader call
     assert {"steer", "wake_scan", "progress", "poses", "odometry", "tally", "follow_targets",
-            "radio_rows", "persist_senders", "persist_spread", "nearest_free_block",
+            "radio_rows", "persist_step", "nearest_free_block",
             "home_slot", "nearest_point", "_put_tick", "_put_extra", "_decode_rows",
             "split_chunk", "group_messages", "gather"} <= names
     for k in declared:

@@ -73,16 +73,17 @@ def test_persistent_messages_keep_the_hop_limit_and_loss():
     assert all(s == DROPPED for s in status[:-1])  # dropped deliveries are retried, and logged
 
 
-def _traffic(exact: bool, seed: int = 7):
-    """A swarm of 60 moving robots, muted ones among them, sending ordinary and persistent
-    broadcasts and addressed messages and retiring some, for 120 ticks: every record."""
+def _traffic(exact: bool, seed: int = 7, box: float = 14.5):
+    """A swarm of 60 moving robots (within `box` m of the arena's corner), muted ones among
+    them, sending ordinary and persistent broadcasts and addressed messages and retiring some,
+    for 120 ticks: every record, and the radio."""
     rng = np.random.default_rng(seed)
     r = Radio(60, 3.0, 4, 0.0, np.random.default_rng(0), side=15.0, period=3)
     r.exact = exact
-    pos = rng.uniform(0.5, 14.5, (60, 2))
+    pos = rng.uniform(0.5, box, (60, 2))
     out = []
     for t in range(120):
-        pos = np.clip(pos + rng.normal(0, 0.3, pos.shape), 0.5, 14.5)
+        pos = np.clip(pos + rng.normal(0, 0.3, pos.shape), 0.5, box)
         hear = rng.random(60) > 0.1
         deliveries, records = r.step(pos, hear, t)
         out.append(([(who, m.id) for who, m in deliveries],
@@ -97,13 +98,22 @@ def _traffic(exact: bool, seed: int = 7):
         if rng.random() < 0.1:
             r.retire(int(rng.integers(60)), Msg.RELAY_REQUEST)
         out.append(sorted(f.msg.id for f in r.active))
-    return out
+    return out, r
 
 
 def test_the_compiled_spread_of_every_persistent_message_is_the_one_at_a_time_spread():
     # without loss the radio spreads its persistent messages in one compiled pass a tick; the
     # one-at-a-time path (the lossy radio's) at loss 0 is the reference: the same deliveries,
     # hops and records in the same order, and the same messages left in flight
-    exact, one_by_one = _traffic(True), _traffic(False)
+    exact, one_by_one = _traffic(True)[0], _traffic(False)[0]
+    assert sum(len(tick[1]) for tick in exact if isinstance(tick, tuple)) > 300
+    assert exact == one_by_one
+
+
+def test_the_compiled_spread_in_a_crowd_grows_its_neighbourhood_buffer():
+    # 60 robots within 3 m of each other: some 3,500 neighbours a tick, past the buffer the
+    # compiled pass starts with (16 a robot); it grows it and gives what the reference gives
+    (exact, r), one_by_one = _traffic(True, box=2.5), _traffic(False, box=2.5)[0]
+    assert len(r._indices) > 16 * 60 + 16
     assert sum(len(tick[1]) for tick in exact if isinstance(tick, tuple)) > 300
     assert exact == one_by_one

@@ -58,7 +58,41 @@ def _insertion_sort(a, lo, hi):
         a[m + 1] = v
 
 
-@njit(cache=True, aot="(b1[::1], b1, i4[:, ::1], i8[::1], i8[::1], b1[::1]) -> b1")
+@njit(cache=True, aot=(
+    "(b1[::1], b1, i4[:, ::1], i8[::1], i8[::1], b1[::1], b1, f8[:, :], f8, f8, i8[::1], "
+    "i8[::1], i8[::1], b1[:, ::1], i2[:, ::1], b1[::1], i8, i8[::1], i8[::1], i8[::1]) "
+    "-> (i8, i8)"))
+def persist_step(live, full, hold, hcount, fresh, wanted, ordinary, pos, comm_range, side,
+                 indptr, indices, addressee, seen, hops, can_hear, hop_limit, best, reached,
+                 status):
+    """The radio's tick without loss, up to the messages' own hops (sim/world/radio.py
+    _step_exact), in one call: who transmits (persist_senders, and the ordinary messages'
+    frontiers the caller marked in `wanted`, `ordinary` if there are any), their rows of the
+    radio's neighbourhoods into the caller's buffers (radio_rows, as it computes them: indptr
+    (N + 1,), its first entry 0, and indices), and the persistent messages' spread
+    (persist_spread, into `status`). Returns (entries of indices, rows whose status is set);
+    (0, 0) when nobody transmits (nothing computed), and (-1, 0) when indices is too small
+    (nothing spread: call again with a larger one). `wanted` is all False on return but for
+    that last case: the caller keeps it so. One call for three, and no array handed back:
+    at N = 20 the three calls and the two arrays radio_rows boxed cost more than their work."""
+    if not (persist_senders(live, full, hold, hcount, fresh, wanted) or ordinary):
+        return 0, 0
+    ncell, cx, cy, start, order = cell_list(pos, side, comm_range, FINE)
+    m = _rows_within(pos, comm_range * comm_range, ncell, cx, cy, start, order, wanted, indptr,
+                     indices)
+    if m < 0:
+        return -1, 0
+    wanted[:] = False
+    persist_spread(indptr, indices, live, addressee, full, seen, hops, hold, hcount, fresh,
+                   can_hear, hop_limit, best, reached, status)
+    moved = 0
+    for s in range(status.shape[0]):
+        if status[s] != 0:
+            moved += 1
+    return m, moved
+
+
+@njit(cache=True)
 def persist_senders(live, full, hold, hcount, fresh, wanted):
     """Mark in `wanted` the robots that transmit a persistent message this tick (the messages
     in the rows s with live[s]): every holder when `full`, else the holders that got it last
@@ -74,9 +108,7 @@ def persist_senders(live, full, hold, hcount, fresh, wanted):
     return anyone
 
 
-@njit(cache=True, aot=(
-    "(i8[::1], i8[::1], b1[::1], i8[::1], b1, b1[:, ::1], i2[:, ::1], i4[:, ::1], i8[::1], "
-    "i8[::1], b1[::1], i8, i8[::1], i8[::1], i8[::1]) -> none"))
+@njit(cache=True)
 def persist_spread(indptr, indices, live, addressee, full, seen, hops, hold, hcount, fresh,
                    can_hear, hop_limit, best, reached, status):
     """One tick of every persistent message without loss, each in its row s of the radio's

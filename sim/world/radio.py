@@ -191,11 +191,13 @@ class Radio(_OneAtATime):
         # (sender, type): the ids of its persistent messages in flight, for retire
         self._by_origin: dict[tuple[int, int], list[int]] = {}
         self._wanted = np.zeros(n, dtype=bool)
-        # _step_exact's kernels' compiled code, bound at their first call (numba_setup.bind):
-        # every call passes the tables' arrays (of one dtype and layout, grown or not), the
+        # the kernels' compiled code (_step_lossy's radio_rows, _step_exact's persist_step),
+        # bound at their first call (numba_setup.bind): every call passes the tables' arrays (of one dtype and layout, grown or not), the
         # poses of physics.read and scalars of one kind
-        self._k_senders = self._k_rows = self._k_spread = None
-        self._best = np.full(n, -1, np.int64)  # persist_spread's scratch
+        self._k_rows = self._k_step = None
+        self._indptr = np.zeros(n + 1, np.int64)  # persist_step's neighbourhoods (CSR)
+        self._indices = np.empty(16 * n + 16, np.int64)
+        self._best = np.full(n, -1, np.int64)  # persist_step's scratch
         self._reached = np.empty(n, np.int64)
         self.rows = _Rows(n)
 
@@ -261,26 +263,26 @@ class Radio(_OneAtATime):
 
     def _step_exact(self, pos: np.ndarray, can_hear: np.ndarray, full: bool, deliveries: list,
                     records: list) -> None:
-        """step() without loss: every persistent message spreads in one compiled pass over the
-        rows in use (search.persist_spread), then the ordinary messages hop, and the records of
-        the messages that reached someone are made in the order the messages were sent."""
-        w = self._wanted
-        w[:] = False
-        anyone = bool(self._ordinary)
+        """step() without loss: who transmits, their neighbourhoods and the spread of every
+        persistent message in one compiled pass (search.persist_step), then the ordinary
+        messages hop, and the records of the messages that reached someone are made in the
+        order the messages were sent."""
+        w = self._wanted  # (all False between ticks: persist_step leaves it so)
         for f in self._ordinary.values():  # an ordinary message in flight always has a frontier
             w[f.frontier] = True
         rows = self.rows
-        a = (rows.live, full, rows.hold, rows.hcount, rows.fresh, w)
-        if (self._k_senders or bind(self, "_k_senders", search.persist_senders, a))(*a):
-            anyone = True
-        if not anyone:
-            return  # nothing can move this tick: no neighbourhoods needed
-        a = (pos, self.range, self.side, w)
-        indptr, indices = (self._k_rows or bind(self, "_k_rows", search.radio_rows, a))(*a)
-        status = rows.status
-        a = (indptr, indices, rows.live, rows.addressee, full, rows.seen, rows.hops, rows.hold,
-             rows.hcount, rows.fresh, can_hear, self.hop_limit, self._best, self._reached, status)
-        (self._k_spread or bind(self, "_k_spread", search.persist_spread, a))(*a)
+        while True:
+            a = (rows.live, full, rows.hold, rows.hcount, rows.fresh, w, bool(self._ordinary),
+                 pos, self.range, self.side, self._indptr, self._indices, rows.addressee,
+                 rows.seen, rows.hops, can_hear, self.hop_limit, self._best, self._reached,
+                 rows.status)
+            m, spread = (self._k_step or bind(self, "_k_step", search.persist_step, a))(*a)
+            if m >= 0:
+                break
+            self._indices = np.empty(4 * len(self._indices), np.int64)
+        if not spread and not self._ordinary:
+            return  # nothing moved this tick
+        indptr, indices, status = self._indptr, self._indices[:m], rows.status
         moved = [rows.message[s] for s in np.flatnonzero(status).tolist()]
         if self._ordinary:
             moved = sorted([*moved, *self._ordinary.values()], key=_sent_order)
