@@ -55,8 +55,8 @@ KERNEL_MODULES = ("swarmlog.sim.kernels.exact", "swarmlog.sim.kernels.grid",
                   "swarmlog.recorder.container", "swarmlog.recorder.walk_jit")
 # and what the compiled module depends on besides their own source: the constants they compile
 # in, the declarations' reader and the build
-_ALSO_HASHED = ("swarmlog.recorder.layout", "swarmlog.numba_setup", "swarmlog.aot",
-                "swarmlog.aot_build")
+_ALSO_HASHED = ("swarmlog.sim.kernels.lanes", "swarmlog.recorder.layout",
+                "swarmlog.numba_setup", "swarmlog.aot", "swarmlog.aot_build")
 BUILD_TIMEOUT_S = 600
 TRANSIENT = 75  # the build's exit status when a full disk or the like stopped it (EX_TEMPFAIL)
 

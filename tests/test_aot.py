@@ -58,8 +58,12 @@ def test_every_declared_kernel_is_typed_for_the_build():
     for pkg in (swarmlog.sim, swarmlog.recorder):  # every module of the two (mapped in apart)
         for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
             importlib.import_module(m.name)
-    # every module that defines kernels is one the build imports and the key hashes
+    # every module that defines kernels is one the build imports and the key hashes, and every
+    # other module of sim/kernels/ (constants the kernels compile in: lanes.py's rows) is hashed
     assert {k.module for k in numba_setup.REGISTRY} <= set(aot.KERNEL_MODULES)
+    import swarmlog.sim.kernels as kernels
+    for m in pkgutil.iter_modules(kernels.__path__, kernels.__name__ + "."):
+        assert m.name in aot.KERNEL_MODULES or m.name in aot._ALSO_HASHED, m.name
     declared = [k for k in numba_setup.REGISTRY if k.aot]
     names = {k.name for k in declared}
     # the kernels the engine, the radio, the cells, the recorder and the reader call

@@ -290,27 +290,33 @@ def test_a_kernels_direct_code_is_its_compiled_code_for_those_types():
     """numba_setup.direct: the code the engine binds at a kernel's first call computes what
     the kernel computes, for the types it was bound for, and other types get their own."""
     from swarmlog.numba_setup import bind, direct
+    from swarmlog.sim.kernels import lanes as ln
     from swarmlog.sim.kernels import ledger
     rng = np.random.default_rng(3)
     n = 9
-    state = rng.integers(0, 4, n)
+    state, battery = rng.integers(0, 4, n), rng.random(n) * 50
 
     def logged():  # tally's outputs, made by its caller
         return np.empty(n, np.float32), np.empty(n, np.uint16), np.empty(n, np.uint8)
-    args = (np.zeros((n, 4), np.int64), state, rng.random(n) * 50, rng.integers(0, 3, n),
-            rng.random(n) < 0.5, rng.random(n) < 0.8)
-    fast = direct(ledger.tally, (*args, *logged()))
-    ref_ticks = args[0].copy()
+
+    def lanes(buffer_n, parked, alive):  # tally's inputs, as rows of the lanes' blocks
+        rows = ln.Lanes(n, {k: np.zeros(4, bool) for k in ln.MASKS})
+        rows.i[ln.Z_STATE], rows.f[ln.F_BATTERY], rows.i[ln.Z_BUFFER_N] = state, battery, buffer_n
+        rows.b[ln.B_PARKED], rows.b[ln.B_ALIVE] = parked, alive
+        return rows.blocks[:3]
+    buffer_n, parked, alive = rng.integers(0, 3, n), rng.random(n) < 0.5, rng.random(n) < 0.8
+    ticks, blocks = np.zeros((n, 4), np.int64), lanes(buffer_n, parked, alive)
+    fast = direct(ledger.tally, (ticks, *blocks, *logged()))
+    ref_ticks = ticks.copy()
     got, want = logged(), logged()
-    got_settled, want_settled = fast(*args, *got), ledger.tally(ref_ticks, *args[1:], *want)
-    for g, w, v in zip(got, want, (args[2], args[3], state), strict=True):
+    got_settled, want_settled = fast(ticks, *blocks, *got), ledger.tally(ref_ticks, *blocks, *want)
+    for g, w, v in zip(got, want, (battery, buffer_n, state), strict=True):
         assert np.array_equal(g, w) and np.array_equal(g, v.astype(g.dtype))
-    assert got_settled is want_settled and np.array_equal(args[0], ref_ticks)
-    assert args[0].sum() == n
-    settled = (np.zeros((n, 4), np.int64), state, args[2], np.zeros(n, np.int64),
-               np.ones(n, bool), args[5])
-    assert fast(*settled, *logged()) is True
-    assert fast(*args, *logged()) is bool(args[3].sum() == 0 and np.all(args[4][args[5]]))
+    assert got_settled is want_settled and np.array_equal(ticks, ref_ticks)
+    assert ticks.sum() == n
+    settled = lanes(np.zeros(n, np.int64), np.ones(n, bool), alive)
+    assert fast(np.zeros((n, 4), np.int64), *settled, *logged()) is True
+    assert fast(ticks, *blocks, *logged()) is bool(buffer_n.sum() == 0 and np.all(parked[alive]))
     # a kernel bound for float64 positions is not the one for float32 ones
     p64 = rng.random((n, 2)) * 15
     th = rng.random(n)

@@ -21,8 +21,10 @@ from swarmlog.sim.core.observe import Observing
 from swarmlog.sim.core.progress import ProgressMonitor, ticks_of
 from swarmlog.sim.core.robots import RobotArrays
 from swarmlog.sim.core.types import Event, Tick, TickOutput
+from swarmlog.sim.kernels import lanes as ln
 from swarmlog.sim.kernels import ledger
 from swarmlog.sim.kernels import motion as kernels
+from swarmlog.sim.kernels.lanes import Lanes
 from swarmlog.sim.world.arena import World, build_world
 from swarmlog.sim.world.cells import CellTable, HomeSlots
 from swarmlog.sim.world.physics import Physics
@@ -94,19 +96,8 @@ class Simulation(Observing, Applying):
         for i, v in enumerate(self.views):
             if v.section >= 0:
                 self.section_of[v.section] = i
-        masks = self.vocabulary.masks
-        self.senses, self.checked = masks["senses"], masks["checked"]
-        self.decides = masks["decides"]
-        self.robots = RobotArrays.create(n, cfg.nav.reach)
-        self._outputs(n)
-        self.capacity = cap = cfg.derived.energy_capacity
-        # physical state the world owns (the FSM reads it through Obs)
-        self.battery = np.full(n, cap, dtype=np.float64)
-        self.alive = np.ones(n, dtype=bool)
-        self.monitor = ProgressMonitor(cfg, n, self.world.stations, rng_tie, self.vocabulary,
-                                       self.robots, self.alive, self._steered[4], self._prox)
-        self.drain = np.ones(n)  # fault: battery drain factor
-        self.can_hear = np.ones(n, dtype=bool)  # fault: mute
+        self.capacity = cfg.derived.energy_capacity
+        self._rows(cfg, rng_tie)
         self.notes: dict[int, Notes] = {}
         self.deposited: list[Deposit] = []  # the shared server's table
         self.tick = 0
@@ -117,10 +108,6 @@ class Simulation(Observing, Applying):
         self._pos32_prev: np.ndarray | None = None
         self._theta32_prev: np.ndarray | None = None
         self.sense_cost = cfg.energy.sensing * self.dt  # per tick spent sensing
-        n_states = len(self.vocabulary.states)
-        self.counters = Counters(distance=np.zeros(n), state_ticks=np.zeros((n, n_states), np.int64),
-                                 deposits_by_robot=np.zeros((n, 2), np.int64),
-                                 recharges=np.zeros(n, np.int64), min_battery=np.full(n, cap))
         self.vmax = cfg.robots.max_speed
         self.w_turn = cfg.nav.turn_speed * 2 * self.vmax / cfg.robots.wheel_base
         self._bind_kernels()
@@ -131,50 +118,70 @@ class Simulation(Observing, Applying):
         self.lease_ticks = ticks_of(cfg.recovery.lease, self.dt)
         self.lapsing: list[tuple[int, int, tuple[tuple[int, int], ...]]] = []
 
+    def _rows(self, cfg: Config, rng_tie) -> None:
+        """The per-robot arrays, rows of a few blocks (kernels/lanes.py): the engine's (the
+        physical state the world owns, which the FSM reads through Obs, and the faults'), its
+        robots', its monitor's and its counters'; and the states' flags."""
+        n, cap = self.n, self.capacity
+        self.lanes = lanes = Lanes(n, self.vocabulary.masks)
+        F, B, _, M = lanes.blocks
+        self.senses, self.checked, self.decides = M[ln.M_SENSES], M[ln.M_CHECKED], M[ln.M_DECIDES]
+        self.robots = RobotArrays.create(n, cfg.nav.reach, lanes)
+        self._outputs(lanes)
+        self.battery, self.alive = F[ln.F_BATTERY], B[ln.B_ALIVE]
+        self.drain, self.can_hear = F[ln.F_DRAIN], B[ln.B_CAN_HEAR]  # faults: drain factor, mute
+        self.battery[:] = cap
+        self.alive[:] = self.can_hear[:] = True
+        self.drain[:] = 1.0
+        self.monitor = ProgressMonitor(cfg, n, self.world.stations, rng_tie, self.vocabulary,
+                                       self.robots, lanes, self._prox)
+        self.counters = Counters(distance=F[ln.F_DISTANCE],
+                                 state_ticks=np.zeros((n, len(self.vocabulary.states)), np.int64),
+                                 deposits_by_robot=np.zeros((n, 2), np.int64),
+                                 recharges=np.zeros(n, np.int64), min_battery=F[ln.F_MIN_BATTERY])
+        self.counters.min_battery[:] = cap
+
     def _bind_kernels(self) -> None:
         """The arguments of the per-tick kernels that never change (parameters, and the arrays
         the engine keeps and writes in place), gathered once: a tick passes them on as tuples
-        (steering's 28 arguments read off five objects cost more than its call at N = 20). So
-        these arrays are written in place, never rebound (`sim.battery[:] = ...`, not
+        (steering's arguments read off five objects cost more than its call at N = 20). The
+        per-robot arrays go as the lanes' blocks (kernels/lanes.py), of which they are rows:
+        so these arrays are written in place, never rebound (`sim.battery[:] = ...`, not
         `sim.battery = ...`)."""
-        cfg, r, m, s = self.cfg, self.robots, self.monitor, self.sensors
+        cfg, r, s = self.cfg, self.robots, self.sensors
         nav, e = cfg.nav, cfg.energy
         field_on = nav.mode == "field"
+        blocks = self.lanes.blocks
         self._steer_args = (
             (s.radius, s.range, s.side, s.n_sensors, s.front_half_angle, field_on,
              nav.field_range, nav.field_repulsion, nav.field_tangent,
              *kernels.steer_grid(self.n, s.side, s.radius, s.range, field_on, nav.field_range),
-             r.goal, r.has_goal,
-             self.alive, m.escape_until, m.escape_heading, self.senses, r.state, m.blocked_turn),
+             r.goal, *blocks),
             (self.dt, self.vmax, self.w_turn, cfg.robots.wheel_base, nav.turn_threshold,
-             nav.k_heading, self.physics.velocities, self._steered))
-        self._wake_args = (
-            (r.goal, r.has_goal, self.alive, r.reach, r.tail, self.battery, self.checked, r.state,
-             r.wake_at),
-            (e.lambda_, e.margin, e.reserve, self.decides, self.capacity, r.want_partner,
-             r.partner, self.transfer_range, r.parked),
-            (*self._woke, self._woken_ids))
+             nav.k_heading, self.physics.velocities))
+        self._wake_args = ((r.goal, *blocks),
+                           (e.lambda_, e.margin, e.reserve, self.capacity, self.transfer_range))
         # (what the observations read of each robot that decides, as memoryviews: observe.py)
         self._woke_mv = tuple(memoryview(a) for a in (*self._woke, self.battery, self.alive))
         # each per-tick kernel's compiled code, bound at its first call (numba_setup.bind: every
         # call passes what the first did: the arrays bound here, the poses of physics.read, of
         # one dtype and layout every tick, and scalars of one kind)
         self._k_poses = self._k_odometry = self._k_wake = self._k_tally = self._k_steer = None
-        self._odometry_args = (self.senses, r.state, self.battery, self.alive, self.drain,
-                               e.lambda_, e.per_radian, self.sense_cost, self.counters.distance,
-                               self.counters.min_battery)
+        self._odometry_args = (*blocks, e.lambda_, e.per_radian, self.sense_cost)
 
-    def _outputs(self, n: int) -> None:
+    def _outputs(self, lanes: Lanes) -> None:
         """The compiled passes' outputs, kept and written in place (no kernel hands back an
         array: ledger.poses says why): float64 of the logged poses, two by turns (odometry
-        keeps the last tick's); what steering senses and the distance to goal; who arrived,
-        runs low, sees its partner; the ids the wake scan woke. The logged arrays are the
-        exception, new each tick (`step` makes them): the tick's output keeps them."""
+        keeps the last tick's); and rows of the lanes: what steering senses and the distance
+        to goal; who arrived, runs low, sees its partner; the ids the wake scan woke. The
+        logged arrays are the exception, new each tick (`step` makes them): the tick's output
+        keeps them."""
+        n, F, B, Z = self.n, lanes.f, lanes.b, lanes.i
         self._poses64 = [(np.empty((n, 2)), np.empty(n)) for _ in range(2)]
-        self._steered = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n), np.zeros(n), np.zeros(n))
-        self._prox = Proximity(*self._steered[:4])
-        self._woke = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n))
-        self._woken_ids = np.zeros(n, np.int64)  # the wake scan's woken ids, woken[:k]
+        self._prox = Proximity(B[ln.B_IN_COLLISION], B[ln.B_FRONT], F[ln.F_ANGLE_SUM],
+                               F[ln.F_AWAY])
+        self._woke = (B[ln.B_ARRIVED], B[ln.B_LOW], F[ln.F_PARTNER_D])
+        self._woken_ids = Z[ln.Z_WOKEN]  # the wake scan's woken ids, woken[:k]
 
     @property
     def state(self) -> np.ndarray:
@@ -200,10 +207,8 @@ class Simulation(Observing, Applying):
         for i, o in self._observations(pos, inbox):
             mem, fx = self.controller.decide(self.mems[i], o, self.params)
             self._apply(i, mem, fx, pos, tk)
-        r = self.robots
         battery32, buffer16, state8 = _empty(n, _F32), _empty(n, _U16), _empty(n, _U8)
-        a = (self.counters.state_ticks, r.state, self.battery, r.buffer_n, r.parked, self.alive,
-             battery32, buffer16, state8)
+        a = (self.counters.state_ticks, *self.lanes.blocks[:3], battery32, buffer16, state8)
         settled = (self._k_tally or bind(self, "_k_tally", ledger.tally, a))(*a)
         self._check_end(tk, settled)
         if not self.done:

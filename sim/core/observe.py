@@ -59,8 +59,8 @@ class Observing:
         """The robots that must decide this tick, in id order, with what they observe."""
         t = self.tick
         self.robots.steer_followers(pos, self.cfg.robots.radius)
-        before, after, woke = self._wake_args
-        a = (pos, *before, t, *after, self.cells.free_count() > 0 and t % 10 == 0, *woke)
+        before, after = self._wake_args
+        a = (pos, *before, t, *after, self.cells.free_count() > 0 and t % 10 == 0)
         k = (self._k_wake or bind(self, "_k_wake", kernels.wake_scan, a))(*a)
         woken = self._woken_ids[:k].tolist()
         if inbox or self.notes:

@@ -18,7 +18,9 @@ from swarmlog.sim.config import Config
 from swarmlog.sim.core.controller import Vocabulary
 from swarmlog.sim.core.robots import RobotArrays
 from swarmlog.sim.core.types import Event
+from swarmlog.sim.kernels import lanes as ln
 from swarmlog.sim.kernels import motion as kernels
+from swarmlog.sim.kernels.lanes import Lanes
 from swarmlog.sim.kernels.motion import CROWD_FAR, CROWD_NEAR
 from swarmlog.sim.world.sensing import Proximity
 
@@ -45,10 +47,10 @@ class ProgressMonitor:
     """Per-robot progress trackers, reset whenever a robot's goal or state changes."""
 
     def __init__(self, cfg: Config, n: int, stations: np.ndarray, rng: np.random.Generator,
-                 vocabulary: Vocabulary, r: RobotArrays, alive: np.ndarray, dgoal: np.ndarray,
-                 prox: Proximity):
-        """`r`, `alive`, `dgoal` (steering's distance to goal) and `prox` are the engine's
-        arrays, kept by it and written in place, that the detector reads every tick."""
+                 vocabulary: Vocabulary, r: RobotArrays, lanes: Lanes, prox: Proximity):
+        """`r`, `prox` and the lanes (kernels/lanes.py) are the engine's arrays, kept by it and
+        written in place, that the detector reads every tick; its own trackers are rows of the
+        lanes too."""
         nav, dt = cfg.nav, cfg.run.dt
         self.rng = rng
         masks = vocabulary.masks  # what the states mean here: the controller's declaration
@@ -65,27 +67,25 @@ class ProgressMonitor:
         self.fallback_ticks = ticks_of(cfg.terminate.fallback_after, dt)
         self.park_anywhere_ticks = ticks_of(cfg.terminate.give_up_after, dt)
         self.fallback_radius = cfg.terminate.fallback_radius
-        self.best_d = np.full(n, np.inf)
-        self.best_tick = np.zeros(n, np.int64)
-        self.stuck_count = np.zeros(n, np.int64)
-        self.escape_until = np.full(n, -1, np.int64)
-        self.escape_heading = np.zeros(n)
-        self.blocked_turn = np.zeros(n)  # rad turned while blocked ahead (control kernel)
-        self.term_since = np.zeros(n, np.int64)  # tick of the last real progress home
-        self.home_best = np.full(n, np.inf)  # not reset by escapes, unlike best_d
+        F, B, Z = lanes.f, lanes.b, lanes.i
+        self.best_d, self.home_best = F[ln.F_BEST_D], F[ln.F_HOME_BEST]
+        self.best_d[:] = self.home_best[:] = np.inf  # (home_best: not reset by escapes)
+        self.best_tick, self.stuck_count = Z[ln.Z_BEST_TICK], Z[ln.Z_STUCK_COUNT]
+        self.escape_until = Z[ln.Z_ESCAPE_UNTIL]
+        self.escape_until[:] = -1
+        self.escape_heading = F[ln.F_ESCAPE_HEADING]
+        self.blocked_turn = F[ln.F_BLOCKED_TURN]  # rad turned while blocked ahead (control kernel)
+        self.term_since = Z[ln.Z_TERM_SINCE]  # tick of the last real progress home
         self._w = tuple(memoryview(a) for a in (self.best_d, self.best_tick, self.term_since,
                                                 self.home_best, self.stuck_count,
                                                 self.escape_until, self.blocked_turn))
-        self._flags = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, bool))  # term, stuck, crowded
-        self._r, self._dgoal, self._prox = r, dgoal, prox
+        self._flags = (B[ln.B_TERM], B[ln.B_STUCK], B[ln.B_CROWDED])
+        self._r, self._dgoal, self._prox = r, F[ln.F_DGOAL], prox
         self._k_progress = None  # the kernel's compiled code, bound at its first call
         # the kernel's arguments but the tick, gathered once
-        self._kernel_args = (
-            (r.has_goal, alive, self.escape_until, r.state, self.going_home, dgoal, self.best_d,
-             self.best_tick, self.home_best, self.term_since),
-            (self.progress, self.window, self.fallback_ticks, self.park_anywhere_ticks,
-             self.fallback_radius, self.to_station, prox.in_collision, r.reach, self.area,
-             *self._flags))
+        self._kernel_args = (lanes.blocks, (self.progress, self.window, self.fallback_ticks,
+                                            self.park_anywhere_ticks, self.fallback_radius,
+                                            self.area))
 
     def reset(self, i: int, tick: int) -> None:
         """Robot i has a new goal or state: its tracking starts again (at every such decision:

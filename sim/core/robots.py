@@ -16,7 +16,9 @@ import numpy as np
 
 from swarmlog.numba_setup import bind
 from swarmlog.sim.core.controller import View
+from swarmlog.sim.kernels import lanes as ln
 from swarmlog.sim.kernels import motion as kernels
+from swarmlog.sim.kernels.lanes import Lanes
 
 FOLLOW_RADIUS = 1.0  # m: a follower this close to its partner steers at the partner
 FOLLOW_GAP = 0.12  # m between the two bodies' edges when a follower has closed in
@@ -42,15 +44,19 @@ class RobotArrays:
     followers: int = 0  # robots with follow >= 0, to skip the follow pass when none
 
     @classmethod
-    def create(cls, n: int, reach: float) -> RobotArrays:
-        return cls(state=np.zeros(n, np.int64), goal=np.zeros((n, 2)),
-                   has_goal=np.zeros(n, bool), reach=np.full(n, reach), tail=np.zeros(n),
-                   wake_at=np.full(n, -1, np.int64), partner=np.full(n, -1, np.int64),
-                   follow=np.full(n, -1, np.int64), want_partner=np.zeros(n, bool),
-                   parked=np.zeros(n, bool), waiting=np.zeros(n, bool),
-                   buffer_n=np.zeros(n, np.int64),
-                   mem_goal=np.zeros((n, 2)), mem_has_goal=np.zeros(n, bool),
-                   mem_reach=np.full(n, reach))
+    def create(cls, n: int, reach: float, lanes: Lanes) -> RobotArrays:
+        """The arrays for n robots: rows of the lanes' blocks (kernels/lanes.py), but the
+        goals (n, 2)."""
+        F, B, Z = lanes.f, lanes.b, lanes.i
+        F[ln.F_REACH] = F[ln.F_MEM_REACH] = reach
+        Z[ln.Z_WAKE_AT] = Z[ln.Z_PARTNER] = Z[ln.Z_FOLLOW] = -1
+        return cls(state=Z[ln.Z_STATE], goal=np.zeros((n, 2)), has_goal=B[ln.B_HAS_GOAL],
+                   reach=F[ln.F_REACH], tail=F[ln.F_TAIL], wake_at=Z[ln.Z_WAKE_AT],
+                   partner=Z[ln.Z_PARTNER], follow=Z[ln.Z_FOLLOW],
+                   want_partner=B[ln.B_WANT_PARTNER], parked=B[ln.B_PARKED],
+                   waiting=B[ln.B_WAITING], buffer_n=Z[ln.Z_BUFFER_N],
+                   mem_goal=np.zeros((n, 2)), mem_has_goal=B[ln.B_MEM_HAS_GOAL],
+                   mem_reach=F[ln.F_MEM_REACH])
 
     def __post_init__(self) -> None:
         # the same buffers as memoryviews, for derive's writes of one robot's Python numbers (a

@@ -9,6 +9,17 @@ import math
 import numpy as np
 
 from swarmlog.numba_setup import njit
+from swarmlog.sim.kernels.lanes import (
+    B_ALIVE,
+    B_PARKED,
+    F_BATTERY,
+    F_DISTANCE,
+    F_DRAIN,
+    F_MIN_BATTERY,
+    M_SENSES,
+    Z_BUFFER_N,
+    Z_STATE,
+)
 
 
 @njit(cache=True, aot="(f8[:, :], f8[:], f8[:, ::1], f8[::1], f4[:, ::1]) -> none")
@@ -29,14 +40,16 @@ def poses(pos, theta, p64, th64, logged):
 
 
 @njit(cache=True, aot=(
-    "(f8[:, ::1], f8[:, ::1], f8[::1], f8[::1], b1[::1], i8[::1], f8[::1], b1[::1], "
-    "f8[::1], f8, f8, f8, f8[::1], f8[::1], b1) -> i8"))
-def odometry(p64, prev, th, prev_th, senses, state, battery, alive, drain, lam, per_radian,
-             sense_cost, distance, min_battery, first):
+    "(f8[:, ::1], f8[:, ::1], f8[::1], f8[::1], f8[:, ::1], b1[:, ::1], i8[:, ::1], b1[:, ::1], "
+    "f8, f8, f8, b1) -> i8"))
+def odometry(p64, prev, th, prev_th, F, B, Z, M, lam, per_radian, sense_cost, first):
     """Distance moved and angle turned since the last tick (from the logged float32 poses) and
     the battery drain: lam per metre, per_radian per radian turned, sense_cost per tick spent
-    sensing (the robots whose state `senses` marks). Updates the arrays in place; returns how
-    many batteries hit 0."""
+    sensing (the robots whose state the `senses` flag marks). Updates the lanes' rows in place
+    (kernels/lanes.py: F, B, Z and the states' flags M); returns how many batteries hit 0."""
+    battery, drain = F[F_BATTERY], F[F_DRAIN]
+    distance, min_battery = F[F_DISTANCE], F[F_MIN_BATTERY]
+    alive, state, senses = B[B_ALIVE], Z[Z_STATE], M[M_SENSES]
     n = p64.shape[0]
     empty = 0
     for i in range(n):
@@ -58,13 +71,15 @@ def odometry(p64, prev, th, prev_th, senses, state, battery, alive, drain, lam, 
 
 
 @njit(cache=True, aot=(
-    "(i8[:, ::1], i8[::1], f8[::1], i8[::1], b1[::1], b1[::1], f4[::1], u2[::1], u1[::1]) "
-    "-> b1"))
-def tally(state_ticks, state, battery, buffer_n, parked, alive, battery32, buffer16, state8):
+    "(i8[:, ::1], f8[:, ::1], b1[:, ::1], i8[:, ::1], f4[::1], u2[::1], u1[::1]) -> b1"))
+def tally(state_ticks, F, B, Z, battery32, buffer16, state8):
     """The end of a tick's decisions: a tick in its state counted for every robot, the logged
     arrays (battery float32, buffer uint16, state uint8, into the caller's new arrays, as
     `poses` writes its), and whether the swarm has settled (no unit held anywhere, every
-    living robot parked: with every cell visited, the run is complete), in one pass."""
+    living robot parked: with every cell visited, the run is complete), in one pass; from the
+    lanes' rows (kernels/lanes.py)."""
+    state, battery, buffer_n = Z[Z_STATE], F[F_BATTERY], Z[Z_BUFFER_N]
+    parked, alive = B[B_PARKED], B[B_ALIVE]
     n = state.shape[0]
     held = 0
     all_parked = True

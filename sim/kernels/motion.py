@@ -18,6 +18,7 @@ import math
 import numpy as np
 
 from swarmlog.numba_setup import njit
+from swarmlog.sim.kernels import lanes as ln
 from swarmlog.sim.kernels.grid import grid_side, pair_grid, pairs_in
 
 WALL_RADIUS = 0.01  # m: the walls' half thickness (physics' segments, the field's repulsion)
@@ -93,18 +94,23 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
 
 
 @njit(cache=True, aot=(
-    "(f8[:, :], f8[:, ::1], b1[::1], b1[::1], f8[::1], f8[::1], f8[::1], b1[::1], i8[::1], "
-    "i8[::1], i8, f8, f8, f8, b1[::1], f8, b1[::1], i8[::1], f8, b1[::1], b1, b1[::1], "
-    "b1[::1], f8[::1], i8[::1]) -> i8"))
-def wake_scan(pos, goal, has_goal, alive, reach, tail, battery, checked, state, wake_at, t,
-              lam, margin, reserve, decides, capacity, want_partner, partner, transfer_range,
-              parked, wake_parked, arrived, low, partner_d, woken):
+    "(f8[:, :], f8[:, ::1], f8[:, ::1], b1[:, ::1], i8[:, ::1], b1[:, ::1], i8, f8, f8, f8, "
+    "f8, f8, b1) -> i8"))
+def wake_scan(pos, goal, F, B, Z, M, t, lam, margin, reserve, capacity, transfer_range,
+              wake_parked):
     """Who must decide this tick: arrival, battery check (Alg. 6), timers, a gatherer whose
     relayer has come within `transfer_range` (`want_partner`), and the parked robots when
     `wake_parked`. A full battery is never low: it cannot do better (the robot goes anyway).
     Fills `arrived`, `low` and `partner_d` (the partner's distance, inf where no partner is
     awaited), and the woken ids, ascending, into woken[:k]; returns k (no array handed back:
-    ledger.poses says why). The dead never wake."""
+    ledger.poses says why). The dead never wake. The arrays are the lanes' rows
+    (kernels/lanes.py: F, B, Z and the states' flags M)."""
+    has_goal, alive, parked = B[ln.B_HAS_GOAL], B[ln.B_ALIVE], B[ln.B_PARKED]
+    want_partner, arrived, low = B[ln.B_WANT_PARTNER], B[ln.B_ARRIVED], B[ln.B_LOW]
+    reach, tail, battery = F[ln.F_REACH], F[ln.F_TAIL], F[ln.F_BATTERY]
+    partner_d = F[ln.F_PARTNER_D]
+    state, wake_at, partner, woken = Z[ln.Z_STATE], Z[ln.Z_WAKE_AT], Z[ln.Z_PARTNER], Z[ln.Z_WOKEN]
+    checked, decides = M[ln.M_CHECKED], M[ln.M_DECIDES]
     n = pos.shape[0]
     k = 0
     arrived[:] = False
@@ -330,18 +336,21 @@ def steer_grid(n, side, radius, sensor_range, field_on, field_range):
 
 @njit(cache=True, aot=(
     "(f8[:, :], f8[:], f8, f8, f8, i8, f8, b1, f8, f8, f8, f8, i4[:, ::1], f8[:, ::1], "
-    "b1[::1], b1[::1], i8[::1], f8[::1], b1[::1], i8[::1], f8[::1], i8, f8, f8, f8, f8, f8,"
-    " f8, f8[:, ::1], (b1[::1], b1[::1], f8[::1], f8[::1], f8[::1])) -> none"))
+    "f8[:, ::1], b1[:, ::1], i8[:, ::1], b1[:, ::1], i8, f8, f8, f8, f8, f8, f8, f8[:, ::1]) "
+    "-> none"))
 def steer(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle, field_on,
-          field_range, k_rep, k_tan, cut, head, goal, has_goal, alive, escape_until,
-          escape_heading, senses, state, blocked_turn, t, dt, vmax, w_turn, wheel_base,
-          turn_threshold, k_heading, vel, out):
+          field_range, k_rep, k_tan, cut, head, goal, F, B, Z, M, t, dt, vmax, w_turn,
+          wheel_base, turn_threshold, k_heading, vel):
     """A tick's sensing and wheel commands in one call: `proximity`, the field's headings
     (nav mode `field`: `field_on`) and `control`, with the sensing robots read from their
-    states (`senses[state]`), over one neighbour search at `cut` in `head` (steer_grid).
-    Writes proximity's four arrays and control's distance to goal into `out` (in_collision,
-    front, angle_sum, away, dgoal: arrays the caller keeps, as a new array handed back to
-    Python costs more than the pass that fills it at N = 20)."""
+    states (the `senses` flag), over one neighbour search at `cut` in `head` (steer_grid).
+    Writes proximity's four arrays and control's distance to goal into their lanes' rows
+    (kernels/lanes.py: in_collision, front, angle_sum, away, dgoal), and reads the robots'
+    from theirs."""
+    has_goal, alive = B[ln.B_HAS_GOAL], B[ln.B_ALIVE]
+    escape_until, state = Z[ln.Z_ESCAPE_UNTIL], Z[ln.Z_STATE]
+    escape_heading, blocked_turn = F[ln.F_ESCAPE_HEADING], F[ln.F_BLOCKED_TURN]
+    senses = M[ln.M_SENSES]
     cand_i, cand_j = pairs_in(pos, side, cut, head)
     hits = proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle, cand_i,
                      cand_j)
@@ -356,11 +365,11 @@ def steer(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle, f
     dgoal = control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sensing,
                     hits[1], hits[2], field, blocked_turn, t, dt, vmax, w_turn, wheel_base,
                     turn_threshold, k_heading, vel)
-    out[0][:] = hits[0]
-    out[1][:] = hits[1]
-    out[2][:] = hits[2]
-    out[3][:] = hits[3]
-    out[4][:] = dgoal
+    B[ln.B_IN_COLLISION][:] = hits[0]
+    B[ln.B_FRONT][:] = hits[1]
+    F[ln.F_ANGLE_SUM][:] = hits[2]
+    F[ln.F_AWAY][:] = hits[3]
+    F[ln.F_DGOAL][:] = dgoal
 
 
 @njit(cache=True, inline="always")
@@ -378,17 +387,22 @@ def _wheels(v, w, theta, wheel_base, vmax, vel):
 
 
 @njit(cache=True, aot=(
-    "(b1[::1], b1[::1], i8[::1], i8[::1], b1[::1], f8[::1], f8[::1], i8[::1], f8[::1], "
-    "i8[::1], i8, f8, i8, i8, i8, f8, b1[::1], b1[::1], f8[::1], f8, b1[::1], b1[::1], "
-    "b1[::1]) -> b1"))
-def progress(has_goal, alive, escape_until, state, going_home, dgoal, best_d, best_tick,
-             home_best, term_since, t, prog, window, fallback_ticks, park_ticks, fallback_radius,
-             at_station, front, reach, area, term, stuck, crowded):
+    "(f8[:, ::1], b1[:, ::1], i8[:, ::1], b1[:, ::1], i8, f8, i8, i8, i8, f8, f8) -> b1"))
+def progress(F, B, Z, M, t, prog, window, fallback_ticks, park_ticks, fallback_radius, area):
     """Stuck detection: no 0.05 m of progress toward the goal within the window. Also the
     terminate rules (near the slot after fallback_ticks; anywhere after park_ticks), and the
-    crowded station: bound for a sink or dock (`at_station[state]`), within 2 x `area` of it,
-    or within 3 x `area` with its way ahead blocked. Fills the (term, stuck, crowded) masks,
-    not exclusive; returns whether any is set. Updates the trackers in place."""
+    crowded station: bound for a sink or dock (the `to_station` flag of its state), within
+    2 x `area` of it, or within 3 x `area` with something in its sensors (`in_collision`).
+    Fills the (term, stuck, crowded) masks, not exclusive; returns whether any is set.
+    Updates the trackers in place. The arrays are the lanes' rows (kernels/lanes.py: F, B, Z
+    and the states' flags M)."""
+    has_goal, alive, front = B[ln.B_HAS_GOAL], B[ln.B_ALIVE], B[ln.B_IN_COLLISION]
+    term, stuck, crowded = B[ln.B_TERM], B[ln.B_STUCK], B[ln.B_CROWDED]
+    escape_until, state = Z[ln.Z_ESCAPE_UNTIL], Z[ln.Z_STATE]
+    best_tick, term_since = Z[ln.Z_BEST_TICK], Z[ln.Z_TERM_SINCE]
+    dgoal, best_d, home_best = F[ln.F_DGOAL], F[ln.F_BEST_D], F[ln.F_HOME_BEST]
+    reach = F[ln.F_REACH]
+    going_home, at_station = M[ln.M_GOING_HOME], M[ln.M_TO_STATION]
     n = has_goal.shape[0]
     term[:] = False
     stuck[:] = False
