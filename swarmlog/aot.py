@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from swarmlog import os_cause
+from swarmlog import describe_os_error, os_cause
 
 ENV = "SWARMLOG_AOT"  # "off": numba's JIT only, nothing built or loaded
 CACHE_ENV = "SWARMLOG_CACHE"
@@ -186,6 +186,13 @@ def ensure(say=None) -> bool:
     True if the module is there and loads; the process then uses it, unless a kernel was
     defined before this call (a process keeps the kind it started with)."""
     if not enabled():
+        return False
+    try:
+        key()
+    except OSError as e:  # an install without all its files (the key hashes the kernels' source)
+        if say:
+            say(f"note: cannot read the kernels' source ({describe_os_error(e)}); "
+                "numba compiles the kernels instead")
         return False
     try:
         home = _home()

@@ -252,6 +252,23 @@ def test_an_unusable_cache_is_one_note_and_numba_compiles(tmp_path, monkeypatch)
     assert len(said) == 1 and said[0].startswith("note: cannot use the kernel cache")
 
 
+def test_a_missing_kernel_source_is_named_and_numba_compiles(tmp_path, monkeypatch):
+    # the key hashes the kernels' source: an install without one of its files says which,
+    # not that the cache is unusable, and builds nothing
+    _fresh(monkeypatch, tmp_path / "cache")
+    missing = tmp_path / "motion.py"
+    monkeypatch.setattr(aot, "_source_files", lambda: [missing])
+    aot.key.cache_clear()
+    try:
+        said: list[str] = []
+        assert aot.ensure(say=said.append) is False
+        assert said == [f"note: cannot read the kernels' source ({missing}: no such file or "
+                        "directory); numba compiles the kernels instead"]
+        assert not (tmp_path / "cache").exists()
+    finally:
+        aot.key.cache_clear()
+
+
 def test_off_means_nothing_is_built_or_loaded(tmp_path, monkeypatch):
     _fresh(monkeypatch, tmp_path / "cache")
     monkeypatch.setenv(aot.ENV, "off")
