@@ -20,6 +20,12 @@ with no Python at all, for this model (its sensing, field, radio and bookkeeping
 of any engine that keeps these passes. `glue` is the rest of the free run: the engine's
 Python around the calls and the seam's per-decision observation, effects and commit. The
 wrappers add some 0.1 us a call, counted in `compiled`; the timed run is not the plain one.
+
+`--kinds` also prints, per size, the decisions of the capture pass by kind (the state it
+decided in, the causes of the moves it made, whether it had mail), each kind's count, its
+microseconds a decision in place (timed in the tick, not in a loop of its own; the collector
+off in that pass, so that a collection is not charged to the decision it fell in) and its share
+of the decisions' time: which decisions a compiled controller would take first.
 """
 
 from __future__ import annotations
@@ -37,19 +43,48 @@ from swarmlog import numba_setup
 WINDOWS = {20: 3000, 200: 1000, 1000: 300, 2000: 200}
 
 
-def _capture(n: int, ticks: int) -> tuple[list, tuple[np.ndarray, np.ndarray]]:
+def _capture(n: int, ticks: int, kinds: dict | None = None) -> tuple[list, tuple[np.ndarray, np.ndarray]]:
+    """Every decision's result, in order, and the window's end (poses, states). With `kinds`:
+    each decision also timed, into kinds[kind] = [count, seconds] (_kind)."""
     sim = window_sim(n)
     results, decide = [], sim.controller.decide
+    names, view, clock = sim.controller.vocabulary.state_names, sim.controller.view, time.perf_counter
 
     def kept(m, o, p):
-        r = decide(m, o, p)
+        if kinds is None:
+            r = decide(m, o, p)
+        else:
+            t0 = clock()
+            r = decide(m, o, p)
+            took = clock() - t0
+            k = kinds.setdefault(_kind(names, view(m).state, o, r[1]), [0, 0.0])
+            k[0] += 1
+            k[1] += took
         results.append(r)
         return r
 
     sim.controller.decide = kept
-    for _ in range(ticks):
-        sim.step()
+    if kinds is not None:
+        gc.disable()
+    try:
+        for _ in range(ticks):
+            sim.step()
+    finally:
+        gc.enable()
     return results, (sim.physics.read()[0].copy(), sim.robots.state.copy())
+
+
+def _kind(names, state: int, o, fx) -> str:
+    """A decision's kind: its state, the causes of the moves it made, and "+mail" with an inbox."""
+    causes = ",".join(c for _, _, c in fx.transitions)
+    return f"{names[state]}[{causes}]{'+mail' if o.inbox else ''}"
+
+
+def _print_kinds(kinds: dict, top: int = 10) -> None:
+    total = sum(s for _, s in kinds.values()) or 1.0
+    print(f"{'':>6} {'decisions':>10} {'us each':>8} {'share':>6}  kind (state[moves' causes])")
+    for kind, (count, s) in sorted(kinds.items(), key=lambda kv: -kv[1][1])[:top]:
+        print(f"{'':>6} {count:>10} {s / count * 1e6:>8.1f} {s / total:>6.1%}  {kind}")
 
 
 def _timed(n: int, ticks: int, results: list | None) -> tuple[float, tuple[np.ndarray, np.ndarray]]:
@@ -112,6 +147,7 @@ def main() -> None:
     ap.add_argument("--sizes", default="20,200,1000")
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--floor", action="store_true", help="also time the tick's compiled calls")
+    ap.add_argument("--kinds", action="store_true", help="also list the decisions by kind")
     args = ap.parse_args()
     warm()
     head = f"{'N':>6} {'ticks':>6} {'us/rt':>7} {'decide free':>12} {'controller':>11} {'decisions/tick':>15}"
@@ -120,7 +156,8 @@ def main() -> None:
     print(head)
     for n in (int(s) for s in args.sizes.split(",")):
         ticks = WINDOWS.get(n, 300)
-        results, end = _capture(n, ticks)
+        kinds = {} if args.kinds else None
+        results, end = _capture(n, ticks, kinds)
         gc.collect()
         gc.freeze()  # the kept results: out of the collector's way in the timed runs
         for _ in range(args.rounds):
@@ -135,6 +172,8 @@ def main() -> None:
                 row += (f" {inside:>9.2f} {base:>7.2f} {free - inside:>6.2f} {plain / base:>14.2f}"
                         f" {free / base:>5.2f} {inside / base:>8.2f}")
             print(row, flush=True)
+        if kinds is not None:
+            _print_kinds(kinds)
         gc.unfreeze()
 
 
