@@ -124,8 +124,7 @@ class Simulation(Observing, Applying):
         robots', its monitor's and its counters'; and the states' flags."""
         n, cap = self.n, self.capacity
         self.lanes = lanes = Lanes(n, self.vocabulary.masks)
-        F, B, _, M = lanes.blocks
-        self.senses, self.checked, self.decides = M[ln.M_SENSES], M[ln.M_CHECKED], M[ln.M_DECIDES]
+        F, B = lanes.f, lanes.b
         self.robots = RobotArrays.create(n, cfg.nav.reach, lanes)
         self._outputs(lanes)
         self.battery, self.alive = F[ln.F_BATTERY], B[ln.B_ALIVE]
@@ -168,6 +167,7 @@ class Simulation(Observing, Applying):
         # one dtype and layout every tick, and scalars of one kind)
         self._k_poses = self._k_odometry = self._k_wake = self._k_tally = self._k_steer = None
         self._odometry_args = (*blocks, e.lambda_, e.per_radian, self.sense_cost)
+        self._tally_args = (self.counters.state_ticks, *blocks[:3])
 
     def _outputs(self, lanes: Lanes) -> None:
         """The compiled passes' outputs, kept and written in place (no kernel hands back an
@@ -208,7 +208,7 @@ class Simulation(Observing, Applying):
             mem, fx = self.controller.decide(self.mems[i], o, self.params)
             self._apply(i, mem, fx, pos, tk)
         battery32, buffer16, state8 = _empty(n, _F32), _empty(n, _U16), _empty(n, _U8)
-        a = (self.counters.state_ticks, *self.lanes.blocks[:3], battery32, buffer16, state8)
+        a = (*self._tally_args, battery32, buffer16, state8)
         settled = (self._k_tally or bind(self, "_k_tally", ledger.tally, a))(*a)
         self._check_end(tk, settled)
         if not self.done:

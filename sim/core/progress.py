@@ -55,8 +55,8 @@ class ProgressMonitor:
         self.rng = rng
         masks = vocabulary.masks  # what the states mean here: the controller's declaration
         self.names = vocabulary.state_names
-        self.to_station, self.recharging = masks["to_station"], masks["recharging"]
-        self.going_home, self.exploring = masks["going_home"], masks["exploring"]
+        # (the flags the kernel reads, to_station and going_home, it reads off the lanes)
+        self.recharging, self.exploring = masks["recharging"], masks["exploring"]
         self.stations = stations  # sinks and docks: nobody parks in their approach
         self.keepout = cfg.robots.slot_keepout
         self.area = cfg.world.area_radius

@@ -10,6 +10,10 @@ from swarmlog.numba_setup import njit
 from swarmlog.sim.kernels.exact import hypot
 from swarmlog.sim.kernels.grid import FINE, cell_list, near_of
 
+# the radio's neighbourhood buffers: room for this many neighbours a robot to start with, made
+# this many times larger when a crowd overflows them (radio_rows here; persist_step's caller)
+ROWS_PER_ROBOT, ROWS_GROWTH = 16, 4
+
 
 @njit(cache=True, aot="(f8[:, :], f8, f8, b1[::1]) -> (i8[::1], i8[::1])")
 def radio_rows(pos, comm_range, side, wanted):
@@ -20,14 +24,14 @@ def radio_rows(pos, comm_range, side, wanted):
     n = pos.shape[0]
     ncell, cx, cy, start, order = cell_list(pos, side, comm_range, FINE)
     indptr = np.zeros(n + 1, np.int64)
-    cap = 16 * n + 16
+    cap = ROWS_PER_ROBOT * (n + 1)
     while True:  # the buffer is never reassigned inside the walk: numba keeps it tight
         indices = np.empty(cap, np.int64)
         m = _rows_within(pos, comm_range * comm_range, ncell, cx, cy, start, order, wanted,
                          indptr, indices)
         if m >= 0:
             return indptr, indices[:m]
-        cap *= 4
+        cap *= ROWS_GROWTH
 
 
 @njit(cache=True)

@@ -192,11 +192,12 @@ class Radio(_OneAtATime):
         self._by_origin: dict[tuple[int, int], list[int]] = {}
         self._wanted = np.zeros(n, dtype=bool)
         # the kernels' compiled code (_step_lossy's radio_rows, _step_exact's persist_step),
-        # bound at their first call (numba_setup.bind): every call passes the tables' arrays (of one dtype and layout, grown or not), the
-        # poses of physics.read and scalars of one kind
+        # bound at their first call (numba_setup.bind): every call passes the tables' arrays
+        # (of one dtype and layout, grown or not), the poses of physics.read and scalars of one
+        # kind
         self._k_rows = self._k_step = None
         self._indptr = np.zeros(n + 1, np.int64)  # persist_step's neighbourhoods (CSR)
-        self._indices = np.empty(16 * n + 16, np.int64)
+        self._indices = np.empty(search.ROWS_PER_ROBOT * (n + 1), np.int64)
         self._best = np.full(n, -1, np.int64)  # persist_step's scratch
         self._reached = np.empty(n, np.int64)
         self.rows = _Rows(n)
@@ -276,13 +277,13 @@ class Radio(_OneAtATime):
                  pos, self.range, self.side, self._indptr, self._indices, rows.addressee,
                  rows.seen, rows.hops, can_hear, self.hop_limit, self._best, self._reached,
                  rows.status)
-            m, spread = (self._k_step or bind(self, "_k_step", search.persist_step, a))(*a)
-            if m >= 0:
+            entries, spread = (self._k_step or bind(self, "_k_step", search.persist_step, a))(*a)
+            if entries >= 0:
                 break
-            self._indices = np.empty(4 * len(self._indices), np.int64)
+            self._indices = np.empty(search.ROWS_GROWTH * len(self._indices), np.int64)
         if not spread and not self._ordinary:
             return  # nothing moved this tick
-        indptr, indices, status = self._indptr, self._indices[:m], rows.status
+        indptr, indices, status = self._indptr, self._indices[:entries], rows.status
         moved = [rows.message[s] for s in np.flatnonzero(status).tolist()]
         if self._ordinary:
             moved = sorted([*moved, *self._ordinary.values()], key=_sent_order)
