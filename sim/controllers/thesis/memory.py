@@ -215,7 +215,7 @@ def dist(a: Point, b: Point) -> float:
     return math.hypot(a[0] - b[0], a[1] - b[1])
 
 
-_MANY = 16  # points: above this many, `nearest` is one compiled scan
+_MANY = 16  # points: above this many in a plain tuple, `nearest` is one compiled scan
 
 
 class Points(tuple):
@@ -231,10 +231,13 @@ _bound = types.SimpleNamespace(nearest=None)  # nearest_point's code, bound at i
 
 
 def nearest(points: tuple[Point, ...], p: Point) -> tuple[int, float]:
-    """Index of the nearest point (ties: lowest index) and its distance. Over a tiled world's
-    many stations one compiled scan (search.nearest_point) finds it, with the same distances
-    to the bit (CPython's hypot, compiled: kernels/exact.py)."""
-    if len(points) > _MANY:
+    """Index of the nearest point (ties: lowest index) and its distance. Over a world's fixed
+    points (a Points of two or more: its sinks, docks, exchange points, stations) one compiled
+    scan (search.nearest_point) finds it, with the same distances to the bit (CPython's
+    hypot, compiled: kernels/exact.py): bound, the call costs 0.26 us whatever the count, and
+    the loop below 0.35 us for two points, 1.1 for nine (a tiled world's sinks or docks at
+    N = 200). A plain tuple goes compiled only above _MANY points (its array made each call)."""
+    if len(points) > (1 if isinstance(points, Points) else _MANY):
         xy = points.xy if isinstance(points, Points) else np.asarray(points, dtype=np.float64)
         a = (xy, float(p[0]), float(p[1]))
         return (_bound.nearest or bind(_bound, "nearest", search.nearest_point, a))(*a)
