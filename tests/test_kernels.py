@@ -136,7 +136,8 @@ def test_compiled_hypot_is_cpythons_to_the_bit(scale):
 @settings(max_examples=300, deadline=None)
 @given(k=st.integers(1, 200), seed=st.integers(0, 2**16), grid=st.booleans())
 def test_nearest_station_equals_the_plain_scan_ties_included(k, seed, grid):
-    from swarmlog.sim.controllers.thesis.memory import nearest
+    # a plain tuple is scanned in Python up to memory._MANY points, a Points compiled from two
+    from swarmlog.sim.controllers.thesis.memory import Points, nearest
     rng = np.random.default_rng(seed)
     if grid:  # tiled stations: exact ties between tiles are common
         pts = tuple((15.0 * (i % 7) + 8.5, 15.0 * (i // 7) + 0.5) for i in range(k))
@@ -145,8 +146,9 @@ def test_nearest_station_equals_the_plain_scan_ties_included(k, seed, grid):
     else:
         pts = tuple(map(tuple, rng.uniform(0, 100, (k, 2)).tolist()))
         queries = [tuple(q) for q in rng.uniform(-5, 105, (20, 2)).tolist()]
+    fixed = Points(pts)
     for q in queries:
-        assert nearest(pts, q) == _scan(pts, q)
+        assert nearest(pts, q) == nearest(fixed, q) == _scan(pts, q)
 
 
 def test_nearest_keeps_no_array_per_throwaway_tuple():
