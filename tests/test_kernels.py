@@ -258,9 +258,12 @@ def test_field_sums_are_bit_identical_to_the_walk_over_one_cell_per_robot(n, sid
     goal = rng.uniform(0, side, (n, 2))
     has_goal = rng.random(n) < 0.7
     args = (pos, goal, has_goal, 0.085, 0.6, side, 1.5, 0.5)
-    heading, rep = _field(*args)
+    heading, rep, dgoal = _field(*args)
     want_heading, want_rep = ref_field_headings(*args)
     assert np.array_equal(rep, want_rep) and np.array_equal(heading, want_heading)
+    # the distances to goal control reads instead of its own hypot: its doubles, 0 without a goal
+    want_d = np.hypot(goal[:, 0] - pos[:, 0], goal[:, 1] - pos[:, 1]) * has_goal
+    assert np.array_equal(dgoal, want_d) and dgoal[has_goal].all()
     shuffled = _field(pos[::-1].copy(), goal[::-1].copy(), has_goal[::-1].copy(),
                                       *args[3:])[1][::-1]
     assert not np.array_equal(shuffled, rep) or n < 40  # the order does change the bits

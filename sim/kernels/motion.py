@@ -89,7 +89,8 @@ def proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angl
                 angle_sum[i] += ang
                 sx += math.cos(ang)
                 sy += math.sin(ang)
-        away[i] = theta[i] + math.atan2(-sy, -sx)
+        # (nothing seen: atan2(-0.0, -0.0) is -pi exactly, so the same double without the call)
+        away[i] = theta[i] + math.atan2(-sy, -sx) if seen[i] else theta[i] - math.pi
     return in_collision, front, angle_sum, away
 
 
@@ -219,7 +220,8 @@ def field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan,
     pass on the right (both robots of a head-on pair veer to their right); walls repel within
     the same range. The robot pairs are candidates i < j (cand_i, cand_j) from grid.pairs_in
     at a cut no smaller than field_range x FIELD_CUT (_field_pairs keeps those in range, in
-    the walk's order). Returns (headings, strength of the repulsion), both (N,)."""
+    the walk's order). Returns (headings, strength of the repulsion, distance to goal: 0
+    without one), each (N,): control reads the last rather than compute it again."""
     n = pos.shape[0]
     fx = np.zeros(n)
     fy = np.zeros(n)
@@ -244,6 +246,7 @@ def field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan,
                 rep[i] += s
                 rep[j] += s
     heading = np.zeros(n)
+    dgoal = np.zeros(n)
     wall = radius + WALL_RADIUS
     for i in range(n):
         x, y = pos[i, 0], pos[i, 1]
@@ -257,20 +260,22 @@ def field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan,
             gx = goal[i, 0] - x
             gy = goal[i, 1] - y
             g = math.hypot(gx, gy)
+            dgoal[i] = g
             if g > 0.0:
                 fx[i] += gx / g
                 fy[i] += gy / g
         heading[i] = math.atan2(fy[i], fx[i])
-    return heading, rep
+    return heading, rep, dgoal
 
 
 @njit(cache=True)
 def control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sensing, front,
-            angle_sum, field, blocked_turn, t, dt, vmax, w_turn, wheel_base, turn_threshold,
-            k_heading, vel):
+            angle_sum, field, field_dgoal, blocked_turn, t, dt, vmax, w_turn, wheel_base,
+            turn_threshold, k_heading, vel):
     """Wheel commands: turn in place on a large heading error, else drive with proportional
     steering; wheels saturate at vmax. The heading aimed at is the goal's, or (nav mode
-    `field`, `field` holding the headings) the potential field's. Thesis Alg. 2 overrides when
+    `field`, `field` holding the headings and `field_dgoal` the distances to goal the field
+    computed, the same doubles) the potential field's. Thesis Alg. 2 overrides when
     an obstacle is ahead: stop and rotate away from it (mode `alg2`: by the sign of the summed
     sensor angles; mode `field`: towards the field's heading), but by at most one full turn
     while it stays blocked (`blocked_turn`, radians, kept per robot): a robot boxed in waits
@@ -290,7 +295,7 @@ def control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sen
             continue
         dx = goal[i, 0] - pos[i, 0]
         dy = goal[i, 1] - pos[i, 1]
-        d = math.hypot(dx, dy)
+        d = field_dgoal[i] if use_field else math.hypot(dx, dy)
         dgoal[i] = d
         escaping = escape_until[i] > t
         if escaping:
@@ -354,17 +359,17 @@ def steer(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle, f
     cand_i, cand_j = pairs_in(pos, side, cut, head)
     hits = proximity(pos, theta, radius, sensor_range, side, n_sensors, front_half_angle, cand_i,
                      cand_j)
-    field = np.zeros(0)
+    field = field_dgoal = np.zeros(0)
     if field_on:
-        field = field_headings(pos, goal, has_goal, radius, field_range, side, k_rep, k_tan,
-                               cand_i, cand_j)[0]
+        field, _, field_dgoal = field_headings(pos, goal, has_goal, radius, field_range, side,
+                                               k_rep, k_tan, cand_i, cand_j)
     n = pos.shape[0]
     sensing = np.empty(n, np.bool_)
     for i in range(n):
         sensing[i] = senses[state[i]]
     dgoal = control(pos, theta, goal, has_goal, alive, escape_until, escape_heading, sensing,
-                    hits[1], hits[2], field, blocked_turn, t, dt, vmax, w_turn, wheel_base,
-                    turn_threshold, k_heading, vel)
+                    hits[1], hits[2], field, field_dgoal, blocked_turn, t, dt, vmax, w_turn,
+                    wheel_base, turn_threshold, k_heading, vel)
     B[ln.B_IN_COLLISION][:] = hits[0]
     B[ln.B_FRONT][:] = hits[1]
     F[ln.F_ANGLE_SUM][:] = hits[2]
