@@ -39,7 +39,12 @@ def ref_proximity(pos, theta, r, rng, side, n_s, front_half):
     coll = np.array([bool(h) for h in hits])
     front = np.array([any(abs(ang[k]) < front_half for k in h) for h in hits])
     asum = np.array([sum(ang[k] for k in sorted(h)) for h in hits])
-    return coll, front, asum
+    # the heading away from the summed obstacle vector (for a robot that senses nothing: the
+    # zero vector's, theta + atan2(-0.0, -0.0))
+    sx = [sum((math.cos(ang[k]) for k in sorted(h)), 0.0) for h in hits]  # the kernel's order
+    sy = [sum((math.sin(ang[k]) for k in sorted(h)), 0.0) for h in hits]
+    away = np.array([t + math.atan2(-a, -b) for t, a, b in zip(theta, sy, sx, strict=True)])
+    return coll, front, asum, away
 
 
 @pytest.mark.parametrize("n, side, seed", [(2, 1.0, 0), (20, 3.0, 1), (200, 8.0, 2), (60, 15.0, 3)])
@@ -52,6 +57,9 @@ def test_proximity_matches_the_reference(n, side, seed):
     want = ref_proximity(pos.tolist(), theta.tolist(), 0.085, 0.10, side, 24, math.pi / 3)
     assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
     np.testing.assert_allclose(got[2], want[2], atol=1e-12)
+    blind = ~want[0]  # robots that sense nothing: the same double, to the bit
+    assert blind.any() and np.array_equal(got[3][blind], want[3][blind])
+    np.testing.assert_allclose(got[3][~blind], want[3][~blind], atol=1e-9)
 
 
 @pytest.mark.parametrize("n, side, cut", [(1, 15.0, 0.6), (20, 15.0, 0.6), (400, 105.0, 0.6),

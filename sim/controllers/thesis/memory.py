@@ -237,8 +237,9 @@ def nearest(points: tuple[Point, ...], p: Point) -> tuple[int, float]:
     hypot, compiled: kernels/exact.py): bound, the call costs 0.26 us whatever the count, and
     the loop below 0.35 us for two points, 1.1 for nine (a tiled world's sinks or docks at
     N = 200). A plain tuple goes compiled only above _MANY points (its array made each call)."""
-    if len(points) > (1 if isinstance(points, Points) else _MANY):
-        xy = points.xy if isinstance(points, Points) else np.asarray(points, dtype=np.float64)
+    fixed = isinstance(points, Points)
+    if len(points) > (1 if fixed else _MANY):
+        xy = points.xy if fixed else np.asarray(points, dtype=np.float64)
         a = (xy, float(p[0]), float(p[1]))
         return (_bound.nearest or bind(_bound, "nearest", search.nearest_point, a))(*a)
     best, bd = 0, math.inf
