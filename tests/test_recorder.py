@@ -32,11 +32,10 @@ from swarmlog.sim.controllers.thesis.vocabulary import STATE_NAMES
 from swarmlog.sim.core.types import STATUS_NAMES, TickOutput
 
 SMALL = ["robots.count=8"]
-# a run that cannot end for a long while: every blob takes 5000 s to sense
-# a run the tests stop (kill, Ctrl-C) while it runs: every robot's first blob takes 100,000 s
-# to sense, so no run ends inside its first 100,000 simulated seconds (16 s of wall time at
-# 6,000x real time; with 5,000 s the whole run took 1.8 s on a fast day, and a kill 2.5 s
-# in found it ended). Sensing costs energy: a battery that outlasts it.
+# a run the tests stop (kill, Ctrl-C) while it runs: every blob takes 100,000 s to sense, so
+# no run can complete inside its first 100,000 simulated seconds (16 s of wall time at 6,000x
+# real time; with 5,000 s the whole run took 1.8 s on a fast day, and a kill 2.5 s in found it
+# ended). Sensing costs energy: a battery that outlasts it.
 LONG = ["--set", "robots.count=30", "--set", "task.sense_time=100000",
         "--set", "run.time_limit=10000000", "--set", "energy.level=1000000.0"]
 
