@@ -3,7 +3,7 @@ own, taking turns one window at a time: on a machine whose speed swings within m
 halves of a pair run in the same phase, where back-to-back runs of bench/sim_speed.py did not.
 
 Usage: python bench/sim_pairs.py --a OTHER_PYTHON [--b PYTHON] [--sizes 20,200,1000,2000]
-       [--rounds 10]
+       [--rounds 10] [--free-b]
 
 OTHER_PYTHON is the interpreter of a venv with the other tree installed (e.g. a git worktree at
 an older commit, `pip install -e` into its own venv); --b defaults to this interpreter. Each
@@ -17,21 +17,32 @@ the median over pairs of b / a per robot-tick with its range (below 1: b is fast
 each tree's last run ended (the thesis run must have `completed` for its figure to count; a
 window says `(window)`). Per robot-tick, because a whole run's ticks differ between trees
 whose rules differ.
+
+With --free-b, tree b's controller costs nothing: before each timed window b runs the same
+window once untimed, keeping every decision's result, and the timed run hands those back in
+order instead of deciding (bench/controller_share.py's free run: decide is a pure function
+and the run deterministic, so it is the same run; the outcomes printed show it). b / a is then
+what b's engine, its compiled passes, pymunk and the seam's per-decision observation and
+effects cost against the whole of a's tick: the share of a target a controller leaves the
+engine, or the engine leaves a controller.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import statistics
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
 
-def _worker() -> None:
+
+def _worker(free: bool) -> None:
     """One tree's side: sim_speed's windows, one a request ('n ticks' in, 'us/rt ticks
-    outcome' out), after sim_speed's warm-up."""
+    outcome' out), after sim_speed's warm-up; with `free`, its decisions made free."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import sim_speed
 
@@ -40,16 +51,42 @@ def _worker() -> None:
     for line in sys.stdin:
         n, ticks = map(int, line.split())
         sim = sim_speed.window_sim(n)
+        end = _decisions_given(sim_speed, sim, n, ticks) if free else None
         t0 = time.perf_counter()
         done = sim_speed.drive_window(sim, ticks)
+        if free:
+            gc.unfreeze()
+            if not np.array_equal(sim.physics.read()[0], end):
+                raise SystemExit(f"N={n}: the run with its decisions given is not the same run")
         outcome = sim.outcome or "(window)"
         print(f"{(time.perf_counter() - t0) / done / n * 1e6} {done} {outcome}", flush=True)
 
 
+def _decisions_given(sim_speed, sim, n: int, ticks: int) -> np.ndarray:
+    """sim's controller answering each decision with what a first, untimed run of the same
+    window decided, in order (the kept results out of the collector's way); returns where
+    that run left the robots."""
+    first = sim_speed.window_sim(n)
+    results, decide = [], first.controller.decide
+
+    def kept(m, o, p):
+        r = decide(m, o, p)
+        results.append(r)
+        return r
+    first.controller.decide = kept
+    sim_speed.drive_window(first, ticks)
+    gc.collect()
+    gc.freeze()
+    given = iter(results)
+    sim.controller.decide = lambda m, o, p: next(given)
+    return first.physics.read()[0]
+
+
 class _Tree:
-    def __init__(self, python: str):
+    def __init__(self, python: str, free: bool = False):
         self.python, self.outcome = python, ""
-        self.p = subprocess.Popen([python, str(Path(__file__).resolve()), "--worker"],
+        self.p = subprocess.Popen([python, str(Path(__file__).resolve()), "--worker"]
+                                  + (["--free"] if free else []),
                                   stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         if self.p.stdout.readline().strip() != "ready":
             raise SystemExit(f"{python}: the worker did not start (is swarmlog installed there?)")
@@ -75,15 +112,18 @@ def main() -> None:
     ap.add_argument("--b", default=sys.executable, help="this tree's (default: this interpreter)")
     ap.add_argument("--sizes", default="20,200,1000,2000")
     ap.add_argument("--rounds", type=int, default=10)
+    ap.add_argument("--free-b", action="store_true",
+                    help="tree b's decisions made free (the engine's share of the tick)")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--free", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
-        return _worker()
+        return _worker(args.free)
     if not args.a:
         ap.error("--a (the other tree's interpreter) is required")
-    a, b = _Tree(args.a), _Tree(args.b)
+    a, b = _Tree(args.a), _Tree(args.b, free=args.free_b)
     print(f"{'N':>6} {'a us/rt':>8} {'b us/rt':>8} {'b/a':>6}  {'range':>11}  outcome a / b "
-          f"({args.rounds} pairs)")
+          f"({args.rounds} pairs{'; b: decisions free' if args.free_b else ''})")
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from sim_speed import WINDOWS
     for n in (int(s) for s in args.sizes.split(",")):
