@@ -18,13 +18,14 @@ each tree's last run ended (the thesis run must have `completed` for its figure 
 window says `(window)`). Per robot-tick, because a whole run's ticks differ between trees
 whose rules differ.
 
-With --free-b, tree b's controller costs nothing: before each timed window b runs the same
-window once untimed, keeping every decision's result, and the timed run hands those back in
-order instead of deciding (bench/controller_share.py's free run: decide is a pure function
-and the run deterministic, so it is the same run; the outcomes printed show it). b / a is then
-what b's engine, its compiled passes, pymunk and the seam's per-decision observation and
-effects cost against the whole of a's tick: the share of a target a controller leaves the
-engine, or the engine leaves a controller.
+With --free-b, tree b's controller costs nothing (b must have the controller seam, sim/core/):
+before each timed window b runs the same window once untimed, keeping every decision's
+result, and the timed run hands those back in order instead of deciding
+(bench/controller_share.py's free run: decide is a pure function and the run deterministic,
+so it is the same run; the robots' end positions are checked, and the outcomes printed).
+b / a is then what b's engine, its compiled passes, pymunk and the seam's per-decision
+observation and effects cost against the whole of a's tick: the share of a target that the
+engine leaves a controller.
 """
 
 from __future__ import annotations
