@@ -43,9 +43,11 @@ from swarmlog import numba_setup
 WINDOWS = {20: 3000, 200: 1000, 1000: 300, 2000: 200}
 
 
-def _capture(n: int, ticks: int, kinds: dict | None = None) -> tuple[list, tuple[np.ndarray, np.ndarray]]:
-    """Every decision's result, in order, and the window's end (poses, states). With `kinds`:
-    each decision also timed, into kinds[kind] = [count, seconds] (_kind)."""
+def capture(n: int, ticks: int, kinds: dict | None = None) -> tuple[list, tuple[np.ndarray, np.ndarray]]:
+    """Every decision's result, in order, and the window's end (poses, states): the first
+    `ticks` ticks, or the whole run. With `kinds`: each decision also timed, into
+    kinds[kind] = [count, seconds] (_kind). (Stepped by sim_speed.drive_window, whose loop
+    pauses the collector: no collection falls inside a decision.)"""
     sim = window_sim(n)
     results, decide = [], sim.controller.decide
     names, view, clock = sim.controller.vocabulary.state_names, sim.controller.view, time.perf_counter
@@ -64,14 +66,14 @@ def _capture(n: int, ticks: int, kinds: dict | None = None) -> tuple[list, tuple
         return r
 
     sim.controller.decide = kept
-    if kinds is not None:
-        gc.disable()
-    try:
-        for _ in range(ticks):
-            sim.step()
-    finally:
-        gc.enable()
+    drive_window(sim, ticks)
     return results, (sim.physics.read()[0].copy(), sim.robots.state.copy())
+
+
+def give(sim, results: list) -> None:
+    """sim's controller answering each decision with the next of a capture's results."""
+    given = iter(results)
+    sim.controller.decide = lambda m, o, p: next(given)
 
 
 def _kind(names, state: int, o, fx) -> str:
@@ -90,8 +92,7 @@ def _print_kinds(kinds: dict, top: int = 10) -> None:
 def _timed(n: int, ticks: int, results: list | None) -> tuple[float, tuple[np.ndarray, np.ndarray]]:
     sim = window_sim(n)
     if results is not None:
-        given = iter(results)
-        sim.controller.decide = lambda m, o, p: next(given)
+        give(sim, results)
     t0 = time.process_time()
     drive_window(sim, ticks)
     us = (time.process_time() - t0) / ticks / n * 1e6
@@ -124,8 +125,7 @@ def _floor(n: int, ticks: int, results: list) -> tuple[float, float]:
         setattr(owner, slot, fn)
         return fn
     sim = window_sim(n)
-    given = iter(results)
-    sim.controller.decide = lambda m, o, p: next(given)
+    give(sim, results)
     ph = sim.physics
     for name in ("read", "apply_velocities", "step"):
         setattr(ph, name, clock.wrap(getattr(ph, name)))
@@ -157,7 +157,7 @@ def main() -> None:
     for n in (int(s) for s in args.sizes.split(",")):
         ticks = WINDOWS.get(n, 300)
         kinds = {} if args.kinds else None
-        results, end = _capture(n, ticks, kinds)
+        results, end = capture(n, ticks, kinds)
         gc.collect()
         gc.freeze()  # the kept results: out of the collector's way in the timed runs
         for _ in range(args.rounds):

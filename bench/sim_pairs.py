@@ -20,12 +20,12 @@ whose rules differ.
 
 With --free-b, tree b's controller costs nothing (b must have the controller seam, sim/core/):
 before each timed window b runs the same window once untimed, keeping every decision's
-result, and the timed run hands those back in order instead of deciding
-(bench/controller_share.py's free run: decide is a pure function and the run deterministic,
-so it is the same run; the robots' end positions are checked, and the outcomes printed).
-b / a is then what b's engine, its compiled passes, pymunk and the seam's per-decision
-observation and effects cost against the whole of a's tick: the share of a target that the
-engine leaves a controller.
+result, and the timed run hands those back in order instead of deciding (bench/
+controller_share.py's `capture` and `give`, its free run: decide is a pure function and the
+run deterministic, so it is the same run; the robots' end positions and states are checked,
+and the outcomes printed). b / a is then what b's engine, its compiled passes, pymunk and the
+seam's per-decision observation and effects cost against the whole of a's tick: the share of
+a target that the engine leaves a controller.
 """
 
 from __future__ import annotations
@@ -46,41 +46,28 @@ def _worker(free: bool) -> None:
     outcome' out), after sim_speed's warm-up; with `free`, its decisions made free."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import sim_speed
+    if free:
+        import controller_share
 
     sim_speed.warm()
     print("ready", flush=True)
     for line in sys.stdin:
         n, ticks = map(int, line.split())
         sim = sim_speed.window_sim(n)
-        end = _decisions_given(sim_speed, sim, n, ticks) if free else None
+        if free:  # (the kept results out of the collector's way while timed)
+            results, end = controller_share.capture(n, ticks)
+            gc.collect()
+            gc.freeze()
+            controller_share.give(sim, results)
         t0 = time.perf_counter()
         done = sim_speed.drive_window(sim, ticks)
         if free:
             gc.unfreeze()
-            if not np.array_equal(sim.physics.read()[0], end):
+            if not all(np.array_equal(x, y) for x, y in
+                       zip((sim.physics.read()[0], sim.robots.state), end, strict=True)):
                 raise SystemExit(f"N={n}: the run with its decisions given is not the same run")
         outcome = sim.outcome or "(window)"
         print(f"{(time.perf_counter() - t0) / done / n * 1e6} {done} {outcome}", flush=True)
-
-
-def _decisions_given(sim_speed, sim, n: int, ticks: int) -> np.ndarray:
-    """sim's controller answering each decision with what a first, untimed run of the same
-    window decided, in order (the kept results out of the collector's way); returns where
-    that run left the robots."""
-    first = sim_speed.window_sim(n)
-    results, decide = [], first.controller.decide
-
-    def kept(m, o, p):
-        r = decide(m, o, p)
-        results.append(r)
-        return r
-    first.controller.decide = kept
-    sim_speed.drive_window(first, ticks)
-    gc.collect()
-    gc.freeze()
-    given = iter(results)
-    sim.controller.decide = lambda m, o, p: next(given)
-    return first.physics.read()[0]
 
 
 class _Tree:
